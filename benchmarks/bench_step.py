@@ -1,0 +1,70 @@
+"""Cost of the simulation's pieces on this machine.
+
+    .venv/bin/python benchmarks/bench_step.py [--scenario NAME] [--json FILE]
+
+Measures: one plant step (one control period with its sub-steps), one controller step
+(median and 99th percentile over a closed-loop run), and simulated seconds per wall second
+of the scenario (default: the default scenario), plus the library floor (one dynamics and
+one kinematics evaluation of the 7-DOF arm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from opspace.scenario import DEFAULT_SCENARIO, load_scenario
+from opspace.simulate import simulate
+
+
+def _time(fn, reps: int) -> np.ndarray:
+    out = np.empty(reps)
+    for i in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        out[i] = time.perf_counter() - t0
+    return out * 1e6
+
+
+def _stats(us: np.ndarray) -> dict:
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    ap.add_argument("--duration", type=float, default=4.0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
+    b = sc.build()
+    res = simulate(b.plant, b.controller, a.duration, impedance=b.impedance)
+    out = {"scenario": a.scenario, "python": platform.python_version(),
+           "pinocchio": pin.__version__, "Ts": sc.data["Ts"], "substeps": sc.data["substeps"]}
+    out["controller_step"] = _stats(res.ctrl_time[10:] * 1e6)
+    out["sim_s_per_wall_s"] = a.duration / res.meta["wall_time_s"]
+
+    plant = b.plant
+    plant.reset()
+    tau = b.truth.gravity(plant.q)
+    out["plant_step"] = _stats(_time(lambda: plant.advance(tau), 2000))
+    b2 = load_scenario(a.scenario, ["plant.friction=true"]).build()
+    out["plant_step_friction"] = _stats(_time(lambda: b2.plant.advance(tau), 2000))
+    m = b.belief
+    q, qd = np.full(m.n, 0.1), np.full(m.n, 0.2)
+    out["floor_rnea"] = _stats(_time(lambda: m.inverse_dynamics(q, qd, qd), 5000))
+    out["floor_kinematics"] = _stats(_time(lambda: m.kinematics(q, qd), 5000))
+    text = json.dumps(out, indent=2)
+    print(text)
+    if a.json:
+        with open(a.json, "w") as f:
+            f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""The ideal impedance model and its response, the yardstick of every tracking metric.
+
+    M x'' + D x' + K x = f(t)       (diagonal M, D, K; per coordinate)
+
+For a task impedance about a target, ``f = K x_d + h``; for the joint-space inverse-dynamics
+baseline, ``f = qdd_d + Kv qd_d + Kp q_d`` with ``M = I``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+
+@dataclass
+class ImpedanceModel:
+    """Diagonal 2nd-order model on some coordinates.
+
+    M, D, K: (m,) diagonals; forcing: t -> f(t) (m,); coordinate: "joint" or "task";
+    idx: which joint (or task) coordinates of the logged arrays it applies to.
+    """
+
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    forcing: Callable[[float], np.ndarray]
+    coordinate: str
+    idx: np.ndarray
+
+
+def ideal_response(model: ImpedanceModel, x0: np.ndarray, xd0: np.ndarray,
+                   t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Response (x_ref (K, m), xd_ref (K, m)) of the ideal model from (x0, xd0) on grid t.
+
+    Integrated with an 8th-order adaptive method at tight tolerances (rtol 1e-10).
+    """
+    M, D, K = (np.asarray(a, dtype=float) for a in (model.M, model.D, model.K))
+    m = M.shape[0]
+
+    def rhs(tt, z):
+        x, v = z[:m], z[m:]
+        return np.concatenate([v, (model.forcing(tt) - D * v - K * x) / M])
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), np.concatenate([x0, xd0]), method="DOP853",
+                    t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.05)
+    if not sol.success:  # pragma: no cover - a linear ODE with bounded forcing
+        raise RuntimeError(f"ideal impedance response failed: {sol.message}")
+    return sol.y[:m].T, sol.y[m:].T

@@ -1,0 +1,242 @@
+"""RobotModel: one arm and one end-effector frame on top of Pinocchio.
+
+A RobotModel is a *description plus scratch buffers* (Pinocchio's Model/Data). The plant owns
+one (the truth); each controller owns another (its belief, see :meth:`RobotModel.perturbed`).
+They never share a Pinocchio model or data object.
+
+Task coordinates: the end-effector position ``p`` [m] (world frame) and Z-Y-X Euler angles
+``Theta`` [rad] of ``R_ref^T R`` (``R_ref`` the reference orientation, identity by default),
+in the order ``x, y, z, roll, pitch, yaw``. A task selects some of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import ModelError
+from .plant.friction import FrictionModel, FrictionParams
+from .rotations import euler_rate_matrix, euler_rate_matrix_dot, euler_zyx
+
+TASK_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def task_indices(names) -> np.ndarray:
+    """Indices into ``(x, y, z, roll, pitch, yaw)`` of the selected task coordinates."""
+    names = list(names)
+    bad = [c for c in names if c not in TASK_COORDINATES]
+    if bad or not names or len(set(names)) != len(names):
+        raise ModelError(f"task {names!r}: choose distinct names from {TASK_COORDINATES}")
+    return np.array([TASK_COORDINATES.index(c) for c in names], dtype=int)
+
+
+@dataclass
+class Kinematics:
+    """End-effector kinematics at one state (all in the world frame).
+
+    p: position [m] (3,); R: rotation (3, 3); theta: Euler angles [rad] (3,);
+    J: geometric Jacobian (6, n), rows (linear; angular); Jd_qd: ``Jd qd`` (6,) [m/s^2; rad/s^2];
+    JA: Euler-angle analytical Jacobian (3, n); JdA_qd: ``Jd_A qd`` (3,) [rad/s^2];
+    E: Euler-rate matrix (3, 3), ``omega_ref = E Theta'``.
+    """
+
+    p: np.ndarray
+    R: np.ndarray
+    theta: np.ndarray
+    J: np.ndarray
+    Jd_qd: np.ndarray
+    JA: np.ndarray
+    JdA_qd: np.ndarray
+    E: np.ndarray
+
+    def x(self, idx: np.ndarray) -> np.ndarray:
+        """Selected task coordinates (m,)."""
+        return np.concatenate([self.p, self.theta])[idx]
+
+    def J_task(self, idx: np.ndarray) -> np.ndarray:
+        """Jacobian of the selected task coordinates (m, n): position rows and J_A rows."""
+        return np.vstack([self.J[:3], self.JA])[idx]
+
+    def Jd_qd_task(self, idx: np.ndarray) -> np.ndarray:
+        """``d/dt(J_task) qd`` (m,)."""
+        return np.concatenate([self.Jd_qd[:3], self.JdA_qd])[idx]
+
+
+class RobotModel:
+    """Kinematics and dynamics of a fixed-base arm with revolute/prismatic 1-DOF joints.
+
+    Parameters
+    ----------
+    model : pinocchio.Model (copied; the instance owns its copy).
+    ee_frame : name of the end-effector frame.
+    friction : the friction this model believes in (None: frictionless).
+    n_scale : factor on ``N = C qd + g`` (the thesis's ``N_hat = rho N``).
+    R_ref : reference orientation for the Euler angles (3, 3).
+    """
+
+    def __init__(self, model: pin.Model, ee_frame: str, friction: FrictionParams | None = None,
+                 n_scale: float = 1.0, R_ref: np.ndarray | None = None, name: str = "robot"):
+        self.model = pin.Model(model)
+        self.data = self.model.createData()
+        self.name = name
+        if self.model.nq != self.model.nv:
+            raise ModelError(f"robot {name!r}: nq = {self.model.nq} != nv = {self.model.nv}; "
+                             "only 1-DOF joints are supported")
+        if not self.model.existFrame(ee_frame):
+            frames = [f.name for f in self.model.frames]
+            raise ModelError(f"ee_frame {ee_frame!r} not in robot {name!r}; frames: {frames}")
+        self.ee_frame = ee_frame
+        self.frame_id = self.model.getFrameId(ee_frame)
+        self.n = self.model.nv
+        self.friction_params = friction
+        if friction is not None and friction.n != self.n:
+            raise ModelError(f"friction has {friction.n} joints, robot {name!r} has {self.n}")
+        self.friction = FrictionModel(friction) if friction is not None else None
+        self.n_scale = float(n_scale)
+        self.R_ref = np.eye(3) if R_ref is None else np.asarray(R_ref, dtype=float)
+        self._zero = np.zeros(self.n)
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def from_urdf(cls, path: str | Path, ee_frame: str, **kw) -> RobotModel:
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"urdf {str(path)!r}: no such file")
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
+            raise ModelError(f"urdf {str(path)!r}: cannot be parsed ({exc})") from None
+        return cls(model, ee_frame, name=kw.pop("name", path.stem), **kw)
+
+    def perturbed(self, n_scale: float = 1.0, mass_scale: float = 1.0,
+                  friction_scale: float | None = 1.0) -> RobotModel:
+        """A separate model instance: the controller's belief about this robot.
+
+        n_scale multiplies ``N = C qd + g``; mass_scale multiplies every link's mass and
+        rotational inertia (so ``B`` and ``N``); friction_scale multiplies the friction
+        levels (None: the belief has no friction model).
+        """
+        m = pin.Model(self.model)
+        for i in range(1, m.njoints):
+            I = m.inertias[i]
+            m.inertias[i] = pin.Inertia(I.mass * mass_scale, I.lever, I.inertia * mass_scale)
+        fr = None
+        if friction_scale is not None and self.friction_params is not None:
+            fr = self.friction_params.scaled(friction_scale)
+        return RobotModel(m, self.ee_frame, friction=fr, n_scale=self.n_scale * n_scale,
+                          R_ref=self.R_ref, name=self.name)
+
+    # -- limits ---------------------------------------------------------------------------
+    @property
+    def q_min(self) -> np.ndarray:
+        return np.array(self.model.lowerPositionLimit)
+
+    @property
+    def q_max(self) -> np.ndarray:
+        return np.array(self.model.upperPositionLimit)
+
+    @property
+    def qd_max(self) -> np.ndarray:
+        return np.array(self.model.velocityLimit)
+
+    @property
+    def effort_max(self) -> np.ndarray:
+        return np.array(self.model.effortLimit)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.names)[1:]
+
+    # -- kinematics -----------------------------------------------------------------------
+    def kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> Kinematics:
+        """Everything about the end-effector at (q, qd) in one pass of the library."""
+        m, d, f = self.model, self.data, self.frame_id
+        qd = self._zero if qd is None else qd
+        pin.forwardKinematics(m, d, q, qd, self._zero)
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacement(m, d, f)
+        J = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
+        Jd_qd = np.concatenate([acc.linear, acc.angular])
+        M = d.oMf[f]
+        Rref_T = self.R_ref.T
+        theta = euler_zyx(Rref_T @ M.rotation)
+        E = euler_rate_matrix(theta)
+        JA = np.linalg.solve(E, Rref_T @ J[3:])
+        theta_dot = JA @ qd
+        Ed = euler_rate_matrix_dot(theta, theta_dot)
+        JdA_qd = np.linalg.solve(E, Rref_T @ Jd_qd[3:] - Ed @ theta_dot)
+        return Kinematics(p=M.translation.copy(), R=M.rotation.copy(), theta=theta, J=J,
+                          Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd, E=E)
+
+    def pose(self, q: np.ndarray) -> np.ndarray:
+        """End-effector ``(x, y, z, roll, pitch, yaw)`` [m, rad] (6,)."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self.frame_id]
+        return np.concatenate([M.translation, euler_zyx(self.R_ref.T @ M.rotation)])
+
+    def position(self, q: np.ndarray) -> np.ndarray:
+        """End-effector position [m] (3,)."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.frame_id].translation.copy()
+
+    def inverse_kinematics(self, p_target: np.ndarray, q0: np.ndarray, tol: float = 1e-5,
+                           iters: int = 300, damping: float = 1e-3) -> tuple[np.ndarray, float]:
+        """Damped least-squares IK for the position, within joint limits.
+
+        Returns (q, residual [m]); the caller decides whether the residual is acceptable.
+        """
+        q = np.array(q0, dtype=float)
+        lo, hi = self.q_min, self.q_max
+        for _ in range(iters):
+            pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
+                                     pin.LOCAL_WORLD_ALIGNED)
+            err = p_target - self.data.oMf[self.frame_id].translation
+            if np.linalg.norm(err) < tol:
+                break
+            Jp = pin.getFrameJacobian(self.model, self.data, self.frame_id,
+                                      pin.LOCAL_WORLD_ALIGNED)[:3]
+            dq = Jp.T @ np.linalg.solve(Jp @ Jp.T + damping * np.eye(3), err)
+            q = np.clip(q + dq, lo, hi)
+        return q, float(np.linalg.norm(p_target - self.position(q)))
+
+    # -- dynamics -------------------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia B(q) (n, n), symmetric [kg m^2]."""
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """``N = C(q, qd) qd + g(q)`` times this model's n_scale [N m] (n,)."""
+        return self.n_scale * pin.nonLinearEffects(self.model, self.data, q, qd)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """``g(q)`` times this model's n_scale [N m] (n,)."""
+        return self.n_scale * pin.computeGeneralizedGravity(self.model, self.data, q)
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """``B qdd + n_scale N`` [N m] (n,), without friction."""
+        tau = pin.rnea(self.model, self.data, q, qd, qdd)
+        if self.n_scale != 1.0:
+            tau = tau - (1.0 - self.n_scale) * pin.nonLinearEffects(self.model, self.data, q, qd)
+        return tau
+
+    def rnea_derivatives(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Partial derivatives of RNEA (n, n) each: d tau/d q, d tau/d qd, d tau/d qdd."""
+        dq, dv, da = pin.computeRNEADerivatives(self.model, self.data, q, qd, qdd)
+        da = np.triu(da) + np.triu(da, 1).T
+        return np.array(dq), np.array(dv), da
+
+    def friction_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """This model's friction torque [N m] (n,); zeros if it has none."""
+        return self._zero.copy() if self.friction is None else self.friction.torque(q, qd)
+
+    def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
+        """``0.5 qd^T B qd`` [J]."""
+        return float(pin.computeKineticEnergy(self.model, self.data, q, qd))
+
+    def total_mass(self) -> float:
+        return float(sum(self.model.inertias[i].mass for i in range(1, self.model.njoints)))

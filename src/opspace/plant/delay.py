@@ -1,0 +1,34 @@
+"""Torque-channel delay line: what goes in at control step k comes out at step k + d."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class DelayLine:
+    """Fixed delay of ``d`` control steps on an (n,) signal; ring buffer, no allocation.
+
+    The line starts filled with ``initial`` (zeros by default): the first ``d`` outputs are
+    that value.
+    """
+
+    def __init__(self, n: int, d: int, initial: np.ndarray | None = None):
+        if d < 0:
+            raise ValueError(f"delay d = {d}: must be >= 0")
+        self.n, self.d = n, d
+        self._buf = np.zeros((max(d, 1), n))
+        self._i = 0
+        self.reset(initial)
+
+    def reset(self, initial: np.ndarray | None = None) -> None:
+        self._buf[:] = 0.0 if initial is None else np.asarray(initial, dtype=float)
+        self._i = 0
+
+    def push(self, u: np.ndarray) -> np.ndarray:
+        """Insert this step's command; return the one that reaches the robot now, shape (n,)."""
+        if self.d == 0:
+            return np.array(u, dtype=float)
+        out = self._buf[self._i].copy()
+        self._buf[self._i] = u
+        self._i = (self._i + 1) % self.d
+        return out

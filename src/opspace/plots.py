@@ -1,0 +1,100 @@
+"""PNG plots of a result: joint and task tracking, tracking error, torques, signals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .metrics import tracking_error  # noqa: E402
+from .result import Result  # noqa: E402
+
+POSE_NAMES = ("x [m]", "y [m]", "z [m]", "roll [rad]", "pitch [rad]", "yaw [rad]")
+
+
+def _grid(k: int, title: str, width: float = 11.0):
+    cols = 2 if k > 3 else 1
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(width, 1.9 * rows + 0.8), sharex=True,
+                             squeeze=False)
+    fig.suptitle(title)
+    axes = axes.ravel()
+    for ax in axes[k:]:
+        ax.set_visible(False)
+    return fig, axes[:k]
+
+
+def _finish(fig, axes, path: Path) -> Path:
+    for ax in axes[-2:]:
+        ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
+    """Write the standard plots into out_dir; return their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t, names = res.t, res.meta.get("joint_names", [f"q{i + 1}" for i in range(res.q.shape[1])])
+    title = res.meta.get("name", "")
+    paths = []
+    has_ref = "x_ref" in res.reference
+    joint_ref = has_ref and res.meta.get("reference_coordinate") == "joint"
+
+    fig, axes = _grid(len(names), f"{title}: joint positions")
+    for i, ax in enumerate(axes):
+        ax.plot(t, res.q[:, i], label="q")
+        if joint_ref and i in res.meta["reference_idx"]:
+            j = res.meta["reference_idx"].index(i)
+            ax.plot(t, res.reference["x_ref"][:, j], "--", label="ideal impedance")
+        if "q_d" in res.signals:
+            ax.plot(t, res.signals["q_d"][:, i], ":", label="q_d")
+        ax.set_ylabel(f"{names[i]} [rad]", fontsize=8)
+    axes[0].legend(fontsize=7)
+    paths.append(_finish(fig, axes, out / "joints.png"))
+
+    fig, axes = _grid(3, f"{title}: end-effector position")
+    for i, ax in enumerate(axes):
+        ax.plot(t, res.pose[:, i], label="x")
+        if has_ref and not joint_ref and i in res.meta["reference_idx"]:
+            j = res.meta["reference_idx"].index(i)
+            ax.plot(t, res.reference["x_ref"][:, j], "--", label="ideal impedance")
+        ax.set_ylabel(POSE_NAMES[i], fontsize=8)
+    axes[0].legend(fontsize=7)
+    paths.append(_finish(fig, axes, out / "task.png"))
+
+    if has_ref:
+        e = tracking_error(res)
+        labels = res.meta.get("reference_names") or [
+            names[i] if joint_ref else POSE_NAMES[i] for i in res.meta["reference_idx"]]
+        fig, axes = _grid(e.shape[1], f"{title}: impedance tracking error x - x_ref")
+        for i, ax in enumerate(axes):
+            ax.plot(t, e[:, i])
+            ax.set_ylabel(str(labels[i]), fontsize=8)
+            ax.axhline(0.0, color="k", lw=0.5)
+        paths.append(_finish(fig, axes, out / "errors.png"))
+
+    fig, axes = _grid(len(names), f"{title}: torque command")
+    for i, ax in enumerate(axes):
+        ax.plot(t, res.tau_cmd[:, i], lw=0.8, label="command")
+        ax.plot(t, res.tau_m[:, i], lw=0.8, alpha=0.7, label="motor")
+        ax.set_ylabel(f"{names[i]} [N m]", fontsize=8)
+    axes[0].legend(fontsize=7)
+    paths.append(_finish(fig, axes, out / "torques.png"))
+
+    for name, sig in res.signals.items():
+        if name in ("q_d", "v"):
+            continue
+        sig2 = sig.reshape(len(t), -1)
+        fig, axes = _grid(sig2.shape[1], f"{title}: {name}")
+        for i, ax in enumerate(axes):
+            ax.plot(t, sig2[:, i], lw=0.8)
+            ax.set_ylabel(f"{name}[{i}]", fontsize=8)
+        paths.append(_finish(fig, axes, out / f"signal_{name}.png"))
+    return paths

@@ -1,0 +1,265 @@
+"""Scenarios: TOML files (or the built-in catalogue) -> validated, complete settings -> objects.
+
+A scenario is a table with the keys below. ``opspace show NAME`` prints one with every
+default filled in. Every error is a one-line :class:`ScenarioError` naming the field.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from .control.base import Controller
+from .control.registry import CONTROLLERS, BuildContext, controller_type
+from .errors import ModelError, ScenarioError, UnknownNameError
+from .impedance import ImpedanceModel
+from .model import TASK_COORDINATES, RobotModel
+from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
+from .robots import ROBOTS, load_robot
+from .schema import Field, N, require, validate_section
+
+CATALOGUE = Path(__file__).resolve().parent / "scenarios"
+DEFAULT_SCENARIO = "fig2_4b_id_uncertain"
+
+TOP = (
+    Field("name", "str", "unnamed", "scenario name"),
+    Field("description", "str", "", "what it shows"),
+    Field("duration", "float", 5.0, "simulated time [s]", check="positive"),
+    Field("Ts", "float", 0.001, "control period [s]", check="positive"),
+    Field("substeps", "int", 4, "integrator steps per control period", check="positive"),
+    Field("robot", "table", None), Field("plant", "table", None),
+    Field("model", "table", None), Field("controller", "table", None),
+)
+ROBOT = (
+    Field("name", "str", "yumi_left", "shipped robot", choices=tuple(sorted(ROBOTS))),
+    Field("urdf", "str", None, "path of any URDF (overrides name)", optional=True),
+    Field("ee_frame", "str", None, "end-effector frame (default: the robot's)", optional=True),
+    Field("q0", "vector", 0.0, "initial joint angles [rad]", length=N),
+    Field("qd0", "vector", 0.0, "initial joint velocities [rad/s]", length=N),
+    Field("task", "strlist", ["x", "y", "z"], "task coordinates", choices=TASK_COORDINATES),
+    Field("euler_reference", "str", "initial", "Euler angles relative to",
+          choices=("world", "initial")),
+)
+PLANT = (
+    Field("delay", "int", 0, "torque delay [control steps]", check="nonnegative"),
+    Field("filter", "any", "none", "torque filter: none, F1, F2 or {num, den}"),
+    Field("friction", "bool", False, "joint friction (4.20) on"),
+    Field("saturate", "bool", True, "clip torques at the effort limits"),
+    Field("wrench", "table", None), Field("measurement", "table", None),
+)
+WRENCH = (
+    Field("value", "vector", 0.0, "wrench [N, N m], world-aligned at the end-effector",
+          length=6),
+    Field("t_on", "float", 0.0, "start [s]", check="nonnegative"),
+    Field("t_off", "float", None, "end [s] (none: never)", check="nonnegative", optional=True),
+)
+MEASUREMENT = (
+    Field("noise_q", "float", 0.0, "std [rad]", check="nonnegative"),
+    Field("noise_qd", "float", 0.0, "std [rad/s]", check="nonnegative"),
+    Field("quantization", "float", 0.0, "encoder resolution [rad]", check="nonnegative"),
+    Field("velocity", "str", "exact", "qd source", choices=("exact", "difference")),
+    Field("wrench", "str", "exact", "wrench measurement", choices=("none", "exact", "noisy")),
+    Field("noise_h", "float", 0.0, "std [N]", check="nonnegative"),
+    Field("seed", "int", 0, "random seed", check="nonnegative"),
+)
+BELIEF = (
+    Field("n_scale", "float", 1.0, "N_hat = n_scale N (thesis: 0.9)", check="positive"),
+    Field("mass_scale", "float", 1.0, "scale of link masses/inertias", check="positive"),
+    Field("friction", "str", "none", "the controller's friction model",
+          choices=("none", "scaled")),
+    Field("friction_scale", "float", 1.0, "friction model / true friction",
+          check="positive"),
+)
+
+
+@dataclass
+class Built:
+    """The objects a scenario describes."""
+
+    plant: Plant
+    controller: Controller
+    impedance: ImpedanceModel | None
+    truth: RobotModel
+    belief: RobotModel
+
+
+class Scenario:
+    """A validated scenario; ``data`` is the complete table (defaults filled in)."""
+
+    def __init__(self, raw: dict, source: str = "<dict>"):
+        self.source = source
+        self.data = validate(raw)
+
+    @property
+    def name(self) -> str:
+        return self.data["name"]
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(_drop_none(self.data))
+
+    def build(self) -> Built:
+        return build(self.data)
+
+
+def _drop_none(d):
+    if isinstance(d, dict):
+        return {k: _drop_none(v) for k, v in d.items() if v is not None}
+    return d
+
+
+def _load_robot(r: dict) -> RobotModel:
+    try:
+        return load_robot(r["name"], urdf=r["urdf"], ee_frame=r["ee_frame"])
+    except ModelError as exc:
+        field = "robot.ee_frame" if "ee_frame" in str(exc) else "robot.urdf"
+        raise ScenarioError(field, r.get("ee_frame") if field.endswith("frame")
+                            else r.get("urdf"), str(exc)) from None
+
+
+def validate(raw: dict) -> dict:
+    """Check every field of a scenario table; return the completed copy."""
+    top = validate_section("", raw, TOP)
+    robot_raw = top["robot"] or {}
+    r0 = validate_section("robot", {k: v for k, v in robot_raw.items()
+                                    if k in ("name", "urdf", "ee_frame")}, ROBOT[:3])
+    model = _load_robot(r0)
+    n = model.n
+    robot = validate_section("robot", robot_raw, ROBOT, n)
+    q0 = np.asarray(robot["q0"])
+    require(bool(np.all(q0 >= model.q_min) and np.all(q0 <= model.q_max)), "robot.q0",
+            robot["q0"], f"outside the joint limits [{model.q_min.round(3).tolist()}, "
+            f"{model.q_max.round(3).tolist()}]")
+    plant = validate_section("plant", top["plant"], PLANT, n)
+    plant["wrench"] = validate_section("plant.wrench", plant["wrench"], WRENCH)
+    plant["measurement"] = validate_section("plant.measurement", plant["measurement"],
+                                            MEASUREMENT)
+    _validate_filter(plant["filter"])
+    belief = validate_section("model", top["model"], BELIEF)
+    craw = dict(top["controller"] or {})
+    ctype = craw.pop("type", "inverse_dynamics")
+    try:
+        ct = controller_type(ctype)
+    except UnknownNameError:
+        raise ScenarioError("controller.type", ctype,
+                            f"one of {', '.join(sorted(CONTROLLERS))}") from None
+    ctrl = validate_section("controller", craw, ct.fields, n)
+    top.update(robot=robot, plant=plant, model=belief, controller={"type": ctype, **ctrl})
+    return top
+
+
+def _validate_filter(f) -> None:
+    if isinstance(f, str):
+        require(f in ("none", *NAMED_FILTERS), "plant.filter", f,
+                f"one of none, {', '.join(NAMED_FILTERS)}, or a table {{num, den}}")
+        return
+    require(isinstance(f, dict) and set(f) == {"num", "den"}, "plant.filter", f,
+            "a name (none, F1, F2) or a table with exactly the keys num, den")
+    for k in ("num", "den"):
+        v = f[k]
+        require(isinstance(v, list) and len(v) > 0 and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v),
+            f"plant.filter.{k}", v, "a non-empty list of numbers (powers of s, highest first)")
+    require(len(f["num"]) <= len(f["den"]) and f["den"][0] != 0, "plant.filter", f,
+            "must be proper: deg num <= deg den, leading den coefficient non-zero")
+    den = np.asarray(f["den"], dtype=float)
+    require(bool(np.all(np.roots(den).real < 0)) if len(den) > 1 else True,
+            "plant.filter.den", f["den"], "must be stable (all poles in the left half-plane)")
+
+
+def build(data: dict) -> Built:
+    """Plant (truth) and controller (on its own belief model) from a validated table."""
+    r, p, b, c = data["robot"], data["plant"], data["model"], data["controller"]
+    truth = _load_robot(r)
+    q0, qd0 = np.asarray(r["q0"]), np.asarray(r["qd0"])
+    if r["euler_reference"] == "initial":
+        truth.R_ref = truth.kinematics(q0).R
+    if not p["friction"]:
+        truth.friction = None
+    fr_scale = b["friction_scale"] if b["friction"] == "scaled" else None
+    if b["friction"] == "scaled" and truth.friction_params is None:
+        raise ScenarioError("model.friction", "scaled",
+                            f"robot {truth.name!r} has no friction model to scale")
+    belief = truth.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
+                             friction_scale=fr_scale)
+    filt = None
+    if p["filter"] != "none":
+        num, den = NAMED_FILTERS[p["filter"]] if isinstance(p["filter"], str) \
+            else (p["filter"]["num"], p["filter"]["den"])
+        filt = TorqueFilter(num, den, truth.n)
+    w = p["wrench"]
+    wrench = Wrench(w["value"], t_on=w["t_on"],
+                    t_off=np.inf if w["t_off"] is None else w["t_off"])
+    plant = Plant(truth, data["Ts"], data["substeps"], delay=p["delay"], torque_filter=filt,
+                  saturate=p["saturate"], wrench=wrench,
+                  sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0)
+    ct = controller_type(c["type"])
+    params = {k: v for k, v in c.items() if k != "type"}
+    ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller")
+    controller, imp = ct.build(params, belief, ctx)
+    return Built(plant=plant, controller=controller, impedance=imp, truth=truth,
+                 belief=belief)
+
+
+# -- loading ------------------------------------------------------------------------------
+def catalogue() -> dict[str, Path]:
+    """Shipped scenarios by name."""
+    return {p.stem: p for p in sorted(CATALOGUE.glob("*.toml"))}
+
+
+def apply_override(raw: dict, assignment: str) -> None:
+    """Apply one ``--set a.b.c=VALUE`` (VALUE parsed as TOML, else taken as a string)."""
+    if "=" not in assignment:
+        raise ScenarioError("--set", assignment, "expected KEY=VALUE, e.g. plant.delay=2")
+    key, text = assignment.split("=", 1)
+    key = key.strip()
+    parts = key.split(".")
+    if not all(parts):
+        raise ScenarioError("--set", assignment, "KEY must be a dotted path like plant.delay")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    node = raw
+    for i, k in enumerate(parts[:-1]):
+        nxt = node.get(k)
+        if nxt is None:
+            nxt = node[k] = {}
+        if not isinstance(nxt, dict):
+            raise ScenarioError(".".join(parts[: i + 1]), nxt,
+                                f"is not a table, cannot set {key}")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def load_raw(name_or_path: str | None) -> tuple[dict, str]:
+    """The raw table of a catalogue name or a TOML file path (None: the default)."""
+    name_or_path = name_or_path or DEFAULT_SCENARIO
+    cat = catalogue()
+    if name_or_path in cat:
+        path = cat[name_or_path]
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ScenarioError("scenario", name_or_path,
+                                f"not a file and not a scenario name; known: "
+                                f"{', '.join(cat)}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("scenario", str(path), f"is not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError("scenario", str(path), f"cannot be read ({exc})") from None
+    return raw, str(path)
+
+
+def load_scenario(name_or_path: str | None = None, overrides=()) -> Scenario:
+    raw, src = load_raw(name_or_path)
+    raw = copy.deepcopy(raw)
+    for a in overrides:
+        apply_override(raw, a)
+    return Scenario(raw, source=src)

@@ -1,0 +1,109 @@
+"""The simulation loop: measure -> controller step -> plant advance -> log (preallocated)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .control.base import Controller
+from .impedance import ImpedanceModel, ideal_response
+from .plant.plant import Plant
+from .progress import Progress
+from .result import Result
+
+
+def simulate(plant: Plant, controller: Controller, duration: float,
+             impedance: ImpedanceModel | None = None, meta: dict | None = None,
+             progress: bool = False) -> Result:
+    """Run ``duration`` seconds of closed loop and return the logged :class:`Result`.
+
+    A non-finite command or state stops the run early; the result then has
+    ``meta["success"] = False`` and a message, and holds everything up to that step.
+    """
+    Ts, n = plant.Ts, plant.n
+    K = int(round(duration / Ts))
+    if K < 1:
+        raise ValueError(f"duration = {duration}: shorter than one control period Ts = {Ts}")
+    t = np.zeros(K)
+    q, qd, tau_cmd, tau_m = (np.zeros((K, n)) for _ in range(4))
+    pose, wrench = np.zeros((K, 6)), np.zeros((K, 6))
+    ctrl_time = np.zeros(K)
+    shapes = controller.signal_shapes()
+    signals = {name: np.zeros((K, *shp)) for name, shp in shapes.items()}
+    events: list[dict] = []
+    success, message = True, "completed"
+
+    bar = Progress(K, label="simulating") if progress else None
+    wall0 = time.perf_counter()
+    plant.reset()
+    controller.reset(plant.measure())
+    k = 0
+    try:
+        k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
+                  ctrl_time, signals, shapes, events, bar)
+    except KeyboardInterrupt:
+        k = plant.k
+        events.append({"t": plant.t, "kind": "interrupted"})
+    if events and events[-1]["kind"] in ("non_finite_torque", "non_finite_state",
+                                         "interrupted"):
+        success = False
+        message = {"non_finite_torque": "non-finite torque command",
+                   "non_finite_state": "plant state diverged",
+                   "interrupted": "interrupted by the user"}[events[-1]["kind"]]
+        message += f" at t = {events[-1]['t']:.4f} s; the result holds the run up to there"
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    sl = slice(0, k)
+    events.extend(getattr(controller, "events", []))
+    info = dict(meta or {})
+    info.update(Ts=Ts, n=n, success=success, message=message, events=events,
+                wall_time_s=wall, controller=controller.name, robot=plant.model.name,
+                joint_names=plant.model.joint_names, steps=k)
+    res = Result(t=t[sl], q=q[sl], qd=qd[sl], tau_cmd=tau_cmd[sl], tau_m=tau_m[sl],
+                 pose=pose[sl], wrench=wrench[sl], ctrl_time=ctrl_time[sl],
+                 signals={k_: v[sl] for k_, v in signals.items()}, meta=info)
+    if impedance is not None and k > 1:
+        attach_reference(res, plant, impedance)
+    return res
+
+
+def attach_reference(res: Result, plant: Plant, imp: ImpedanceModel) -> None:
+    """Store the ideal impedance response from the run's initial state in ``res``."""
+    idx = np.asarray(imp.idx, dtype=int)
+    if imp.coordinate == "joint":
+        x0, xd0 = res.q[0, idx], res.qd[0, idx]
+    else:
+        kin = plant.model.kinematics(res.q[0], res.qd[0])
+        x0 = np.concatenate([kin.p, kin.theta])[idx]
+        xd0 = np.concatenate([kin.J[:3] @ res.qd[0], kin.JA @ res.qd[0]])[idx]
+    x_ref, xd_ref = ideal_response(imp, x0, xd0, res.t)
+    res.reference["x_ref"], res.reference["xd_ref"] = x_ref, xd_ref
+    res.meta.update(reference_coordinate=imp.coordinate, reference_idx=idx.tolist())
+
+
+def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench, ctrl_time,
+          signals, shapes, events, bar) -> int:
+    """The hot loop; returns the number of logged steps."""
+    perf = time.perf_counter
+    for k in range(K):
+        meas = plant.measure()
+        c0 = perf()
+        tau = controller.step(meas)
+        ctrl_time[k] = perf() - c0
+        t[k], q[k], qd[k], tau_cmd[k] = plant.t, plant.q, plant.qd, tau
+        pose[k], wrench[k] = plant.model.pose(plant.q), plant.wrench_now()
+        for name in shapes:
+            signals[name][k] = controller.signals[name]
+        if not np.all(np.isfinite(tau)):
+            events.append({"t": plant.t, "kind": "non_finite_torque"})
+            return k + 1
+        plant.advance(tau)
+        tau_m[k] = plant.tau_m
+        if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.qd))):
+            events.append({"t": plant.t, "kind": "non_finite_state"})
+            return k + 1
+        if bar is not None and k % 50 == 0:
+            bar.update(k, plant.t, duration)
+    return K

@@ -1,0 +1,115 @@
+"""Scenario validation and the command line: one-line errors with exit code 2, the
+catalogue, show/list, and a full run writing its files."""
+
+import json
+import tomllib
+
+import pytest
+import tomli_w
+
+from opspace.cli import main
+from opspace.scenario import Scenario, _drop_none, catalogue, load_scenario
+
+BASE = "fig2_4a_id_exact"
+
+
+def _err(capsys, argv):
+    code = main(argv)
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+@pytest.mark.parametrize("override, field, words", [
+    ("bogus=1", "bogus", "unknown key"),
+    ("plant.nonsense=3", "plant.nonsense", "unknown key"),
+    ("robot.q0=[0.0, 0.1]", "robot.q0", "expected 7 values"),
+    ("controller.kp=[1, 2, 3]", "controller.kp", "expected 7 values"),
+    ("plant.wrench.value=[1, 2]", "plant.wrench.value", "expected 6 values"),
+    ("Ts=0", "Ts", "> 0"),
+    ("Ts=-0.001", "Ts", "> 0"),
+    ("duration=-1", "duration", "> 0"),
+    ("controller.kp=-5", "controller.kp", "> 0"),
+    ("controller.kv=0", "controller.kv", "> 0"),
+    ("controller.kp=[25, 25, 25, -1, 25, 25, 25]", "controller.kp", "> 0"),
+    ("robot.name=nao", "robot.name", "one of"),
+    ("controller.type=magic", "controller.type", "one of"),
+    ("plant.filter=F9", "plant.filter", "one of"),
+    ("plant.filter={num=[1.0], den=[1.0, -2.0]}", "plant.filter.den", "stable"),
+    ("plant.delay=-1", "plant.delay", ">= 0"),
+    ("plant.friction=3", "plant.friction", "true or false"),
+    ("controller.q_final=[9, 0, 0, 0, 0, 0, 0]", "controller.q_final", "joint limits"),
+    ("robot.q0=[0, 3, 0, 0, 0, 0, 0]", "robot.q0", "joint limits"),
+    ("robot.task=[\"x\", \"w\"]", "robot.task", "distinct names"),
+    ("robot.ee_frame=nowhere", "robot.ee_frame", "not in robot"),
+    ("model.n_scale=0", "model.n_scale", "> 0"),
+    ("plant.measurement.velocity=guess", "plant.measurement.velocity", "one of"),
+    ("substeps=1.5", "substeps", "integer"),
+    ("robot=3", "robot", "table"),
+])
+def test_bad_scenario_gives_one_line_error_and_exit_2(capsys, override, field, words):
+    code, err = _err(capsys, ["run", BASE, "--duration", "0.01", "--set", override])
+    assert code == 2
+    assert "\n" not in err and "Traceback" not in err
+    assert err.startswith(f"opspace: error: {field} = ")
+    assert words in err
+
+
+def test_unreachable_target(capsys, tmp_path):
+    data = load_scenario(BASE).data
+    del data["controller"]["q_final"]
+    data["controller"]["x_final"] = [1.5, 0.0, 0.5]
+    p = tmp_path / "far.toml"
+    p.write_text(tomli_w.dumps(_drop_none(data)))
+    code, err = _err(capsys, ["run", str(p), "--duration", "0.01"])
+    assert code == 2
+    assert "controller.x_final = [1.5, 0.0, 0.5]: unreachable by yumi_left" in err
+    # and giving both targets is an error too
+    code, err = _err(capsys, ["run", BASE, "--set", "controller.x_final=[0.4, 0.1, 0.5]"])
+    assert code == 2 and "exactly one of q_final" in err
+
+
+def test_bad_files_and_arguments(capsys, tmp_path):
+    code, err = _err(capsys, ["run", "no_such_scenario"])
+    assert code == 2 and "scenario = 'no_such_scenario'" in err and BASE in err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration = = 3\n")
+    code, err = _err(capsys, ["run", str(bad)])
+    assert code == 2 and "not valid TOML" in err and "\n" not in err
+    code, err = _err(capsys, ["run", BASE, "--set", "novalue"])
+    assert code == 2 and "KEY=VALUE" in err
+
+
+def test_show_prints_complete_toml_that_loads_back(capsys):
+    assert main(["show", BASE]) == 0
+    text = capsys.readouterr().out
+    data = tomllib.loads(text)
+    assert data["plant"]["delay"] == 0 and data["substeps"] == 4
+    assert len(data["controller"]["kp"]) == 7
+    assert Scenario(data).data == load_scenario(BASE).data
+
+
+def test_list_names_every_catalogue_scenario(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in catalogue():
+        assert name in out
+
+
+@pytest.mark.parametrize("name", sorted(catalogue()))
+def test_every_catalogue_scenario_runs_at_reduced_duration(name, tmp_path):
+    assert main(["run", name, "--duration", "0.05", "--out", str(tmp_path), "--quiet"]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["success"] is True
+    assert (tmp_path / "result.npz").is_file() and (tmp_path / "torques.png").is_file()
+
+
+def test_default_run_prints_metrics_and_writes_files(capsys, tmp_path):
+    assert main(["run", "--duration", "0.2", "--out", str(tmp_path), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "impedance tracking error" in out and "controller step" in out
+    assert str(tmp_path / "metrics.json") in out
+    for f in ("result.npz", "result.json", "metrics.json", "scenario.toml", "joints.png",
+              "errors.png", "torques.png", "task.png"):
+        assert (tmp_path / f).is_file(), f
+    # the saved scenario reproduces the run's settings
+    assert tomllib.loads((tmp_path / "scenario.toml").read_text())["duration"] == 0.2
