@@ -97,10 +97,18 @@ def test_list_names_every_catalogue_scenario(capsys):
 
 @pytest.mark.parametrize("name", sorted(catalogue()))
 def test_every_catalogue_scenario_runs_at_reduced_duration(name, tmp_path):
-    assert main(["run", name, "--duration", "0.05", "--out", str(tmp_path), "--quiet"]) == 0
+    assert main(["run", name, "--duration", "0.05", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"]) == 0
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["success"] is True
-    assert (tmp_path / "result.npz").is_file() and (tmp_path / "torques.png").is_file()
+    assert (tmp_path / "result.npz").is_file()
+
+
+def test_smc_run_plots_sliding_variable_and_phase_plane(tmp_path):
+    assert main(["run", "fig3_4_predictive_smc", "--duration", "0.05", "--out", str(tmp_path),
+                 "--quiet"]) == 0
+    for f in ("phase_plane.png", "signal_sigma.png", "torques.png", "errors.png"):
+        assert (tmp_path / f).is_file(), f
 
 
 def test_default_run_prints_metrics_and_writes_files(capsys, tmp_path):

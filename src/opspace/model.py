@@ -98,6 +98,10 @@ class RobotModel:
         self.n_scale = float(n_scale)
         self.R_ref = np.eye(3) if R_ref is None else np.asarray(R_ref, dtype=float)
         self._zero = np.zeros(self.n)
+        # Pinocchio >= 3.? fills the whole CRBA matrix; older ones only its upper triangle
+        M = pin.crba(self.model, self.data, pin.neutral(self.model) + 0.1)
+        self._crba_upper_only = self.n > 1 and not np.any(np.tril(M, -1))
+        self._lower = np.tril_indices(self.n, -1)
 
     # -- construction -------------------------------------------------------------------
     @classmethod
@@ -206,8 +210,10 @@ class RobotModel:
     # -- dynamics -------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia B(q) (n, n), symmetric [kg m^2]."""
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(self.model, self.data, q).copy()
+        if self._crba_upper_only:
+            M[self._lower] = M.T[self._lower]
+        return M
 
     def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``N = C(q, qd) qd + g(q)`` times this model's n_scale [N m] (n,)."""
@@ -227,7 +233,9 @@ class RobotModel:
     def rnea_derivatives(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Partial derivatives of RNEA (n, n) each: d tau/d q, d tau/d qd, d tau/d qdd."""
         dq, dv, da = pin.computeRNEADerivatives(self.model, self.data, q, qd, qdd)
-        da = np.triu(da) + np.triu(da, 1).T
+        da = np.array(da)
+        if self._crba_upper_only:
+            da[self._lower] = da.T[self._lower]
         return np.array(dq), np.array(dv), da
 
     def friction_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

@@ -88,6 +88,9 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
     axes[0].legend(fontsize=7)
     paths.append(_finish(fig, axes, out / "torques.png"))
 
+    if "sigma" in res.signals:
+        paths.append(plot_phase_plane(res, out / "phase_plane.png"))
+
     for name, sig in res.signals.items():
         if name in ("q_d", "v"):
             continue
@@ -98,3 +101,29 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
             ax.set_ylabel(f"{name}[{i}]", fontsize=8)
         paths.append(_finish(fig, axes, out / f"signal_{name}.png"))
     return paths
+
+
+def plot_phase_plane(res: Result, path: Path) -> Path:
+    """sigma vs sigma' per component (thesis figs. 3.1, 3.4); sigma' by differences."""
+    sig = res.signals["sigma"].reshape(len(res.t), -1)
+    dsig = np.gradient(sig, res.Ts, axis=0)
+    k = sig.shape[1]
+    cols = min(k, 4)
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 2.8 * rows), squeeze=False)
+    fig.suptitle(f"{res.meta.get('name', '')}: sliding-variable phase plane")
+    axes = axes.ravel()
+    for i in range(k):
+        ax = axes[i]
+        ax.plot(sig[:, i], dsig[:, i], lw=0.6)
+        ax.plot(sig[0, i], dsig[0, i], "go", ms=4)
+        ax.plot(sig[-1, i], dsig[-1, i], "rs", ms=4)
+        ax.set_xlabel(f"sigma[{i}]", fontsize=8)
+        ax.set_ylabel(f"d sigma[{i}]/dt", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes[k:]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

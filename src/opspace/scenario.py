@@ -199,7 +199,7 @@ def build(data: dict) -> Built:
                   sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0)
     ct = controller_type(c["type"])
     params = {k: v for k, v in c.items() if k != "type"}
-    ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller")
+    ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"])
     controller, imp = ct.build(params, belief, ctx)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,
                  belief=belief)

@@ -145,8 +145,7 @@ class Plant:
             else:
                 tau_b = tau_a
             tau_sum += 0.5 * (tau_a + tau_b)
-            B = pin.crba(m, d, q)
-            B = np.triu(B) + np.triu(B, 1).T
+            B = self.model.mass_matrix(q)
             W = B.copy()
             if self.friction is not None:
                 slope = np.maximum(self.friction.dtorque_dqd(q, qd), 0.0)

@@ -1,0 +1,155 @@
+"""Cost of one QP solve per backend on the sizes this project solves.
+
+    .venv/bin/python benchmarks/bench_qp.py [--reps 2000] [--json FILE]
+
+Cases (random but seeded data of realistic magnitude):
+
+- ``n7_bounds``: n = 7, bounds only (acceleration limits);
+- ``n7_eq3``: n = 7, 3 equality rows + bounds;
+- ``n7_thesis``: n = 7, impedance task (3 rows, weight 1e10) + velocity task (``Ts I``,
+  weight 1) in the cost, 3 equality rows (orientation hold) + 3 locked-joint equalities,
+  bounds (SPEC 4.5);
+- ``n2_bounds``: n = 2, bounds only.
+
+Each row times ``SafeQPSolver.solve`` (the call a controller makes: input checks, backend,
+residual check) for a backend and formulation, or the bare backend (``get_solver(name).solve``,
+formulation "bare"), after a warm-up, and reports the median and the
+99th percentile [us], plus the largest deviation from a reference answer over the timed runs'
+problem (daqp on the factored formulation for ``n7_thesis``; daqp otherwise). Building the
+problem (``reset`` + ``add_*``) is timed separately, once per case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from opspace.control.qp import QP, SOLVERS, SafeQPSolver, get_solver
+
+
+def _time(fn, reps: int) -> np.ndarray:
+    out = np.empty(reps)
+    for i in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        out[i] = time.perf_counter() - t0
+    return out * 1e6
+
+
+def _stats(us: np.ndarray) -> dict:
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def _builders(seed: int = 0) -> dict:
+    """Case name -> function filling a QP (reset first), and n."""
+    rng = np.random.default_rng(seed)
+    n = 7
+    Ts = 1e-3
+    M = rng.standard_normal((n, n))
+    B = M @ M.T + n * np.eye(n)  # an inertia-like PD matrix
+    v_eq = 5.0 * rng.standard_normal(n)
+    J = rng.standard_normal((3, n))
+    JA = rng.standard_normal((3, n))
+    b_imp = 10.0 * rng.standard_normal(3)
+    b_ori = rng.standard_normal(3)
+    qd = 0.5 * rng.standard_normal(n)
+    lock = np.eye(n)[4:7]
+    b_lock = rng.standard_normal(3)
+    lb, ub = -20.0 * np.ones(n), 20.0 * np.ones(n)
+
+    def n7_bounds(qp: QP) -> None:
+        qp.reset()
+        qp.add_task(np.eye(n), v_eq)
+        qp.set_bounds(lb, ub)
+
+    def n7_eq3(qp: QP) -> None:
+        qp.reset()
+        qp.add_task(B, B @ v_eq)
+        qp.add_equality(JA, b_ori)
+        qp.set_bounds(lb, ub)
+
+    def n7_thesis(qp: QP) -> None:
+        qp.reset()
+        qp.add_task(J, b_imp, 1e10)
+        qp.add_task(Ts * np.eye(n), -qd, 1.0)
+        qp.add_equality(JA, b_ori)
+        qp.add_equality(lock, b_lock)
+        qp.set_bounds(10 * lb, 10 * ub)
+
+    def n2_bounds(qp: QP) -> None:
+        qp.reset()
+        qp.add_task(np.eye(2), v_eq[:2])
+        qp.set_bounds(lb[:2], ub[:2])
+
+    return {
+        "n7_bounds": (n7_bounds, n),
+        "n7_eq3": (n7_eq3, n),
+        "n7_thesis": (n7_thesis, n),
+        "n2_bounds": (n2_bounds, 2),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=2000, help="timed solves per row")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args()
+
+    rows = []
+    for case, (build, n) in _builders().items():
+        qp = QP(n)
+        build(qp)
+        t_build = _stats(_time(lambda b=build, q=qp: b(q), args.reps))
+        form_ref = "factored" if case == "n7_thesis" else "normal"
+        ref = SafeQPSolver("daqp", formulation=form_ref).solve(qp).x
+        for formulation in ("bare", "normal", "factored"):
+            for name in SOLVERS:
+                if formulation == "bare":  # the backend alone, no checks
+                    layer = get_solver(name)
+                else:
+                    layer = SafeQPSolver(name, formulation=formulation)
+                res = layer.solve(qp)
+                for _ in range(200):  # warm-up
+                    layer.solve(qp)
+                us = _time(lambda la=layer, q=qp: la.solve(q), args.reps)
+                rows.append(
+                    {
+                        "case": case,
+                        "solver": name,
+                        "formulation": formulation,
+                        **_stats(us),
+                        "ok": bool(res.status == "optimal" and res.fallback is None),
+                        "fallback": res.fallback,
+                        "max_dev_from_ref": float(np.max(np.abs(res.x - ref))),
+                        "build_median_us": t_build["median_us"],
+                    }
+                )
+
+    head = (
+        f"{'case':<10} {'solver':<10} {'formulation':<9} {'median':>8} {'p99':>8}  "
+        f"{'ok':<5} {'|x - ref|':>9}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(
+            f"{r['case']:<10} {r['solver']:<10} {r['formulation']:<11} {r['median_us']:>8.1f} "
+            f"{r['p99_us']:>8.1f}  {str(r['ok']):<5} {r['max_dev_from_ref']:>9.1e}"
+        )
+    print("\nbuild (reset + add_*) median [us]:")
+    for case in dict.fromkeys(r["case"] for r in rows):
+        build_us = next(r["build_median_us"] for r in rows if r["case"] == case)
+        print(f"  {case:<10} {build_us:6.1f}")
+    if args.json:
+        meta = {"python": platform.python_version(), "machine": platform.machine()}
+        with open(args.json, "w") as fh:
+            json.dump({"meta": meta, "reps": args.reps, "rows": rows}, fh, indent=2)
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,58 @@
+"""Joint limits as bounds on the commanded acceleration (SPEC 4.5; thesis 3.7b, fig. 5.12).
+
+Three bounds per joint, intersected:
+
+- acceleration: ``|qdd| <= qdd_max``;
+- velocity over one step: ``(-qd_max - qd) / Ts <= qdd <= (qd_max - qd) / Ts``;
+- position, through the quadratic position-velocity relation: after one step the joint
+  must still be able to stop before its limit with its maximum deceleration,
+  ``qd(k+1)^2 <= 2 qdd_max (q_max - q(k+1))`` with ``q(k+1) = q + Ts qd + Ts^2/2 qdd`` and
+  ``qd(k+1) = qd + Ts qdd``; solved in closed form for the largest admissible ``qdd``.
+
+If the state is already beyond what the bounds can save (``lb > ub``), the position bound
+wins: the returned pair is ``lb = ub = `` the position-derived value, clipped to
+``[-qdd_max, qdd_max]``, i.e. maximum braking.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class JointLimits:
+    """Acceleration bounds [rad/s^2] from position [rad], velocity [rad/s] and acceleration
+    limits, all (n,). ``margin`` [rad] shrinks the position range on each side."""
+
+    def __init__(self, q_min, q_max, qd_max, qdd_max, Ts: float, margin: float = 0.0):
+        self.q_min = np.asarray(q_min, dtype=float) + margin
+        self.q_max = np.asarray(q_max, dtype=float) - margin
+        self.qd_max = np.asarray(qd_max, dtype=float)
+        self.qdd_max = np.broadcast_to(np.asarray(qdd_max, dtype=float),
+                                       self.q_min.shape).copy()
+        self.Ts = float(Ts)
+
+    def _position_upper(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Largest qdd keeping ``(qd + Ts x)^2 <= 2 A (dist - Ts qd - Ts^2/2 x)`` for motion
+        toward a limit at distance ``dist`` (> 0 inside); ``qd`` positive toward it."""
+        Ts, A = self.Ts, self.qdd_max
+        a = Ts * Ts
+        b = 2 * Ts * qd + A * Ts * Ts
+        c = qd * qd - 2 * A * (dist - Ts * qd)
+        disc = b * b - 4 * a * c
+        root = (-b + np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
+        # no real root: already unable to stop -> brake as hard as possible
+        return np.where(disc >= 0, root, -A)
+
+    def bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lb, ub) on qdd, each (n,)."""
+        Ts, A = self.Ts, self.qdd_max
+        ub_pos = self._position_upper(self.q_max - q, qd)
+        lb_pos = -self._position_upper(q - self.q_min, -qd)
+        ub = np.minimum(np.minimum(A, (self.qd_max - qd) / Ts), ub_pos)
+        lb = np.maximum(np.maximum(-A, (-self.qd_max - qd) / Ts), lb_pos)
+        bad = lb > ub
+        if np.any(bad):
+            brake = np.clip(np.where(qd > 0, ub_pos, lb_pos), -A, A)
+            lb = np.where(bad, brake, lb)
+            ub = np.where(bad, brake, ub)
+        return lb, ub

@@ -1,0 +1,117 @@
+"""Decentralized (joint-space) sliding-mode control, integral SMC and predictive SMC
+(SPEC 4.3, 4.4; thesis chapter 3).
+
+Desired per-joint dynamics ``Bb e'' + Cb e' + Gb e = 0`` with ``e = q - q_ref`` (the
+external-force term of (3.2) is dropped, as the thesis does from section 3.1 on).
+
+    sigma = Bb e' + Cb e + Gb int(e) + c                                      (3.3)
+    v_eq  = qdd_ref - Bb^-1 (Cb e' + Gb e)      -> QP: H = I, g = -v_eq, joint-limit bounds
+    v     = v_eq* + v_smc(sigma),   tau = B_hat v + N_hat [+ tau_f_hat]
+
+``c = 0`` for standard SMC; integral SMC chooses ``c`` so that ``sigma(0) = 0``. Where a joint
+limit cuts the equivalent control, ``c`` absorbs the cut (anti-windup), so the SMC rejects the
+disturbance around the constrained motion rather than pushing through the limit. With a known
+delay of ``d`` steps, predictive SMC evaluates sigma, v_eq, the limits and the torque at the
+state predicted ``d`` steps ahead by a chain of integrators ``(int q, q, qd)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import RobotModel
+from ..plant.measurement import Measurement
+from .base import Controller
+from .joint_limits import JointLimits
+from .predictor import ChainPredictor
+from .qp import QP, SafeQPSolver
+from .reference import JointReference
+from .switching import SwitchingFunction
+
+
+class JointSMC(Controller):
+    """Parameters: Bb, Cb, Gb (n,) desired joint impedance [-, 1/s, 1/s^2 relative to Bb];
+    reference; switching; ``ismc``; ``delay`` known to the controller and ``prediction``
+    ("none", "euler", "zoh"); ``limits`` (JointLimits or None); QP ``solver`` name."""
+
+    name = "joint_smc"
+
+    def __init__(self, model: RobotModel, Ts: float, Bb, Cb, Gb, reference: JointReference,
+                 switching: SwitchingFunction, ismc: bool = True, delay: int = 0,
+                 prediction: str = "none", limits: JointLimits | None = None,
+                 solver: str = "daqp", friction_compensation: bool = False):
+        super().__init__(model, Ts)
+        n = self.n
+        self.Bb, self.Cb, self.Gb = (np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
+                                     for a in (Bb, Cb, Gb))
+        self.reference, self.switching, self.ismc = reference, switching, ismc
+        self.d = delay if prediction != "none" else 0
+        self.predictor = ChainPredictor(n, 2, self.d, Ts, integral=True,
+                                        method="euler" if prediction == "none" else prediction)
+        self.limits = limits
+        self.qp = QP(n)
+        self.solver = SafeQPSolver(solver)
+        self.events = self.solver.events
+        self.friction_compensation = friction_compensation
+        self._eye = np.eye(n)
+        self.reset_state()
+
+    def signal_shapes(self):
+        n = self.n
+        return {"sigma": (n,), "v_eq": (n,), "v_smc": (n,), "q_pred": (n,), "q_d": (n,)}
+
+    def reset_state(self) -> None:
+        self.Iq = np.zeros(self.n)    # int q   [rad s], forward Euler as the predictor
+        self.Iref = np.zeros(self.n)  # int q_ref
+        self.c = np.zeros(self.n)
+        self._first = True
+
+    def reset(self, meas: Measurement) -> None:
+        self.reference.reset(meas.q)
+        self.switching.reset()
+        self.predictor.reset()
+        self.reset_state()
+
+    def _sliding(self, meas: Measurement):
+        """Predicted state, sliding variable and equivalent control at t + d Ts."""
+        Ts, d = self.Ts, self.d
+        z = np.stack([self.Iq, meas.q, meas.qd])
+        Iq, q, qd = self.predictor.predict(z)
+        Iref = self.Iref.copy()
+        for j in range(d):
+            Iref += Ts * self.reference(meas.t + j * Ts)[0]
+        qr, qdr, qddr = self.reference(meas.t + d * Ts)
+        e, ed = q - qr, qd - qdr
+        sigma = self.Bb * ed + self.Cb * e + self.Gb * (Iq - Iref)
+        v_eq = qddr - (self.Cb * ed + self.Gb * e) / self.Bb
+        return q, qd, qr, sigma, v_eq
+
+    def step(self, meas: Measurement) -> np.ndarray:
+        q, qd, qr, sigma, v_eq = self._sliding(meas)
+        if self._first:
+            self._first = False
+            if self.ismc:
+                self.c = -sigma  # integral SMC: sigma(0) = 0
+        sigma = sigma + self.c
+        if self.limits is not None:
+            lb, ub = self.limits.bounds(q, qd)
+            self.qp.reset()
+            self.qp.add_task(self._eye, v_eq, 1.0)
+            self.qp.set_bounds(lb, ub)
+            v_qp = self.solver.solve(self.qp, t=meas.t).x
+            # anti-windup: where a limit cuts v_eq, move the surface with it, so that sigma'
+            # measures the deviation from the *constrained* nominal motion and the SMC
+            # rejects only the disturbance instead of pushing through the limit
+            self.c += self.Ts * self.Bb * (v_eq - v_qp)
+            v_eq = v_qp
+        v_smc = self.switching(sigma)
+        v = v_eq + v_smc
+        tau = self.model.inverse_dynamics(q, qd, v)
+        if self.friction_compensation:
+            tau = tau + self.model.friction_torque(q, qd)
+        self.predictor.push(v)
+        self.Iq += self.Ts * meas.q
+        self.Iref += self.Ts * self.reference(meas.t)[0]
+        s = self.signals
+        s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
+        return tau

@@ -1,0 +1,68 @@
+"""Print the measured numbers behind the README's claims table.
+
+    .venv/bin/python tools/claims_report.py
+
+Runs each claim's catalogue scenarios at full duration and prints the metrics the tests in
+``tests/test_claims_*.py`` assert on (the tests hold the thresholds; this prints the values).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from opspace.metrics import compute_metrics, total_variation_rate, tracking_error
+from opspace.scenario import load_scenario
+from opspace.simulate import simulate
+
+
+def run(name, *overrides):
+    sc = load_scenario(name, list(overrides))
+    b = sc.build()
+    res = simulate(b.plant, b.controller, sc.data["duration"], impedance=b.impedance)
+    return res, compute_metrics(res)
+
+
+def steady_tv(res, frac=0.5):
+    k = int(len(res.t) * (1 - frac))
+    return float(total_variation_rate(res.tau_cmd[k:], frac * len(res.t) * res.Ts).sum())
+
+
+def fmt(a):
+    return "[" + ", ".join(f"{x:.2g}" for x in np.atleast_1d(a)) + "]"
+
+
+def main() -> None:
+    ex, mex = run("fig2_4a_id_exact")
+    un, mun = run("fig2_4b_id_uncertain")
+    print(f"C1 exact: final |e| max {max(mex['tracking']['final_abs']):.2g} rad, "
+          f"transient max {max(mex['tracking']['max_abs']):.2g} rad; 0.9N: final |e| "
+          f"{fmt(mun['tracking']['final_abs'])} rad")
+    rows = {}
+    for n in ("fig2_8a_smc_sign", "fig2_8b_smc_saturation", "fig2_8c_smc_sigmoid",
+              "fig2_9_smc_sta", "fig2_10a_smc_reaching", "fig2_10b_ismc"):
+        r, m = run(n)
+        rows[n] = (r, m)
+        print(f"{n}: steady torque TV {steady_tv(r):.3g} N m/s, max |e| "
+              f"{np.abs(tracking_error(r)).max():.3g} rad, |sigma(0)| max "
+              f"{np.abs(r.signals['sigma'][0]).max():.3g}")
+    r, _ = run("fig2_9_smc_sta", "controller.ismc=false")
+    s = np.abs(r.signals["sigma"])
+    bad = np.where(~(s < 1e-4).all(axis=1))[0]
+    print(f"C3 STA from |sigma(0)| up to {s[0].max():.3g}: |sigma| < 1e-4 from "
+          f"t = {(bad[-1] + 1) * r.Ts:.3f} s on")
+    for n in ("fig3_2_delay_smc", "fig3_4_predictive_smc"):
+        _, m = run(n)
+        print(f"{n}: sigma tail p2p {fmt(m['limit_cycle']['sigma_tail_peak_to_peak'])}, "
+              f"error tail p2p {fmt(m['tracking']['tail_peak_to_peak'])} rad, "
+              f"torque TV {sum(m['chattering']['tv_per_s']):.3g} N m/s")
+    r, _ = run("fig5_12_joint_limits")
+    b = load_scenario("fig5_12_joint_limits").build()
+    print(f"joint limits: max q2 {r.q[:, 1].max():.4f} (limit {b.truth.q_max[1]:.4f}), max "
+          f"|qd2| {np.abs(r.qd[:, 1]).max():.4f} (limit {b.truth.qd_max[1]:.4f}), max |qdd| "
+          f"{np.abs(np.diff(r.qd, axis=0)[5:]).max() / r.Ts:.2f} (limit 20)")
+    r, _ = run("fig5_12_joint_limits", "controller.joint_limits=false")
+    print(f"  without limits: max q2 {r.q[:, 1].max():.3f}")
+
+
+if __name__ == "__main__":
+    main()
