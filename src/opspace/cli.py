@@ -75,6 +75,14 @@ def _summary(metrics: dict) -> str:
     if "limit_cycle" in metrics:
         lines.append("sigma peak-to-peak (last 20%): " + " ".join(
             f"{v:.2e}" for v in metrics["limit_cycle"]["sigma_tail_peak_to_peak"]))
+    cons = metrics.get("constraints")
+    if cons:
+        for key, label in (("orientation_max_dev", "held Euler angles, max |Theta - Theta_0|"),
+                           ("locked_max_dev", "locked joints, max |q - q_0|")):
+            if key in cons:
+                lines.append(f"{label} [rad]: " + " ".join(f"{v:.2e}" for v in cons[key]))
+        if "limit_violations" in cons:
+            lines.append(f"joint-limit violations: {cons['limit_violations']} samples")
     c = metrics["cost"]
     sps = c["sim_s_per_wall_s"]
     lines.append(f"controller step: median {c['ctrl_step_median_us']:.0f} us, "

@@ -43,6 +43,24 @@ def peak_to_peak(a: np.ndarray) -> np.ndarray:
     return a.max(axis=0) - a.min(axis=0)
 
 
+def constraint_metrics(res: Result, cons: dict) -> dict:
+    """Max deviation of held Euler angles from their start [rad] and of locked joints [rad];
+    joint-limit violations (samples beyond a position limit, count)."""
+    out: dict = {}
+    a = cons.get("held_angles") or []
+    if a:
+        th = res.pose[:, 3:][:, a]
+        out["orientation_max_dev"] = np.abs(th - th[0]).max(axis=0).tolist()
+    lj = cons.get("locked_joints") or []
+    if lj:
+        out["locked_max_dev"] = np.abs(res.q[:, lj] - res.q[0, lj]).max(axis=0).tolist()
+    lim = res.meta.get("joint_limits")
+    if lim:
+        lo, hi = np.asarray(lim[0]), np.asarray(lim[1])
+        out["limit_violations"] = int(np.sum((res.q < lo) | (res.q > hi)))
+    return out
+
+
 def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0) -> dict:
     """All metrics as a JSON-ready dict (lists per axis/joint)."""
     T = float(res.t[-1] - res.t[0]) + res.Ts
@@ -63,6 +81,9 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         "tv_per_s": total_variation_rate(res.tau_cmd, T).tolist(),
         "hf_share": high_frequency_share(res.tau_cmd, res.Ts, f_cut).tolist(),
     }
+    cons = res.meta.get("constraints")
+    if cons:
+        out["constraints"] = constraint_metrics(res, cons)
     if "sigma" in res.signals:
         s = tail(res.signals["sigma"], tail_fraction)
         out["limit_cycle"] = {"sigma_tail_peak_to_peak": peak_to_peak(s).tolist()}

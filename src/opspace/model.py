@@ -19,7 +19,12 @@ import pinocchio as pin
 
 from .errors import ModelError
 from .plant.friction import FrictionModel, FrictionParams
-from .rotations import euler_rate_matrix, euler_rate_matrix_dot, euler_zyx
+from .rotations import (
+    euler_rate_matrix,
+    euler_rate_matrix_dot,
+    euler_rate_matrix_inv,
+    euler_zyx,
+)
 
 TASK_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -166,14 +171,17 @@ class RobotModel:
         acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
         Jd_qd = np.concatenate([acc.linear, acc.angular])
         M = d.oMf[f]
+        R = M.rotation
         Rref_T = self.R_ref.T
-        theta = euler_zyx(Rref_T @ M.rotation)
+        theta = euler_zyx(Rref_T @ R)
         E = euler_rate_matrix(theta)
-        JA = np.linalg.solve(E, Rref_T @ J[3:])
+        Einv = euler_rate_matrix_inv(theta)
+        Einv_R = Einv @ Rref_T
+        JA = Einv_R @ J[3:]
         theta_dot = JA @ qd
         Ed = euler_rate_matrix_dot(theta, theta_dot)
-        JdA_qd = np.linalg.solve(E, Rref_T @ Jd_qd[3:] - Ed @ theta_dot)
-        return Kinematics(p=M.translation.copy(), R=M.rotation.copy(), theta=theta, J=J,
+        JdA_qd = Einv_R @ Jd_qd[3:] - Einv @ (Ed @ theta_dot)
+        return Kinematics(p=M.translation.copy(), R=R.copy(), theta=theta, J=J,
                           Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd, E=E)
 
     def pose(self, q: np.ndarray) -> np.ndarray:
@@ -187,25 +195,39 @@ class RobotModel:
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[self.frame_id].translation.copy()
 
-    def inverse_kinematics(self, p_target: np.ndarray, q0: np.ndarray, tol: float = 1e-5,
-                           iters: int = 300, damping: float = 1e-3) -> tuple[np.ndarray, float]:
+    def inverse_kinematics(self, p_target: np.ndarray, q0: np.ndarray, tol: float = 1e-6,
+                           iters: int = 200, restarts: int = 8,
+                           damping: float = 1e-4) -> tuple[np.ndarray, float]:
         """Damped least-squares IK for the position, within joint limits.
 
-        Returns (q, residual [m]); the caller decides whether the residual is acceptable.
+        Starts from ``q0``, then from ``restarts`` seeded random configurations if needed;
+        steps are limited to 0.2 rad. Returns (q, residual [m]) of the best attempt; the
+        caller decides whether the residual is acceptable.
         """
-        q = np.array(q0, dtype=float)
         lo, hi = self.q_min, self.q_max
-        for _ in range(iters):
-            pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
-                                     pin.LOCAL_WORLD_ALIGNED)
-            err = p_target - self.data.oMf[self.frame_id].translation
-            if np.linalg.norm(err) < tol:
+        rng = np.random.default_rng(0)
+        seeds = [np.clip(np.asarray(q0, dtype=float), lo, hi)]
+        seeds += [rng.uniform(np.maximum(lo, -2.5), np.minimum(hi, 2.5)) for _ in range(restarts)]
+        best_q, best_r = seeds[0], np.inf
+        for q in seeds:
+            q = q.copy()
+            for _ in range(iters):
+                err = p_target - self.position(q)
+                if np.linalg.norm(err) < tol:
+                    break
+                Jp = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id,
+                                              pin.LOCAL_WORLD_ALIGNED)[:3]
+                dq = Jp.T @ np.linalg.solve(Jp @ Jp.T + damping * np.eye(3), err)
+                step = np.abs(dq).max()
+                if step > 0.2:
+                    dq *= 0.2 / step
+                q = np.clip(q + dq, lo, hi)
+            r = float(np.linalg.norm(p_target - self.position(q)))
+            if r < best_r:
+                best_q, best_r = q, r
+            if best_r < tol * 10:
                 break
-            Jp = pin.getFrameJacobian(self.model, self.data, self.frame_id,
-                                      pin.LOCAL_WORLD_ALIGNED)[:3]
-            dq = Jp.T @ np.linalg.solve(Jp @ Jp.T + damping * np.eye(3), err)
-            q = np.clip(q + dq, lo, hi)
-        return q, float(np.linalg.norm(p_target - self.position(q)))
+        return best_q, best_r
 
     # -- dynamics -------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

@@ -18,13 +18,13 @@ from .control.base import Controller
 from .control.registry import CONTROLLERS, BuildContext, controller_type
 from .errors import ModelError, ScenarioError, UnknownNameError
 from .impedance import ImpedanceModel
-from .model import TASK_COORDINATES, RobotModel
+from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
 from .robots import ROBOTS, load_robot
 from .schema import Field, N, require, validate_section
 
 CATALOGUE = Path(__file__).resolve().parent / "scenarios"
-DEFAULT_SCENARIO = "fig2_4b_id_uncertain"
+DEFAULT_SCENARIO = "fig4_14_smpc_friction"
 
 TOP = (
     Field("name", "str", "unnamed", "scenario name"),
@@ -199,7 +199,8 @@ def build(data: dict) -> Built:
                   sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0)
     ct = controller_type(c["type"])
     params = {k: v for k, v in c.items() if k != "type"}
-    ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"])
+    ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"],
+                       task_idx=task_indices(r["task"]), wrench=wrench)
     controller, imp = ct.build(params, belief, ctx)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,
                  belief=belief)

@@ -73,8 +73,8 @@ def _check_value(path: str, f: Field, v, n: int | None):
         return list(v)
     elif f.kind == "vector":
         L = n if f.length == N else f.length
-        if _is_number(v) and f.broadcast and L is not None:
-            v = [float(v)] * L
+        if _is_number(v) and f.broadcast:
+            v = [float(v)] * (L if L is not None else 1)
         if not isinstance(v, list) or not all(_is_number(x) for x in v):
             want = f"a list of {L} numbers" if L is not None else "a list of numbers"
             if f.broadcast and L is not None:

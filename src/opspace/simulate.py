@@ -60,7 +60,10 @@ def simulate(plant: Plant, controller: Controller, duration: float,
     info = dict(meta or {})
     info.update(Ts=Ts, n=n, success=success, message=message, events=events,
                 wall_time_s=wall, controller=controller.name, robot=plant.model.name,
-                joint_names=plant.model.joint_names, steps=k)
+                joint_names=plant.model.joint_names, steps=k,
+                joint_limits=[plant.model.q_min.tolist(), plant.model.q_max.tolist()])
+    if hasattr(controller, "constraint_info"):
+        info["constraints"] = controller.constraint_info()
     res = Result(t=t[sl], q=q[sl], qd=qd[sl], tau_cmd=tau_cmd[sl], tau_m=tau_m[sl],
                  pose=pose[sl], wrench=wrench[sl], ctrl_time=ctrl_time[sl],
                  signals={k_: v[sl] for k_, v in signals.items()}, meta=info)

@@ -19,6 +19,7 @@ from .base import Controller
 from .inverse_dynamics import InverseDynamicsController
 from .joint_limits import JointLimits
 from .joint_smc import JointSMC
+from .opspace_smpc import NULL_SPACE_SURFACES, OpSpaceSMPC
 from .qp import SOLVERS, get_solver
 from .reference import JointReference
 from .switching import SWITCHING_NAMES, make_switching
@@ -32,6 +33,8 @@ class BuildContext:
     Ts: float
     path: str  # dotted path of the controller section, for error messages
     plant_delay: int = 0  # the true delay, the default for a controller's delay estimate
+    task_idx: np.ndarray | None = None  # selected task coordinates (robot.task)
+    wrench: Callable | None = None  # t -> (6,) external wrench, for the ideal model only
 
 
 @dataclass(frozen=True)
@@ -87,18 +90,7 @@ def _build_joint_smc(p, model, ctx):
     qf = joint_target(p, model, ctx)
     ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
     n = model.n
-    sw = make_switching(p["switching"], n, ctx.Ts, K=p["K"], delta=p["delta"], u_g=p["u_g"],
-                        v_g=p["v_g"], W=p["W"])
-    limits = None
-    if p["joint_limits"]:
-        limits = JointLimits(model.q_min, model.q_max, model.qd_max, p["qdd_max"], ctx.Ts,
-                             margin=p["limit_margin"])
-    delay = ctx.plant_delay if p["delay_estimate"] < 0 else p["delay_estimate"]
-    try:
-        get_solver(p["solver"])
-    except UnknownNameError:
-        raise ScenarioError(f"{ctx.path}.solver", p["solver"],
-                            f"one of {', '.join(sorted(SOLVERS))}") from None
+    sw, limits, delay = _smc_parts(p, model, ctx)
     ctrl = JointSMC(model, ctx.Ts, p["Bb"], p["Cb"], p["Gb"], ref, sw, ismc=p["ismc"],
                     delay=delay, prediction=p["prediction"], limits=limits,
                     solver=p["solver"], friction_compensation=p["friction_compensation"])
@@ -112,9 +104,88 @@ def _build_joint_smc(p, model, ctx):
     return ctrl, imp
 
 
+def _smc_parts(p, model, ctx):
+    """Switching function, joint limits and the delay estimate shared by the SMC builders."""
+    n = model.n
+    sw = make_switching(p["switching"], n, ctx.Ts, K=p["smc_K"], delta=p["delta"],
+                        u_g=p["u_g"], v_g=p["v_g"], W=p["W"])
+    limits = None
+    if p["joint_limits"]:
+        limits = JointLimits(model.q_min, model.q_max, model.qd_max, p["qdd_max"], ctx.Ts,
+                             margin=p["limit_margin"])
+    delay = ctx.plant_delay if p["delay_estimate"] < 0 else p["delay_estimate"]
+    try:
+        get_solver(p["solver"])
+    except UnknownNameError:
+        raise ScenarioError(f"{ctx.path}.solver", p["solver"],
+                            f"one of {', '.join(sorted(SOLVERS))}") from None
+    return sw, limits, delay
+
+
+def _task_vector(p, key, m, ctx, positive=True):
+    v = p[key]
+    if v is None:
+        return None
+    v = np.asarray(v, dtype=float)
+    if v.shape == (1,):
+        v = np.full(m, v[0])
+    if v.shape != (m,):
+        raise ScenarioError(f"{ctx.path}.{key}", p[key],
+                            f"expected 1 or {m} values (one per task coordinate)")
+    if positive and not np.all(v > 0):
+        raise ScenarioError(f"{ctx.path}.{key}", p[key],
+                            "must be > 0 (a positive-definite diagonal impedance)")
+    return v
+
+
+def _build_opspace_smpc(p, model, ctx):
+    idx = np.asarray(ctx.task_idx, dtype=int)
+    m, n = len(idx), model.n
+    M, D, K = (_task_vector(p, k, m, ctx) for k in ("M", "D", "K"))
+    x0 = model.pose(ctx.q0)[idx]
+    x_d = _task_vector(p, "x_d", m, ctx, positive=False)
+    if x_d is None:
+        x_d = x0
+    pos = [i for i in range(m) if idx[i] < 3]
+    if pos:  # reachability of the position part of the target
+        p_target = model.position(ctx.q0)
+        p_target[idx[pos]] = x_d[pos]
+        _, resid = model.inverse_kinematics(p_target, ctx.q0)
+        if resid > 1e-3:
+            raise ScenarioError(f"{ctx.path}.x_d", p["x_d"],
+                                f"unreachable by {model.name} within its joint limits "
+                                f"(closest point found is {resid:.3f} m away)")
+    locked = [int(j) for j in p["locked_joints"]]
+    bad = [j for j in p["locked_joints"] if not (float(j).is_integer() and 1 <= j <= n)]
+    if bad or len(set(locked)) != len(locked):
+        raise ScenarioError(f"{ctx.path}.locked_joints", p["locked_joints"],
+                            f"distinct joint numbers between 1 and {n}")
+    sw, limits, delay = _smc_parts(p, model, ctx)
+    ctrl = OpSpaceSMPC(model, ctx.Ts, idx, M, D, K, x_d, sw, null_space=p["null_space"],
+                       Q1=p["Q1"], Q2=p["Q2"], hold_orientation=p["hold_orientation"],
+                       l1=p["l1"], l2=p["l2"], locked=[j - 1 for j in locked], limits=limits,
+                       delay=delay, prediction=p["prediction"], solver=p["solver"],
+                       formulation=p["formulation"],
+                       friction_compensation=p["friction_compensation"],
+                       use_wrench=p["use_wrench"], ismc=p["ismc"])
+    wrench = ctx.wrench
+
+    def forcing(t):
+        f = K * x_d
+        if wrench is not None:
+            w = np.asarray(wrench(t))
+            h = np.concatenate([w[:3], np.zeros(3)])[idx]  # forces on the position axes
+            f = f + h
+        return f
+
+    imp = ImpedanceModel(M=M, D=D, K=K, forcing=forcing, coordinate="task", idx=idx)
+    return ctrl, imp
+
+
 _SMC = (
     Field("switching", "str", "saturation", "switching function", choices=SWITCHING_NAMES),
-    Field("K", "vector", 50.0, "first-order SMC gain [rad/s^2]", check="positive", length=N),
+    Field("smc_K", "vector", 50.0, "first-order SMC gain [rad/s^2]", check="positive",
+          length=N),
     Field("delta", "float", 0.2, "boundary layer of saturation/sigmoid/smoothed STA",
           check="positive"),
     Field("u_g", "float", 1.1, "STA: k1 = u_g sqrt(W)", check="positive"),
@@ -131,6 +202,28 @@ _SMC = (
     Field("limit_margin", "float", 0.02, "position-limit margin [rad]", check="nonnegative"),
     Field("solver", "str", DEFAULT_SOLVER, "QP solver backend"),
     Field("friction_compensation", "bool", False, "add the model's friction torque"),
+)
+
+
+_OPSPACE = (
+    Field("M", "vector", 1.0, "task inertia, diagonal (one per task coordinate) [kg]",
+          length=None),
+    Field("D", "vector", 10.0, "task damping [N s/m]", length=None),
+    Field("K", "vector", 8.0, "task stiffness [N/m]", length=None),
+    Field("x_d", "vector", None, "target (task coordinates; default: the initial pose)",
+          length=None, optional=True),
+    Field("null_space", "str", "velocity", "null-space sliding surface",
+          choices=NULL_SPACE_SURFACES),
+    Field("Q1", "float", 1e10, "weight of the impedance task", check="positive"),
+    Field("Q2", "float", 1.0, "weight of the joint-velocity task", check="positive"),
+    Field("hold_orientation", "bool", True, "hold the Euler angles not in the task"),
+    Field("l1", "float", 3.0, "constraint pole lambda_1 [1/s]", check="positive"),
+    Field("l2", "float", 2.0, "constraint pole lambda_2 [1/s]", check="positive"),
+    Field("locked_joints", "vector", [], "joint numbers (1-based) held at their start",
+          length=None, broadcast=False),
+    Field("formulation", "str", "factored", "QP formulation",
+          choices=("normal", "factored")),
+    Field("use_wrench", "bool", True, "use the measured wrench h"),
 )
 
 
@@ -164,6 +257,10 @@ CONTROLLERS: dict[str, ControllerType] = {
          *_TARGET, *_SMC),
         _build_joint_smc,
         "decentralized SMC / ISMC / predictive SMC in joint space (SPEC 4.3-4.4, thesis ch. 3)"),
+    "opspace_smpc": ControllerType(
+        "opspace_smpc", (*_OPSPACE, *_SMC), _build_opspace_smpc,
+        "operational-space sliding-mode MPC: task impedance, QP equivalent control, "
+        "null-space surfaces, constraints, prediction (SPEC 4.5-4.6, thesis ch. 4)"),
     "gravity_compensation": ControllerType(
         "gravity_compensation", (), _build_gravity_compensation,
         "tau = N_hat(q, qd): the arm floats where it is"),

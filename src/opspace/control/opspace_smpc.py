@@ -1,0 +1,216 @@
+"""Operational-space sliding-mode MPC, 2nd order (SPEC 4.5, 4.6; thesis chapter 4).
+
+Task impedance about the target ``x_d`` on the selected task coordinates::
+
+    I = M x'' + D x' + K (x - x_d) - h                                          (4.2)
+    S = M x' + D (x - x_d) + K int(x - x_d) - int(h) + c,   S(0) = 0 (ISMC)       (4.3)
+    sigma = J^T S + P sigma_0,   P = I - J^T (J J^T)^-1 J                       (4.6, 4.17)
+
+Null-space surfaces (``null_space``): "velocity" ``sigma_0 = qd - qd_eq`` with
+``qd_eq = int(v_eq)`` (4.18); "one_step" ``sigma_0 = qd(k) - (qd(k-1) + Ts v_eq(k-1))``
+(our dimensionally consistent reading of (4.19): the velocity the MPC law predicted one step
+ago); "simplified" ``sigma = sigma_0 = qd - qd_eq`` alone (section 4.3.3, with the erratum:
+``qd - v_eq`` mixes a velocity and an acceleration). "none": ``sigma = J^T S``.
+
+Equivalent control by QP (4.8)-(4.13): impedance task ``A = M J``,
+``b = h - M Jd qd - D J qd - K (x - x_d)`` (weight Q1), joint-velocity task ``A = Ts I``,
+``b = -qd`` (weight Q2); constraints: orientation hold through the Euler angles not in the
+task, ``J_A v = -Jd_A qd - (l1 + l2) J_A qd - l1 l2 (Theta - Theta_0)`` (4.16 with its
+erratum), locked joints ``v_i = -(l1 + l2) qd_i - l1 l2 (q_i - q_i0)``, joint limits as bounds.
+
+``v = v_eq + v_smc(sigma)``; ``tau = B_hat v + N_hat + tau_f_hat - J^T h``. With a known delay
+of ``d`` steps (predictive SMPC), sigma, the QP and the torque use the state predicted ``d``
+steps ahead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import RobotModel
+from ..plant.measurement import Measurement
+from .base import Controller
+from .joint_limits import JointLimits
+from .predictor import ChainPredictor
+from .qp import QP, SafeQPSolver
+from .switching import SwitchingFunction
+
+NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
+
+
+class OpSpaceSMPC(Controller):
+    """Parameters
+    ----------
+    model : the controller's own belief model (its R_ref sets the Euler-angle reference).
+    task_idx : selected task coordinates, indices into (x, y, z, roll, pitch, yaw).
+    M, D, K : (m,) diagonal impedance; x_d : (m,) target.
+    switching : SMC correction on sigma (n,).
+    null_space : one of NULL_SPACE_SURFACES.
+    Q1, Q2 : weights of the impedance and joint-velocity tasks.
+    hold_orientation : hold the Euler angles that are not task coordinates at their
+        initial values; lambdas (l1, l2) of the Groenwall form.
+    locked : 0-based indices of joints held at their initial angle.
+    limits : JointLimits or None. delay, prediction : the delay the controller knows and the
+    predictor ("none", "euler", "zoh"). use_wrench : take the measured wrench into account.
+    """
+
+    name = "opspace_smpc"
+
+    def __init__(self, model: RobotModel, Ts: float, task_idx, M, D, K, x_d,
+                 switching: SwitchingFunction, null_space: str = "velocity", Q1: float = 1e10,
+                 Q2: float = 1.0, hold_orientation: bool = True, l1: float = 3.0,
+                 l2: float = 2.0, locked=(), limits: JointLimits | None = None,
+                 delay: int = 0, prediction: str = "none", solver: str = "daqp",
+                 formulation: str = "factored", friction_compensation: bool = False,
+                 use_wrench: bool = True, ismc: bool = True):
+        super().__init__(model, Ts)
+        self.idx = np.asarray(task_idx, dtype=int)
+        m = len(self.idx)
+        self.m = m
+        self.M, self.D, self.K = (np.broadcast_to(np.asarray(a, dtype=float), (m,)).copy()
+                                  for a in (M, D, K))
+        self.x_d = np.asarray(x_d, dtype=float)
+        self.switching = switching
+        if null_space not in NULL_SPACE_SURFACES:
+            raise ValueError(f"null_space {null_space!r}: one of {NULL_SPACE_SURFACES}")
+        self.null_space, self.Q1, self.Q2 = null_space, float(Q1), float(Q2)
+        # orientation hold on the Euler angles that are not task coordinates
+        self.hold_idx = np.array([i for i in range(3) if 3 + i not in self.idx], dtype=int) \
+            if hold_orientation else np.zeros(0, dtype=int)
+        self.l1, self.l2 = float(l1), float(l2)
+        self.locked = np.asarray(sorted(locked), dtype=int)
+        self.limits = limits
+        self.d = delay if prediction != "none" else 0
+        self.predictor = ChainPredictor(self.n, 2, self.d, Ts,
+                                        method="euler" if prediction == "none" else prediction)
+        self.qp = QP(self.n)
+        self.solver = SafeQPSolver(solver, formulation=formulation)
+        self.events = self.solver.events
+        self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
+                                                                  use_wrench, ismc)
+        self._I = np.eye(self.n)
+        self._vel_A = Ts * self._I
+        self._reset_state()
+
+    # -- interface ----------------------------------------------------------------------
+    def constraint_info(self) -> dict:
+        """Which constraints this controller keeps (for the constraint metrics)."""
+        return {"held_angles": self.hold_idx.tolist(), "locked_joints": self.locked.tolist()}
+
+    def signal_shapes(self):
+        n, m = self.n, self.m
+        return {"sigma": (n,), "S": (m,), "v_eq": (n,), "v_smc": (n,), "x_pred": (m,),
+                "qp_fallback": (1,)}
+
+    def _reset_state(self) -> None:
+        m, n = self.m, self.n
+        self.Ix = np.zeros(m)       # int (x - x_d) of the measured state  [m s]
+        self.Ih = np.zeros(m)       # int h                                [N s]
+        self.c = np.zeros(m)        # ISMC offset of S
+        self.qd_eq = np.zeros(n)    # int v_eq, in predicted time          [rad/s]
+        self.qd_prev = np.zeros(n)  # for the one-step surface
+        self.v_eq_prev = np.zeros(n)
+        self.theta0 = np.zeros(3)
+        self.q_lock = np.zeros(n)
+        self._first = True
+
+    def reset(self, meas: Measurement) -> None:
+        self.switching.reset()
+        self.predictor.reset()
+        self._reset_state()
+        self.theta0 = self.model.kinematics(meas.q).theta.copy()
+        self.q_lock = meas.q.copy()
+
+    def _h(self, meas: Measurement) -> np.ndarray:
+        """The known/measured wrench on the task coordinates (m,): forces on positions,
+        ``E^T`` times the torque on Euler angles (their dual)."""
+        if not self.use_wrench or meas.h is None:
+            return np.zeros(self.m)
+        return self._h_full(meas.h)[self.idx]
+
+    def _h_full(self, w: np.ndarray) -> np.ndarray:
+        return np.concatenate([w[:3], self._E.T @ self.model.R_ref.T @ w[3:]])
+
+    # -- the control law ------------------------------------------------------------------
+    def step(self, meas: Measurement) -> np.ndarray:
+        Ts, d, idx = self.Ts, self.d, self.idx
+        traj = self.predictor.predict(np.stack([meas.q, meas.qd]), trajectory=True)
+        q, qd = traj[-1]
+        kin = self.model.kinematics(q, qd)
+        self._E = kin.E
+        x, J, Jd_qd = kin.x(idx), kin.J_task(idx), kin.Jd_qd_task(idx)
+        xd = J @ qd
+        h = self._h(meas)
+        # integrals at the predicted time: measured part + predicted intermediate states
+        Ix, Ih = self.Ix.copy(), self.Ih + d * Ts * h
+        for j in range(d):
+            xj = self._x_of(traj[j][0]) if j else self._x_of(meas.q)
+            Ix += Ts * (xj - self.x_d)
+        # equivalent control by QP
+        v_eq = self._equivalent_control(meas.t, q, qd, kin, x, xd, J, Jd_qd, h)
+        # sliding variable
+        S = self.M * xd + self.D * (x - self.x_d) + self.K * Ix - Ih
+        if self._first:
+            self.qd_eq = qd.copy()
+            self.qd_prev, self.v_eq_prev = qd.copy(), np.zeros(self.n)
+            if self.ismc:
+                self.c = -S
+        S = S + self.c
+        sigma = self._sigma(J, S, qd)
+        self._first = False
+        v_smc = self.switching(sigma)
+        v = v_eq + v_smc
+        tau = self.model.inverse_dynamics(q, qd, v)
+        if self.friction_compensation:
+            tau = tau + self.model.friction_torque(q, qd)
+        if self.use_wrench and meas.h is not None:
+            tau = tau - kin.J.T @ meas.h
+        # state updates
+        self.predictor.push(v)
+        self.Ix += Ts * (self._x_of(meas.q) - self.x_d)
+        self.Ih += Ts * h
+        self.qd_eq = self.qd_eq + Ts * v_eq
+        self.qd_prev, self.v_eq_prev = qd.copy(), v_eq
+        s = self.signals
+        s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
+        s["qp_fallback"] = np.array([float(self._fallback)])
+        return tau
+
+    def _x_of(self, q: np.ndarray) -> np.ndarray:
+        return self.model.pose(q)[self.idx]
+
+    def _sigma(self, J, S, qd) -> np.ndarray:
+        ns = self.null_space
+        if ns == "one_step":
+            sigma0 = qd - (self.qd_prev + self.Ts * self.v_eq_prev)
+        else:
+            sigma0 = qd - self.qd_eq
+        if ns == "simplified":
+            return sigma0
+        sigma = J.T @ S
+        if ns == "none":
+            return sigma
+        P = self._I - J.T @ np.linalg.solve(J @ J.T, J)
+        return sigma + P @ sigma0
+
+    def _equivalent_control(self, t, q, qd, kin, x, xd, J, Jd_qd, h) -> np.ndarray:
+        qp = self.qp
+        qp.reset()
+        b = h - self.M * Jd_qd - self.D * xd - self.K * (x - self.x_d)
+        qp.add_task(self.M[:, None] * J, b, self.Q1)
+        qp.add_task(self._vel_A, -qd, self.Q2)
+        lam_s, lam_p = self.l1 + self.l2, self.l1 * self.l2
+        if len(self.hold_idx):
+            k = self.hold_idx
+            JA = kin.JA[k]
+            rhs = -kin.JdA_qd[k] - lam_s * (JA @ qd) - lam_p * (kin.theta[k] - self.theta0[k])
+            qp.add_equality(JA, rhs)
+        if len(self.locked):
+            k = self.locked
+            qp.add_equality(self._I[k], -lam_s * qd[k] - lam_p * (q[k] - self.q_lock[k]))
+        if self.limits is not None:
+            lb, ub = self.limits.bounds(q, qd)
+            qp.set_bounds(lb, ub)
+        res = self.solver.solve(qp, t=t)
+        self._fallback = res.fallback is not None
+        return res.x
