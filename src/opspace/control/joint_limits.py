@@ -43,11 +43,22 @@ class JointLimits:
         # no real root: already unable to stop -> brake as hard as possible
         return np.where(disc >= 0, root, -A)
 
+    def _position_upper2(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """:meth:`_position_upper` for both limits at once (arrays of length 2n)."""
+        Ts = self.Ts
+        A = np.concatenate((self.qdd_max, self.qdd_max))
+        a = Ts * Ts
+        b = 2 * Ts * qd + A * a
+        disc = b * b - 4 * a * (qd * qd - 2 * A * (dist - Ts * qd))
+        root = (-b + np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
+        return np.where(disc >= 0, root, -A)
+
     def bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lb, ub) on qdd, each (n,)."""
-        Ts, A = self.Ts, self.qdd_max
-        ub_pos = self._position_upper(self.q_max - q, qd)
-        lb_pos = -self._position_upper(q - self.q_min, -qd)
+        Ts, A, n = self.Ts, self.qdd_max, q.shape[0]
+        both = self._position_upper2(np.concatenate((self.q_max - q, q - self.q_min)),
+                                     np.concatenate((qd, -qd)))
+        ub_pos, lb_pos = both[:n], -both[n:]
         ub = np.minimum(np.minimum(A, (self.qd_max - qd) / Ts), ub_pos)
         lb = np.maximum(np.maximum(-A, (-self.qd_max - qd) / Ts), lb_pos)
         bad = lb > ub

@@ -32,7 +32,7 @@ from ..plant.measurement import Measurement
 from .base import Controller
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
-from .qp import QP, SafeQPSolver
+from .qp import QP, SafeQPSolver, get_solver
 from .switching import SwitchingFunction
 
 NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
@@ -61,7 +61,7 @@ class OpSpaceSMPC(Controller):
                  Q2: float = 1.0, hold_orientation: bool = True, l1: float = 3.0,
                  l2: float = 2.0, locked=(), limits: JointLimits | None = None,
                  delay: int = 0, prediction: str = "none", solver: str = "daqp",
-                 formulation: str = "factored", friction_compensation: bool = False,
+                 formulation: str = "hierarchical", friction_compensation: bool = False,
                  use_wrench: bool = True, ismc: bool = True):
         super().__init__(model, Ts)
         self.idx = np.asarray(task_idx, dtype=int)
@@ -84,10 +84,15 @@ class OpSpaceSMPC(Controller):
         self.predictor = ChainPredictor(self.n, 2, self.d, Ts,
                                         method="euler" if prediction == "none" else prediction)
         self.qp = QP(self.n)
-        self.solver = SafeQPSolver(solver, formulation=formulation)
+        self.formulation = formulation
+        # the thesis's weighted problem, solved in the well-scaled factored form unless asked
+        self.solver = SafeQPSolver(solver, formulation="normal" if formulation == "normal"
+                                   else "factored")
+        self.backend = get_solver(solver)
         self.events = self.solver.events
         self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
                                                                   use_wrench, ismc)
+        self._position_only = bool(np.all(self.idx < 3))
         self._I = np.eye(self.n)
         self._vel_A = Ts * self._I
         self._reset_state()
@@ -177,6 +182,8 @@ class OpSpaceSMPC(Controller):
         return tau
 
     def _x_of(self, q: np.ndarray) -> np.ndarray:
+        if self._position_only:
+            return self.model.position(q)[self.idx]
         return self.model.pose(q)[self.idx]
 
     def _sigma(self, J, S, qd) -> np.ndarray:
@@ -194,22 +201,53 @@ class OpSpaceSMPC(Controller):
         return sigma + P @ sigma0
 
     def _equivalent_control(self, t, q, qd, kin, x, xd, J, Jd_qd, h) -> np.ndarray:
-        qp = self.qp
-        qp.reset()
+        """v_eq (n,) of the QP (4.10)-(4.16).
+
+        ``formulation = "hierarchical"`` (default) first solves the well-conditioned problem
+        with the same optimum: with Q1/Q2 = 1e10 the weighted optimum is, to double
+        precision, the lexicographic one, so when the impedance rows can hold exactly the
+        problem is ``min ||v + qd/Ts||^2`` subject to ``M J v = b`` besides the constraints
+        (identity Hessian). If that problem is infeasible (more rows than joints, or bounds in
+        the way) the weighted problem is solved in its factored form, which is also what
+        ``"factored"`` always does; ``"normal"`` passes the weighted normal equations.
+        """
         b = h - self.M * Jd_qd - self.D * xd - self.K * (x - self.x_d)
-        qp.add_task(self.M[:, None] * J, b, self.Q1)
-        qp.add_task(self._vel_A, -qd, self.Q2)
+        A_imp = self.M[:, None] * J
+        eqs = []
         lam_s, lam_p = self.l1 + self.l2, self.l1 * self.l2
         if len(self.hold_idx):
             k = self.hold_idx
             JA = kin.JA[k]
-            rhs = -kin.JdA_qd[k] - lam_s * (JA @ qd) - lam_p * (kin.theta[k] - self.theta0[k])
-            qp.add_equality(JA, rhs)
+            eqs.append((JA, -kin.JdA_qd[k] - lam_s * (JA @ qd)
+                        - lam_p * (kin.theta[k] - self.theta0[k])))
         if len(self.locked):
             k = self.locked
-            qp.add_equality(self._I[k], -lam_s * qd[k] - lam_p * (q[k] - self.q_lock[k]))
+            eqs.append((self._I[k], -lam_s * qd[k] - lam_p * (q[k] - self.q_lock[k])))
+        lb = ub = None
         if self.limits is not None:
             lb, ub = self.limits.bounds(q, qd)
+        qp = self.qp
+        n_rows = self.m + sum(len(r) for _, r in eqs)
+        if self.formulation == "hierarchical" and n_rows <= self.n:
+            qp.reset()
+            qp.add_task(self._I, -qd / self.Ts, 1.0)
+            qp.add_equality(A_imp, b)
+            for A, r in eqs:
+                qp.add_equality(A, r)
+            if lb is not None:
+                qp.set_bounds(lb, ub)
+            res = self.backend.solve(qp)
+            if res.status == "optimal" and np.all(np.isfinite(res.x)):
+                vb, vr = qp.primal_violation(res.x)
+                if vb <= 1e-9 * (1 + np.abs(res.x).max()) and vr <= 1e-7:
+                    self._fallback = False
+                    return res.x
+        qp.reset()
+        qp.add_task(A_imp, b, self.Q1)
+        qp.add_task(self._vel_A, -qd, self.Q2)
+        for A, r in eqs:
+            qp.add_equality(A, r)
+        if lb is not None:
             qp.set_bounds(lb, ub)
         res = self.solver.solve(qp, t=t)
         self._fallback = res.fallback is not None

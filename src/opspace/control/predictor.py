@@ -63,7 +63,8 @@ class ChainPredictor:
         """The buffered commands ``v(k-d) ... v(k-1)``, oldest first, (d, n)."""
         if self.d == 0:
             return np.zeros((0, self.n))
-        return np.roll(self.buffer, -self._i, axis=0)
+        i = self._i
+        return np.concatenate((self.buffer[i:], self.buffer[:i])) if i else self.buffer
 
     def step(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         """One step of the chain: ``A z + Bv v`` for z (L, n), v (n,)."""
@@ -76,8 +77,10 @@ class ChainPredictor:
         """
         z = np.asarray(z, dtype=float)
         out = [z] if trajectory else None
-        for v in self.pending():
-            z = self.A @ z + np.outer(self.Bv, v)
-            if trajectory:
-                out.append(z)
+        if self.d:
+            A, Bv, buf, d, i = self.A, self.Bv[:, None], self.buffer, self.d, self._i
+            for j in range(d):  # oldest first: the ring starts at the write index
+                z = A @ z + Bv * buf[(i + j) % d]
+                if trajectory:
+                    out.append(z)
         return np.array(out) if trajectory else z

@@ -221,8 +221,8 @@ _OPSPACE = (
     Field("l2", "float", 2.0, "constraint pole lambda_2 [1/s]", check="positive"),
     Field("locked_joints", "vector", [], "joint numbers (1-based) held at their start",
           length=None, broadcast=False),
-    Field("formulation", "str", "factored", "QP formulation",
-          choices=("normal", "factored")),
+    Field("formulation", "str", "hierarchical", "QP formulation (see OpSpaceSMPC)",
+          choices=("hierarchical", "factored", "normal")),
     Field("use_wrench", "bool", True, "use the measured wrench h"),
 )
 

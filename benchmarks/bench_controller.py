@@ -1,0 +1,84 @@
+"""Control step of the default scenario's controller vs the floor of unavoidable library calls.
+
+    .venv/bin/python benchmarks/bench_controller.py [--scenario NAME] [--json FILE]
+
+In the same run: the controller's step time over a closed-loop simulation (median, 99th
+percentile), and the floor made of the calls it cannot avoid, timed on the states of that
+run: one dynamics evaluation (RNEA), one Jacobian + ``Jd qd`` (forward kinematics with
+velocity, joint Jacobians, frame Jacobian, classical frame acceleration) and one bare daqp
+solve of a QP of the same size (the controller's own last QP).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from opspace.control.qp import get_solver
+from opspace.scenario import DEFAULT_SCENARIO, load_scenario
+from opspace.simulate import simulate
+
+
+def _stats(us) -> dict:
+    us = np.asarray(us)
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
+    b = sc.build()
+    res = simulate(b.plant, b.controller, a.duration)
+    ctrl = b.controller
+    m = ctrl.model
+    md, d, f = m.model, m.data, m.frame_id
+    qs, qds = res.q[::10], res.qd[::10]
+    z = np.zeros(m.n)
+    t_dyn, t_kin, t_qp = [], [], []
+    qp = ctrl.qp
+    solver = get_solver("daqp")
+    perf = time.perf_counter
+    for q, qd in zip(qs, qds, strict=True):
+        t0 = perf()
+        pin.rnea(md, d, q, qd, z)
+        t1 = perf()
+        pin.forwardKinematics(md, d, q, qd, z)
+        pin.computeJointJacobians(md, d, q)
+        pin.updateFramePlacement(md, d, f)
+        pin.getFrameJacobian(md, d, f, pin.LOCAL_WORLD_ALIGNED)
+        pin.getFrameClassicalAcceleration(md, d, f, pin.LOCAL_WORLD_ALIGNED)
+        t2 = perf()
+        solver._solve(qp.H, qp.g, qp.lb, qp.ub, qp.A, qp.lbA, qp.ubA)
+        t3 = perf()
+        t_dyn.append(t1 - t0)
+        t_kin.append(t2 - t1)
+        t_qp.append(t3 - t2)
+    us = 1e6
+    floor = np.array(t_dyn) + np.array(t_kin) + np.array(t_qp)
+    step = res.ctrl_time[10:] * us
+    out = {
+        "scenario": a.scenario, "controller": ctrl.name, "qp_rows": int(qp.m),
+        "controller_step": _stats(step),
+        "floor_dynamics": _stats(np.array(t_dyn) * us),
+        "floor_jacobian_jdqd": _stats(np.array(t_kin) * us),
+        "floor_qp_daqp": _stats(np.array(t_qp) * us),
+        "floor_total": _stats(floor * us),
+    }
+    out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
+    text = json.dumps(out, indent=2)
+    print(text)
+    if a.json:
+        with open(a.json, "w") as fh:
+            fh.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
