@@ -155,3 +155,26 @@ def test_infeasible_constraints_fall_back_with_an_event_and_finite_torques():
     kinds = {e["kind"] for e in res.meta["events"]}
     assert "qp_fallback" in kinds
     assert res.signals["qp_fallback"].max() == 1.0
+
+
+def test_hierarchical_formulation_has_the_weighted_optimum():
+    """The well-conditioned hierarchical QP (impedance rows as equalities, identity Hessian)
+    and the thesis's 1e10-weighted QP solved in factored form give the same v_eq (to 1e-6
+    relative) on random states with orientation hold, and the same whole run (q to 1e-8)."""
+    rng = np.random.default_rng(7)
+    builds = {f: load_scenario("fig4_1_smpc_uncertain", [f'controller.formulation="{f}"'])
+              .build() for f in ("hierarchical", "factored")}
+    for _ in range(20):
+        q = rng.uniform(-0.8, 0.8, 7)
+        qd = rng.uniform(-0.5, 0.5, 7)
+        out = {}
+        for f, b in builds.items():
+            c = b.controller
+            c.reset(Measurement(0.0, q, qd))
+            c.step(Measurement(0.0, q, qd))
+            out[f] = c.signals["v_eq"].copy()
+        scale = 1 + np.abs(out["factored"]).max()
+        assert np.abs(out["hierarchical"] - out["factored"]).max() < 1e-6 * scale
+    a = run("fig4_1_smpc_uncertain")[0]
+    b = run("fig4_1_smpc_uncertain", 'controller.formulation="factored"')[0]
+    assert np.abs(a.q - b.q).max() < 1e-8

@@ -62,6 +62,50 @@ def main() -> None:
           f"{np.abs(np.diff(r.qd, axis=0)[5:]).max() / r.Ts:.2f} (limit 20)")
     r, _ = run("fig5_12_joint_limits", "controller.joint_limits=false")
     print(f"  without limits: max q2 {r.q[:, 1].max():.3f}")
+    chapter4()
+
+
+def tv(res, joints=slice(None)):
+    return float(total_variation_rate(res.tau_cmd[:, joints], len(res.t) * res.Ts).sum())
+
+
+def err(res):
+    e = tracking_error(res)
+    return float(np.abs(e).max()), float(np.sqrt(np.mean(e**2)))
+
+
+def chapter4() -> None:
+    r, m = run("fig4_1_smpc_uncertain", "model.n_scale=1.0")
+    print(f"exact model: max/rms error {err(r)[0]:.2g}/{err(r)[1]:.2g} m, orientation dev "
+          f"{fmt(m['constraints']['orientation_max_dev'])} rad")
+    r, _ = run("impedance_wrench")
+    sc = load_scenario("impedance_wrench")
+    h = np.asarray(sc.data["plant"]["wrench"]["value"][:3])
+    K = np.asarray(sc.data["controller"]["K"])
+    print(f"wrench: displacement / (K^-1 h) = {fmt((r.pose[-1, :3] - r.pose[0, :3]) / (h / K))}")
+    for label, ov in (("C7 SMC", ()), ("C7 no SMC", ('controller.switching="none"',))):
+        r, m = run("fig4_1_smpc_uncertain", *ov)
+        print(f"{label}: max/rms error {err(r)[0]:.3g}/{err(r)[1]:.3g} m, orientation dev "
+              f"{fmt(m['constraints']['orientation_max_dev'])} rad")
+    for n in ("fig4_5_smpc_delay_locked", "fig4_5_smpc_delay_no_prediction"):
+        r, m = run(n)
+        print(f"C8 {n}: max/rms error {err(r)[0]:.3g}/{err(r)[1]:.3g} m, torque TV "
+              f"{tv(r):.3g} N m/s, locked dev {fmt(m['constraints']['locked_max_dev'])} rad")
+    for n in ("fig4_8_null_space_velocity", "fig4_8_null_space_one_step",
+              "fig4_11_simplified_surface"):
+        r, m = run(n)
+        tail = np.abs(r.signals["sigma"][-len(r.t) // 5:]).max()
+        print(f"C9 {n}: max/rms error {err(r)[0]:.3g}/{err(r)[1]:.3g} m, |sigma| tail max "
+              f"{tail:.2g}, orientation dev {fmt(m['constraints']['orientation_max_dev'])}")
+    for label, n, ov in (("friction", "fig4_14_smpc_friction", ()),
+                         ("no friction", "fig4_14_smpc_friction",
+                          ("plant.friction=false", 'model.friction="none"',
+                           "controller.friction_compensation=false")),
+                         ("W = 20", "fig4_14_smpc_friction", ("controller.W=20",)),
+                         ("smoothed STA", "fig4_16_smooth_sta_friction", ())):
+        r, _ = run(n, *ov)
+        print(f"C10 {label}: max error {err(r)[0]:.3g} m, torque TV all {tv(r):.4g}, "
+              f"joints 1-4 {tv(r, slice(0, 4)):.4g} N m/s")
 
 
 if __name__ == "__main__":
