@@ -121,3 +121,23 @@ def test_default_run_prints_metrics_and_writes_files(capsys, tmp_path):
         assert (tmp_path / f).is_file(), f
     # the saved scenario reproduces the run's settings
     assert tomllib.loads((tmp_path / "scenario.toml").read_text())["duration"] == 0.2
+
+
+@pytest.mark.parametrize("override, field, words", [
+    ('controller.solver="cplex"', "controller.solver", "one of daqp"),
+    ("controller.locked_joints=[9]", "controller.locked_joints", "between 1 and 7"),
+    ("controller.locked_joints=[5.5]", "controller.locked_joints", "between 1 and 7"),
+    ("controller.M=[1, 2]", "controller.M", "expected 1 or 3 values"),
+    ("controller.K=-1", "controller.K", "positive-definite"),
+    ("controller.D=[10, 0, 10]", "controller.D", "positive-definite"),
+    ("controller.x_d=[3.0, 0.0, 0.5]", "controller.x_d", "unreachable"),
+    ('controller.null_space="foo"', "controller.null_space", "one of velocity"),
+    ('controller.switching="tanh"', "controller.switching", "one of"),
+    ('controller.formulation="magic"', "controller.formulation", "one of"),
+    ("controller.W=0", "controller.W", "> 0"),
+])
+def test_bad_opspace_scenario_gives_one_line_error(capsys, override, field, words):
+    code, err = _err(capsys, ["run", "--duration", "0.01", "--set", override])
+    assert code == 2
+    assert "\n" not in err and err.startswith(f"opspace: error: {field} = ")
+    assert words in err
