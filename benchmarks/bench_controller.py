@@ -17,15 +17,11 @@ import time
 
 import numpy as np
 import pinocchio as pin
+from timing import stats
 
 from opspace.control.qp import get_solver
 from opspace.scenario import DEFAULT_SCENARIO, load_scenario
 from opspace.simulate import simulate
-
-
-def _stats(us) -> dict:
-    us = np.asarray(us)
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
 
 
 def main() -> None:
@@ -66,11 +62,11 @@ def main() -> None:
     step = res.ctrl_time[10:] * us
     out = {
         "scenario": a.scenario, "controller": ctrl.name, "qp_rows": int(qp.m),
-        "controller_step": _stats(step),
-        "floor_dynamics": _stats(np.array(t_dyn) * us),
-        "floor_jacobian_jdqd": _stats(np.array(t_kin) * us),
-        "floor_qp_daqp": _stats(np.array(t_qp) * us),
-        "floor_total": _stats(floor * us),
+        "controller_step": stats(step),
+        "floor_dynamics": stats(np.array(t_dyn) * us),
+        "floor_jacobian_jdqd": stats(np.array(t_kin) * us),
+        "floor_qp_daqp": stats(np.array(t_qp) * us),
+        "floor_total": stats(floor * us),
     }
     out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
     text = json.dumps(out, indent=2)

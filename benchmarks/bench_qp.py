@@ -24,24 +24,11 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import numpy as np
+from timing import stats, time_calls
 
 from opspace.control.qp import QP, SOLVERS, SafeQPSolver, get_solver
-
-
-def _time(fn, reps: int) -> np.ndarray:
-    out = np.empty(reps)
-    for i in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        out[i] = time.perf_counter() - t0
-    return out * 1e6
-
-
-def _stats(us: np.ndarray) -> dict:
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
 
 
 def _builders(seed: int = 0) -> dict:
@@ -103,7 +90,7 @@ def main() -> None:
     for case, (build, n) in _builders().items():
         qp = QP(n)
         build(qp)
-        t_build = _stats(_time(lambda b=build, q=qp: b(q), args.reps))
+        t_build = stats(time_calls(lambda b=build, q=qp: b(q), args.reps))
         form_ref = "factored" if case == "n7_thesis" else "normal"
         ref = SafeQPSolver("daqp", formulation=form_ref).solve(qp).x
         for formulation in ("bare", "normal", "factored"):
@@ -115,13 +102,13 @@ def main() -> None:
                 res = layer.solve(qp)
                 for _ in range(200):  # warm-up
                     layer.solve(qp)
-                us = _time(lambda la=layer, q=qp: la.solve(q), args.reps)
+                us = time_calls(lambda la=layer, q=qp: la.solve(q), args.reps)
                 rows.append(
                     {
                         "case": case,
                         "solver": name,
                         "formulation": formulation,
-                        **_stats(us),
+                        **stats(us),
                         "ok": bool(res.status == "optimal" and res.fallback is None),
                         "fallback": res.fallback,
                         "max_dev_from_ref": float(np.max(np.abs(res.x - ref))),

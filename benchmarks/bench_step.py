@@ -13,26 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 
 import numpy as np
 import pinocchio as pin
+from timing import stats, time_calls
 
 from opspace.scenario import DEFAULT_SCENARIO, load_scenario
 from opspace.simulate import simulate
-
-
-def _time(fn, reps: int) -> np.ndarray:
-    out = np.empty(reps)
-    for i in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        out[i] = time.perf_counter() - t0
-    return out * 1e6
-
-
-def _stats(us: np.ndarray) -> dict:
-    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
 
 
 def main() -> None:
@@ -46,19 +33,19 @@ def main() -> None:
     res = simulate(b.plant, b.controller, a.duration, impedance=b.impedance)
     out = {"scenario": a.scenario, "python": platform.python_version(),
            "pinocchio": pin.__version__, "Ts": sc.data["Ts"], "substeps": sc.data["substeps"]}
-    out["controller_step"] = _stats(res.ctrl_time[10:] * 1e6)
+    out["controller_step"] = stats(res.ctrl_time[10:] * 1e6)
     out["sim_s_per_wall_s"] = a.duration / res.meta["wall_time_s"]
 
     plant = b.plant
     plant.reset()
     tau = b.truth.gravity(plant.q)
-    out["plant_step"] = _stats(_time(lambda: plant.advance(tau), 2000))
+    out["plant_step"] = stats(time_calls(lambda: plant.advance(tau), 2000))
     b2 = load_scenario(a.scenario, ["plant.friction=true"]).build()
-    out["plant_step_friction"] = _stats(_time(lambda: b2.plant.advance(tau), 2000))
+    out["plant_step_friction"] = stats(time_calls(lambda: b2.plant.advance(tau), 2000))
     m = b.belief
     q, qd = np.full(m.n, 0.1), np.full(m.n, 0.2)
-    out["floor_rnea"] = _stats(_time(lambda: m.inverse_dynamics(q, qd, qd), 5000))
-    out["floor_kinematics"] = _stats(_time(lambda: m.kinematics(q, qd), 5000))
+    out["floor_rnea"] = stats(time_calls(lambda: m.inverse_dynamics(q, qd, qd), 5000))
+    out["floor_kinematics"] = stats(time_calls(lambda: m.kinematics(q, qd), 5000))
     text = json.dumps(out, indent=2)
     print(text)
     if a.json:

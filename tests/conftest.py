@@ -24,3 +24,17 @@ def random_state(model, rng, scale=1.0):
     q = rng.uniform(np.maximum(lo, -2.0), np.minimum(hi, 2.0))
     qd = scale * rng.uniform(-1.0, 1.0, model.n)
     return q, qd
+
+
+_RUNS: dict = {}
+
+
+def run_cached(name, *overrides):
+    """(result, metrics, built) of a scenario run, cached per session (claims tests share)."""
+    from opspace.simulate import run_scenario
+
+    key = (name, overrides)
+    if key not in _RUNS:
+        res, built = run_scenario(name, overrides)
+        _RUNS[key] = (res, res.meta["metrics"], built)
+    return _RUNS[key]

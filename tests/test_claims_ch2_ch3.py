@@ -5,23 +5,16 @@ Each run is the catalogue scenario at its full duration (3 s, a few seconds of w
 
 import numpy as np
 import pytest
+from conftest import run_cached
 
-from opspace.metrics import compute_metrics, total_variation_rate, tracking_error
+from opspace.metrics import total_variation_rate, tracking_error
 from opspace.scenario import load_scenario
-from opspace.simulate import simulate
-
-_cache: dict = {}
 
 
 def run(name, *overrides):
-    key = (name, overrides)
-    if key not in _cache:
-        sc = load_scenario(name, list(overrides))
-        b = sc.build()
-        res = simulate(b.plant, b.controller, sc.data["duration"], impedance=b.impedance)
-        assert res.success, res.meta["message"]
-        _cache[key] = (res, compute_metrics(res))
-    return _cache[key]
+    res, m, _ = run_cached(name, *overrides)
+    assert res.success, res.meta["message"]
+    return res, m
 
 
 def steady_tv(res, frac=0.5):

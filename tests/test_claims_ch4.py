@@ -5,24 +5,14 @@ Each run is a catalogue scenario (3 s simulated, 1-3 s of wall time)."""
 
 import numpy as np
 import pytest
+from conftest import run_cached
 
 from opspace.control.qp import QP
-from opspace.metrics import compute_metrics, total_variation_rate, tracking_error
+from opspace.metrics import total_variation_rate, tracking_error
 from opspace.plant import Measurement
 from opspace.scenario import load_scenario
-from opspace.simulate import simulate
 
-_cache: dict = {}
-
-
-def run(name, *overrides):
-    key = (name, overrides)
-    if key not in _cache:
-        sc = load_scenario(name, list(overrides))
-        b = sc.build()
-        res = simulate(b.plant, b.controller, sc.data["duration"], impedance=b.impedance)
-        _cache[key] = (res, compute_metrics(res), b)
-    return _cache[key]
+run = run_cached
 
 
 def max_err(res):

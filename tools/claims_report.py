@@ -10,16 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from opspace.metrics import compute_metrics, total_variation_rate, tracking_error
+from opspace.metrics import total_variation_rate, tracking_error
 from opspace.scenario import load_scenario
-from opspace.simulate import simulate
+from opspace.simulate import run_scenario
 
 
 def run(name, *overrides):
-    sc = load_scenario(name, list(overrides))
-    b = sc.build()
-    res = simulate(b.plant, b.controller, sc.data["duration"], impedance=b.impedance)
-    return res, compute_metrics(res)
+    res, _ = run_scenario(name, overrides)
+    return res, res.meta["metrics"]
 
 
 def steady_tv(res, frac=0.5):

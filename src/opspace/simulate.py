@@ -110,3 +110,18 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
         if bar is not None and k % 50 == 0:
             bar.update(k, plant.t, duration)
     return K
+
+
+def run_scenario(name_or_path: str | None = None, overrides=(), progress: bool = False):
+    """Load, build and simulate a scenario (catalogue name or TOML path; ``--set``-style
+    overrides); return ``(result, built)`` with the metrics in ``result.meta["metrics"]``."""
+    from .metrics import compute_metrics
+    from .scenario import load_scenario
+
+    sc = load_scenario(name_or_path, list(overrides))
+    built = sc.build()
+    res = simulate(built.plant, built.controller, sc.data["duration"],
+                   impedance=built.impedance, meta={"name": sc.name, "scenario": sc.data},
+                   progress=progress)
+    res.meta["metrics"] = compute_metrics(res)
+    return res, built
