@@ -146,3 +146,37 @@ def test_wrench_enters_as_jacobian_transpose():
     J = m.kinematics(q0).J
     qdd = np.linalg.solve(m.mass_matrix(q0), J.T @ F)
     np.testing.assert_allclose(plant.qd / 1e-5, qdd, rtol=1e-4)
+
+
+# -- measurements ----------------------------------------------------------------------------
+def test_sensor_quantisation_difference_velocity_and_seeded_noise():
+    from opspace.plant import MeasurementOptions, Sensor
+
+    q, qd, h = np.array([0.12345, -0.5]), np.array([0.3, -0.1]), np.arange(6.0)
+    s = Sensor(MeasurementOptions(quantization=0.01, velocity="difference"), 0.001, 2)
+    m0 = s.read(0.0, q, qd, h)
+    np.testing.assert_allclose(m0.q, [0.12, -0.5])
+    np.testing.assert_array_equal(m0.qd, 0.0)  # no previous sample yet
+    m1 = s.read(0.001, q + 0.0201, qd, h)
+    np.testing.assert_allclose(m1.qd, [0.02 / 0.001, 0.02 / 0.001])
+    np.testing.assert_array_equal(m1.h, h)
+    a = Sensor(MeasurementOptions(noise_q=1e-3, noise_qd=1e-2, seed=3), 0.001, 2)
+    b = Sensor(MeasurementOptions(noise_q=1e-3, noise_qd=1e-2, seed=3), 0.001, 2)
+    ma, mb = a.read(0.0, q, qd, h), b.read(0.0, q, qd, h)
+    np.testing.assert_array_equal(ma.q, mb.q)
+    assert 0 < np.abs(ma.q - q).max() < 5e-3
+    assert Sensor(MeasurementOptions(wrench="none"), 0.001, 2).read(0, q, qd, h).h is None
+
+
+def test_progress_prints_quarters_when_not_a_terminal():
+    import io
+
+    from opspace.progress import Progress
+
+    buf = io.StringIO()
+    p = Progress(100, label="sim", after=0.0, stream=buf)
+    for k in range(0, 101, 5):
+        p.update(k, k / 100, 1.0)
+    p.close()
+    lines = buf.getvalue().splitlines()
+    assert [ln.split()[1] for ln in lines] == ["25%", "50%", "75%", "100%"]
