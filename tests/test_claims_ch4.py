@@ -73,6 +73,19 @@ def test_c8_predictive_smpc_tracks_with_delay_and_locked_joints_stay():
     assert tv_all(nopred) > 10 * tv_all(pred)
 
 
+def test_c8_at_a_40ms_delay_prediction_keeps_control_that_is_otherwise_lost():
+    """Ts = 20 ms, d = 2 (a 40 ms delay): without prediction the arm leaves (the run diverges
+    or its error exceeds 0.3 m); predictive SMPC tracks (max error < 6 cm, > 10x smaller than
+    without up to the divergence) and keeps the locked joints within 0.15 rad."""
+    pred, mp, _ = run("fig4_5_smpc_delay_40ms")
+    nopred, _, _ = run("fig4_5_smpc_delay_40ms_no_prediction")
+    assert pred.success and max_err(pred) < 0.06
+    assert max(mp["constraints"]["locked_max_dev"]) < 0.15
+    lost = np.abs(nopred.pose[:, :3] - nopred.reference["x_ref"]).max()
+    assert (not nopred.success) or lost > 0.3
+    assert lost > 10 * max_err(pred)
+
+
 @pytest.mark.parametrize("name", ["fig4_8_null_space_velocity", "fig4_8_null_space_one_step",
                                   "fig4_11_simplified_surface"])
 def test_c9_each_null_space_surface_tracks_and_converges(name):

@@ -85,7 +85,8 @@ def chapter4() -> None:
         r, m = run("fig4_1_smpc_uncertain", *ov)
         print(f"{label}: max/rms error {err(r)[0]:.3g}/{err(r)[1]:.3g} m, orientation dev "
               f"{fmt(m['constraints']['orientation_max_dev'])} rad")
-    for n in ("fig4_5_smpc_delay_locked", "fig4_5_smpc_delay_no_prediction"):
+    for n in ("fig4_5_smpc_delay_locked", "fig4_5_smpc_delay_no_prediction",
+              "fig4_5_smpc_delay_40ms", "fig4_5_smpc_delay_40ms_no_prediction"):
         r, m = run(n)
         print(f"C8 {n}: max/rms error {err(r)[0]:.3g}/{err(r)[1]:.3g} m, torque TV "
               f"{tv(r):.3g} N m/s, locked dev {fmt(m['constraints']['locked_max_dev'])} rad")
