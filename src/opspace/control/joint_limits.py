@@ -30,6 +30,7 @@ class JointLimits:
         self.qdd_max = np.broadcast_to(np.asarray(qdd_max, dtype=float),
                                        self.q_min.shape).copy()
         self.Ts = float(Ts)
+        self._A2 = np.concatenate((self.qdd_max, self.qdd_max))
 
     def _position_upper(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Largest qdd keeping ``(qd + Ts x)^2 <= 2 A (dist - Ts qd - Ts^2/2 x)`` for motion
@@ -45,8 +46,7 @@ class JointLimits:
 
     def _position_upper2(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """:meth:`_position_upper` for both limits at once (arrays of length 2n)."""
-        Ts = self.Ts
-        A = np.concatenate((self.qdd_max, self.qdd_max))
+        Ts, A = self.Ts, self._A2
         a = Ts * Ts
         b = 2 * Ts * qd + A * a
         disc = b * b - 4 * a * (qd * qd - 2 * A * (dist - Ts * qd))
@@ -62,7 +62,7 @@ class JointLimits:
         ub = np.minimum(np.minimum(A, (self.qd_max - qd) / Ts), ub_pos)
         lb = np.maximum(np.maximum(-A, (-self.qd_max - qd) / Ts), lb_pos)
         bad = lb > ub
-        if np.any(bad):
+        if bad.any():
             brake = np.clip(np.where(qd > 0, ub_pos, lb_pos), -A, A)
             lb = np.where(bad, brake, lb)
             ub = np.where(bad, brake, ub)

@@ -93,6 +93,7 @@ class OpSpaceSMPC(Controller):
         self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
                                                                   use_wrench, ismc)
         self._position_only = bool(np.all(self.idx < 3))
+        self._z = np.zeros((2, self.n))
         self._I = np.eye(self.n)
         self._vel_A = Ts * self._I
         self._reset_state()
@@ -139,11 +140,15 @@ class OpSpaceSMPC(Controller):
     # -- the control law ------------------------------------------------------------------
     def step(self, meas: Measurement) -> np.ndarray:
         Ts, d, idx = self.Ts, self.d, self.idx
-        traj = self.predictor.predict(np.stack([meas.q, meas.qd]), trajectory=True)
+        self._z[0], self._z[1] = meas.q, meas.qd
+        traj = self.predictor.predict(self._z, trajectory=True)
         q, qd = traj[-1]
         kin = self.model.kinematics(q, qd)
         self._E = kin.E
-        x, J, Jd_qd = kin.x(idx), kin.J_task(idx), kin.Jd_qd_task(idx)
+        if self._position_only:
+            x, J, Jd_qd = kin.p[idx], kin.J[idx], kin.Jd_qd[idx]
+        else:
+            x, J, Jd_qd = kin.x(idx), kin.J_task(idx), kin.Jd_qd_task(idx)
         xd = J @ qd
         h = self._h(meas)
         # integrals at the predicted time: measured part + predicted intermediate states
@@ -197,8 +202,8 @@ class OpSpaceSMPC(Controller):
         sigma = J.T @ S
         if ns == "none":
             return sigma
-        P = self._I - J.T @ np.linalg.solve(J @ J.T, J)
-        return sigma + P @ sigma0
+        # P sigma_0 with P = I - J^T (J J^T)^-1 J, without forming P
+        return sigma + sigma0 - J.T @ np.linalg.solve(J @ J.T, J @ sigma0)
 
     def _equivalent_control(self, t, q, qd, kin, x, xd, J, Jd_qd, h) -> np.ndarray:
         """v_eq (n,) of the QP (4.10)-(4.16).
@@ -230,18 +235,22 @@ class OpSpaceSMPC(Controller):
         n_rows = self.m + sum(len(r) for _, r in eqs)
         if self.formulation == "hierarchical" and n_rows <= self.n:
             qp.reset()
-            qp.add_task(self._I, -qd / self.Ts, 1.0)
+            qp.add_cost(self._I, qd / self.Ts)  # 1/2 ||v + qd/Ts||^2 (+ const)
             qp.add_equality(A_imp, b)
             for A, r in eqs:
                 qp.add_equality(A, r)
             if lb is not None:
                 qp.set_bounds(lb, ub)
             res = self.backend.solve(qp)
-            if res.status == "optimal" and np.all(np.isfinite(res.x)):
-                vb, vr = qp.primal_violation(res.x)
-                if vb <= 1e-9 * (1 + np.abs(res.x).max()) and vr <= 1e-7:
+            x = res.x
+            if res.status == "optimal" and np.all(np.isfinite(x)):
+                scale = 1.0 + np.abs(x).max()
+                ok = np.abs(qp.A @ x - qp.lbA).max() <= 1e-7 * scale
+                if lb is not None:
+                    ok = ok and (lb - x).max() <= 1e-9 * scale and (x - ub).max() <= 1e-9 * scale
+                if ok:
                     self._fallback = False
-                    return res.x
+                    return x
         qp.reset()
         qp.add_task(A_imp, b, self.Q1)
         qp.add_task(self._vel_A, -qd, self.Q2)

@@ -127,7 +127,7 @@ class QPSolver(ABC):
         lbA, ubA : ndarray, shape (m,)
         """
         n = g.shape[0]
-        if np.any(lb > ub) or np.any(lbA > ubA):
+        if (lb > ub).any() or (lbA > ubA).any():
             return QPResult(
                 np.full(n, np.nan), "infeasible", self.name, message="crossed sides: lower > upper"
             )
