@@ -135,6 +135,7 @@ class OpSpaceSMPC(Controller):
         return self._h_full(meas.h)[self.idx]
 
     def _h_full(self, w: np.ndarray) -> np.ndarray:
+        """(6,) wrench -> its dual on (x, y, z, roll, pitch, yaw)."""
         return np.concatenate([w[:3], self._E.T @ self.model.R_ref.T @ w[3:]])
 
     # -- the control law ------------------------------------------------------------------
@@ -152,10 +153,10 @@ class OpSpaceSMPC(Controller):
         xd = J @ qd
         h = self._h(meas)
         # integrals at the predicted time: measured part + predicted intermediate states
+        x_meas = self._x_of(meas.q)
         Ix, Ih = self.Ix.copy(), self.Ih + d * Ts * h
         for j in range(d):
-            xj = self._x_of(traj[j][0]) if j else self._x_of(meas.q)
-            Ix += Ts * (xj - self.x_d)
+            Ix += Ts * ((self._x_of(traj[j][0]) if j else x_meas) - self.x_d)
         # equivalent control by QP
         v_eq = self._equivalent_control(meas.t, q, qd, kin, x, xd, J, Jd_qd, h)
         # sliding variable
@@ -177,7 +178,7 @@ class OpSpaceSMPC(Controller):
             tau = tau - kin.J.T @ meas.h
         # state updates
         self.predictor.push(v)
-        self.Ix += Ts * (self._x_of(meas.q) - self.x_d)
+        self.Ix += Ts * (x_meas - self.x_d)
         self.Ih += Ts * h
         self.qd_eq = self.qd_eq + Ts * v_eq
         self.qd_prev, self.v_eq_prev = qd.copy(), v_eq
