@@ -146,6 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     except OpspaceError as exc:
         print(f"opspace: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: the files are already written
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
