@@ -4,10 +4,12 @@ catalogue, show/list, and a full run writing its files."""
 import json
 import tomllib
 
+import numpy as np
 import pytest
 import tomli_w
 
 from opspace.cli import main
+from opspace.result import Result
 from opspace.scenario import Scenario, _drop_none, catalogue, load_scenario
 
 BASE = "fig2_4a_id_exact"
@@ -45,6 +47,15 @@ def _err(capsys, argv):
     ("plant.measurement.velocity=guess", "plant.measurement.velocity", "one of"),
     ("substeps=1.5", "substeps", "integer"),
     ("robot=3", "robot", "table"),
+    ("Ts=10", "duration", "at least one control period"),
+    ("Ts=1e-7", "Ts", ">= 1e-5"),
+    ("substeps=100000", "substeps", "<= 1000"),
+    ("plant.delay=100000000", "plant.delay", "control steps"),
+    ('controller.type=["a"]', "controller.type", "one of"),
+    ("plant.filter={num=[1.0], den=[nan, 1.0]}", "plant.filter.den", "finite numbers"),
+    ("plant.wrench.t_off=0.0", "plant.wrench.t_off", "later than t_on"),
+    ('name="a/../b"', "name", "letters, digits"),
+    ('robot.urdf="/nonexistent.urdf"', "robot.urdf", "not a file"),
 ])
 def test_bad_scenario_gives_one_line_error_and_exit_2(capsys, override, field, words):
     code, err = _err(capsys, ["run", BASE, "--duration", "0.01", "--set", override])
@@ -101,7 +112,10 @@ def test_every_catalogue_scenario_runs_at_reduced_duration(name, tmp_path):
                  "--no-plots"]) == 0
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["success"] is True
-    assert (tmp_path / "result.npz").is_file()
+    assert all(np.isfinite(m["chattering"]["tv_per_s"]))
+    if "tracking" in m:
+        assert all(np.isfinite(m["tracking"]["max_abs"]))
+    assert Result.load(tmp_path).q.shape[0] >= 2
 
 
 def test_smc_run_plots_sliding_variable_and_phase_plane(tmp_path):
@@ -141,3 +155,74 @@ def test_bad_opspace_scenario_gives_one_line_error(capsys, override, field, word
     assert code == 2
     assert "\n" not in err and err.startswith(f"opspace: error: {field} = ")
     assert words in err
+
+
+def test_urdf_problems_are_one_line_errors(capsys, tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("this is not xml")
+    code, err = _err(capsys, ["run", BASE, "--set", f'robot.urdf="{bad}"'])
+    assert code == 2 and err.startswith("opspace: error: robot.urdf = ") and "XML" in err
+    planar = "src/opspace/robots/planar2.urdf"
+    code, err = _err(capsys, ["run", BASE, "--set", f'robot.urdf="{planar}"'])
+    assert code == 2 and err.startswith("opspace: error: robot.ee_frame = None")
+    assert "'ee'" in err  # lists the URDF's links
+    code, err = _err(capsys, ["run", BASE, "--set", f'robot.urdf="{planar}"', "--set",
+                              'robot.ee_frame="ee"', "--set", "robot.q0=[0.1, 0.2]", "--set",
+                              "controller.q_final=[0.3, 0.4]", "--set", "plant.friction=true"])
+    assert code == 2 and "plant.friction = True" in err and "no friction model" in err
+
+
+def test_bad_output_folder_is_refused_before_the_run(capsys, tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("")
+    code, err = _err(capsys, ["run", BASE, "--duration", "0.01", "--out", str(f)])
+    assert code == 2 and err.startswith(f"opspace: error: --out = '{f}'")
+
+
+def test_a_diverging_run_keeps_its_result_and_exits_3(capsys, tmp_path):
+    """The 40 ms-delay scenario without prediction diverges: exit 3, every file written, the
+    saved result holds the run up to the divergence and says why it stopped."""
+    code = main(["run", "fig4_5_smpc_delay_40ms_no_prediction", "--out", str(tmp_path),
+                 "--quiet", "--no-plots"])
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "run stopped early" in err
+    back = Result.load(tmp_path)
+    assert not back.success and "diverged" in back.meta["message"]
+    assert 10 < len(back.t) < 150  # stopped before the 3 s (150 steps) end
+    assert json.loads((tmp_path / "metrics.json").read_text())["success"] is False
+
+
+def test_an_exception_inside_a_step_keeps_the_run(tmp_path):
+    """A controller that raises mid-run: the simulation returns what it logged, with an
+    'error' event naming the exception (never a lost result)."""
+    from opspace.simulate import simulate
+
+    b = load_scenario(BASE, ["duration=0.05"]).build()
+    orig, calls = b.controller.step, {"n": 0}
+
+    def flaky(meas):
+        calls["n"] += 1
+        if calls["n"] > 20:
+            raise OverflowError("boom")
+        return orig(meas)
+
+    b.controller.step = flaky
+    res = simulate(b.plant, b.controller, 0.05)
+    assert not res.success and "OverflowError: boom" in res.meta["message"]
+    assert len(res.t) == 20
+
+
+def test_options_without_the_subcommand_mean_run(tmp_path):
+    assert main([BASE, "--duration", "0.01", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"]) == 0
+    assert main(["--duration", "0.01", "--out", str(tmp_path / "d"), "--quiet",
+                 "--no-plots"]) == 0
+
+
+def test_metrics_name_their_axes(tmp_path):
+    assert main(["run", "fig4_1_smpc_uncertain", "--duration", "0.02", "--out", str(tmp_path),
+                 "--quiet", "--no-plots"]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["tracking"]["names"] == ["x", "y", "z"]
+    assert all(np.isfinite(m["tracking"]["rms"]))

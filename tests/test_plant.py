@@ -84,7 +84,7 @@ def test_delay_line_delays_by_exactly_d_steps(d):
 
 def test_plant_applies_the_command_d_steps_late():
     m = load_robot("planar2", with_friction=False)
-    plant = Plant(m, 0.001, substeps=2, delay=3, saturate=False)
+    plant = Plant(m, 0.001, substeps=2, delay=3, saturate=False, hold_initial=False)
     tau0 = np.array([5.0, -2.0])
     plant.advance(tau0)
     for _ in range(2):
@@ -92,6 +92,19 @@ def test_plant_applies_the_command_d_steps_late():
         assert np.all(plant.tau_m == 0)
     plant.advance(np.zeros(2))
     np.testing.assert_allclose(plant.tau_m, tau0)
+
+
+def test_torque_channel_starts_holding_the_arm():
+    """hold_initial: the first d motor torques are g(q0), through the filter's DC gain too,
+    so the arm does not drop while the first command is in flight."""
+    m = load_robot("planar2", with_friction=False)
+    q0 = np.array([0.4, -0.3])
+    plant = Plant(m, 0.001, substeps=2, delay=2, q0=q0, saturate=False,
+                  torque_filter=TorqueFilter(*F1, n=2))
+    for _ in range(2):
+        plant.advance(np.zeros(2))
+        np.testing.assert_allclose(plant.tau_m, m.gravity(q0), rtol=1e-9)
+    np.testing.assert_allclose(plant.q, q0, atol=1e-9)
 
 
 # -- integrator -----------------------------------------------------------------------------

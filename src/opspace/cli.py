@@ -32,7 +32,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="opspace", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Robust operational-space impedance control of robot arms, in "
-                    "simulation: run a scenario, get metrics, plots and data.",
+                    "simulation: run a scenario, get metrics, plots and data. Without a "
+                    "command, `run` is meant.",
         epilog=EPILOG.format(default=DEFAULT_SCENARIO))
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     r = sub.add_parser("run", help="simulate a scenario, print and save its metrics",
@@ -86,8 +87,8 @@ def _summary(metrics: dict) -> str:
     c = metrics["cost"]
     sps = c["sim_s_per_wall_s"]
     lines.append(f"controller step: median {c['ctrl_step_median_us']:.0f} us, "
-                 f"p99 {c['ctrl_step_p99_us']:.0f} us; "
-                 f"{sps:.2f} simulated s per wall s" if sps else "")
+                 f"p99 {c['ctrl_step_p99_us']:.0f} us"
+                 + (f"; {sps:.2f} simulated s per wall s" if sps else ""))
     return "\n".join(lines)
 
 
@@ -98,6 +99,11 @@ def cmd_run(a) -> int:
     sc = load_scenario(a.scenario, overrides)
     built = sc.build()
     out = Path(a.out) if a.out else Path("runs") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    try:  # before the run, so a bad folder costs nothing
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ScenarioError("--out", str(out), f"cannot be used as the output folder "
+                            f"({exc.strerror or exc})") from None
     print(f"scenario {sc.name} ({sc.source}): {sc.data['description']}")
     print(f"robot {built.truth.name}, controller {sc.data['controller']['type']}, "
           f"{sc.data['duration']:g} s at Ts = {sc.data['Ts'] * 1e3:g} ms")
@@ -134,10 +140,11 @@ def cmd_show(a) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     p = _parser()
-    a = p.parse_args(argv)
-    cmd = a.command or "run"
-    if a.command is None:
-        a = p.parse_args(["run", *(argv if argv is not None else sys.argv[1:])])
+    args = list(argv if argv is not None else sys.argv[1:])
+    if not args or (args[0] not in ("run", "list", "show") and args[0] not in ("-h", "--help")):
+        args = ["run", *args]  # `opspace`, `opspace NAME ...`, `opspace --duration 2`
+    a = p.parse_args(args)
+    cmd = a.command
     try:
         return {"run": cmd_run, "list": cmd_list, "show": cmd_show}[cmd](a)
     except ScenarioError as exc:

@@ -46,6 +46,6 @@ def ideal_response(model: ImpedanceModel, x0: np.ndarray, xd0: np.ndarray,
 
     sol = solve_ivp(rhs, (t[0], t[-1]), np.concatenate([x0, xd0]), method="DOP853",
                     t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.05)
-    if not sol.success:  # pragma: no cover - a linear ODE with bounded forcing
+    if not sol.success:
         raise RuntimeError(f"ideal impedance response failed: {sol.message}")
     return sol.y[:m].T, sol.y[m:].T

@@ -165,7 +165,7 @@ class RobotModel:
         m, d, f = self.model, self.data, self.frame_id
         qd = self._zero if qd is None else qd
         pin.forwardKinematics(m, d, q, qd, self._zero)
-        pin.computeJointJacobians(m, d, q)
+        pin.computeJointJacobians(m, d)  # on the placements just computed
         pin.updateFramePlacement(m, d, f)
         J = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
         acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
@@ -267,6 +267,3 @@ class RobotModel:
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """``0.5 qd^T B qd`` [J]."""
         return float(pin.computeKineticEnergy(self.model, self.data, q, qd))
-
-    def total_mass(self) -> float:
-        return float(sum(self.model.inertias[i].mass for i in range(1, self.model.njoints)))

@@ -7,6 +7,7 @@ default filled in. Every error is a one-line :class:`ScenarioError` naming the f
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,6 +114,19 @@ def _drop_none(d):
 
 
 def _load_robot(r: dict) -> RobotModel:
+    if r["urdf"] is not None:
+        path = Path(r["urdf"])
+        require(path.is_file(), "robot.urdf", r["urdf"], "not a file")
+        try:
+            import xml.etree.ElementTree as ET
+
+            root = ET.parse(path).getroot()
+        except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError("robot.urdf", r["urdf"], f"is not valid XML ({exc})") from None
+        if r["ee_frame"] is None:
+            links = [e.get("name") for e in root.iter("link")]
+            raise ScenarioError("robot.ee_frame", None,
+                                f"required with robot.urdf; links of this URDF: {links}")
     try:
         return load_robot(r["name"], urdf=r["urdf"], ee_frame=r["ee_frame"])
     except ModelError as exc:
@@ -124,6 +138,13 @@ def _load_robot(r: dict) -> RobotModel:
 def validate(raw: dict) -> dict:
     """Check every field of a scenario table; return the completed copy."""
     top = validate_section("", raw, TOP)
+    require(bool(re.fullmatch(r"[A-Za-z0-9_.+-]+", top["name"])) and top["name"] not in
+            (".", ".."), "name", top["name"], "letters, digits and _ . + - only (it names the "
+            "output folder)")
+    require(top["Ts"] >= 1e-5, "Ts", top["Ts"], "must be >= 1e-5 s")
+    require(top["duration"] >= top["Ts"], "duration", top["duration"],
+            f"must be at least one control period Ts = {top['Ts']}")
+    require(top["substeps"] <= 1000, "substeps", top["substeps"], "must be <= 1000")
     robot_raw = top["robot"] or {}
     r0 = validate_section("robot", {k: v for k, v in robot_raw.items()
                                     if k in ("name", "urdf", "ee_frame")}, ROBOT[:3])
@@ -135,13 +156,24 @@ def validate(raw: dict) -> dict:
             robot["q0"], f"outside the joint limits [{model.q_min.round(3).tolist()}, "
             f"{model.q_max.round(3).tolist()}]")
     plant = validate_section("plant", top["plant"], PLANT, n)
+    steps = int(round(top["duration"] / top["Ts"]))
+    require(plant["delay"] <= max(steps, 1000), "plant.delay", plant["delay"],
+            f"must be <= {max(steps, 1000)} control steps")
+    require(not (plant["friction"] and model.friction_params is None), "plant.friction", True,
+            f"robot {model.name!r} (from a URDF) has no friction model; set it false")
     plant["wrench"] = validate_section("plant.wrench", plant["wrench"], WRENCH)
+    w = plant["wrench"]
+    require(w["t_off"] is None or w["t_off"] > w["t_on"], "plant.wrench.t_off", w["t_off"],
+            f"must be later than t_on = {w['t_on']}")
     plant["measurement"] = validate_section("plant.measurement", plant["measurement"],
                                             MEASUREMENT)
     _validate_filter(plant["filter"])
     belief = validate_section("model", top["model"], BELIEF)
     craw = dict(top["controller"] or {})
     ctype = craw.pop("type", "inverse_dynamics")
+    if not isinstance(ctype, str):
+        raise ScenarioError("controller.type", ctype,
+                            f"one of {', '.join(sorted(CONTROLLERS))}")
     try:
         ct = controller_type(ctype)
     except UnknownNameError:
@@ -162,8 +194,10 @@ def _validate_filter(f) -> None:
     for k in ("num", "den"):
         v = f[k]
         require(isinstance(v, list) and len(v) > 0 and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in v),
-            f"plant.filter.{k}", v, "a non-empty list of numbers (powers of s, highest first)")
+            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x)
+            for x in v),
+            f"plant.filter.{k}", v, "a non-empty list of finite numbers (powers of s, highest "
+            "first)")
     require(len(f["num"]) <= len(f["den"]) and f["den"][0] != 0, "plant.filter", f,
             "must be proper: deg num <= deg den, leading den coefficient non-zero")
     den = np.asarray(f["den"], dtype=float)

@@ -8,6 +8,7 @@ import numpy as np
 
 from .control.base import Controller
 from .impedance import ImpedanceModel, ideal_response
+from .model import TASK_COORDINATES
 from .plant.plant import Plant
 from .progress import Progress
 from .result import Result
@@ -45,13 +46,18 @@ def simulate(plant: Plant, controller: Controller, duration: float,
     except KeyboardInterrupt:
         k = plant.k
         events.append({"t": plant.t, "kind": "interrupted"})
+    except Exception as exc:  # noqa: BLE001 - a failing step must not lose the run so far
+        k = plant.k
+        events.append({"t": plant.t, "kind": "error", "detail": f"{type(exc).__name__}: {exc}"})
     if events and events[-1]["kind"] in ("non_finite_torque", "non_finite_state",
-                                         "interrupted"):
+                                         "interrupted", "error"):
         success = False
+        last = events[-1]
         message = {"non_finite_torque": "non-finite torque command",
                    "non_finite_state": "plant state diverged",
-                   "interrupted": "interrupted by the user"}[events[-1]["kind"]]
-        message += f" at t = {events[-1]['t']:.4f} s; the result holds the run up to there"
+                   "interrupted": "interrupted by the user",
+                   "error": f"error ({last.get('detail', '')})"}[last["kind"]]
+        message += f" at t = {last['t']:.4f} s; the result holds the run up to there"
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -68,7 +74,11 @@ def simulate(plant: Plant, controller: Controller, duration: float,
                  pose=pose[sl], wrench=wrench[sl], ctrl_time=ctrl_time[sl],
                  signals={k_: v[sl] for k_, v in signals.items()}, meta=info)
     if impedance is not None and k > 1:
-        attach_reference(res, plant, impedance)
+        try:
+            attach_reference(res, plant, impedance)
+        except Exception as exc:  # noqa: BLE001 - keep the run without its reference
+            res.meta["events"].append({"t": float(res.t[-1]), "kind": "no_reference",
+                                       "detail": f"{type(exc).__name__}: {exc}"})
     return res
 
 
@@ -83,7 +93,11 @@ def attach_reference(res: Result, plant: Plant, imp: ImpedanceModel) -> None:
         xd0 = np.concatenate([kin.J[:3] @ res.qd[0], kin.JA @ res.qd[0]])[idx]
     x_ref, xd_ref = ideal_response(imp, x0, xd0, res.t)
     res.reference["x_ref"], res.reference["xd_ref"] = x_ref, xd_ref
-    res.meta.update(reference_coordinate=imp.coordinate, reference_idx=idx.tolist())
+    if not (np.all(np.isfinite(x_ref)) and np.all(np.isfinite(xd_ref))):
+        raise RuntimeError("the ideal impedance response is not finite")
+    names = plant.model.joint_names if imp.coordinate == "joint" else list(TASK_COORDINATES)
+    res.meta.update(reference_coordinate=imp.coordinate, reference_idx=idx.tolist(),
+                    reference_names=[names[i] for i in idx])
 
 
 def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench, ctrl_time,

@@ -32,20 +32,10 @@ class JointLimits:
         self.Ts = float(Ts)
         self._A2 = np.concatenate((self.qdd_max, self.qdd_max))
 
-    def _position_upper(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Largest qdd keeping ``(qd + Ts x)^2 <= 2 A (dist - Ts qd - Ts^2/2 x)`` for motion
-        toward a limit at distance ``dist`` (> 0 inside); ``qd`` positive toward it."""
-        Ts, A = self.Ts, self.qdd_max
-        a = Ts * Ts
-        b = 2 * Ts * qd + A * Ts * Ts
-        c = qd * qd - 2 * A * (dist - Ts * qd)
-        disc = b * b - 4 * a * c
-        root = (-b + np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
-        # no real root: already unable to stop -> brake as hard as possible
-        return np.where(disc >= 0, root, -A)
-
     def _position_upper2(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """:meth:`_position_upper` for both limits at once (arrays of length 2n)."""
+        """Largest qdd keeping ``(qd + Ts x)^2 <= 2 A (dist - Ts qd - Ts^2/2 x)`` for motion
+        toward a limit at distance ``dist`` (> 0 inside), ``qd`` positive toward it; both
+        limits at once (arrays of length 2n: upper limits, then lower limits mirrored)."""
         Ts, A = self.Ts, self._A2
         a = Ts * Ts
         b = 2 * Ts * qd + A * a

@@ -70,6 +70,7 @@ class JointSMC(Controller):
         self.reference.reset(meas.q)
         self.switching.reset()
         self.predictor.reset()
+        self.events.clear()
         self.reset_state()
 
     def _sliding(self, meas: Measurement):

@@ -38,6 +38,11 @@ from .switching import SwitchingFunction
 NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
 
 
+def wrap(a: np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
 class OpSpaceSMPC(Controller):
     """Parameters
     ----------
@@ -85,6 +90,9 @@ class OpSpaceSMPC(Controller):
                                         method="euler" if prediction == "none" else prediction)
         self.qp = QP(self.n)
         self.formulation = formulation
+        # the shortcut is the weighted optimum only if Q1 dominates Q2 Ts^2 by far
+        self._lexicographic = (formulation == "hierarchical"
+                               and self.Q1 >= 1e12 * self.Q2 * Ts * Ts)
         # the thesis's weighted problem, solved in the well-scaled factored form unless asked
         self.solver = SafeQPSolver(solver, formulation="normal" if formulation == "normal"
                                    else "factored")
@@ -93,6 +101,7 @@ class OpSpaceSMPC(Controller):
         self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
                                                                   use_wrench, ismc)
         self._position_only = bool(np.all(self.idx < 3))
+        self._angle_rows = self.idx >= 3
         self._z = np.zeros((2, self.n))
         self._I = np.eye(self.n)
         self._vel_A = Ts * self._I
@@ -123,6 +132,7 @@ class OpSpaceSMPC(Controller):
     def reset(self, meas: Measurement) -> None:
         self.switching.reset()
         self.predictor.reset()
+        self.events.clear()
         self._reset_state()
         self.theta0 = self.model.kinematics(meas.q).theta.copy()
         self.q_lock = meas.q.copy()
@@ -156,11 +166,11 @@ class OpSpaceSMPC(Controller):
         x_meas = self._x_of(meas.q)
         Ix, Ih = self.Ix.copy(), self.Ih + d * Ts * h
         for j in range(d):
-            Ix += Ts * ((self._x_of(traj[j][0]) if j else x_meas) - self.x_d)
+            Ix += Ts * self._dx(self._x_of(traj[j][0]) if j else x_meas)
         # equivalent control by QP
         v_eq = self._equivalent_control(meas.t, q, qd, kin, x, xd, J, Jd_qd, h)
         # sliding variable
-        S = self.M * xd + self.D * (x - self.x_d) + self.K * Ix - Ih
+        S = self.M * xd + self.D * self._dx(x) + self.K * Ix - Ih
         if self._first:
             self.qd_eq = qd.copy()
             self.qd_prev, self.v_eq_prev = qd.copy(), np.zeros(self.n)
@@ -178,7 +188,7 @@ class OpSpaceSMPC(Controller):
             tau = tau - kin.J.T @ meas.h
         # state updates
         self.predictor.push(v)
-        self.Ix += Ts * (x_meas - self.x_d)
+        self.Ix += Ts * self._dx(x_meas)
         self.Ih += Ts * h
         self.qd_eq = self.qd_eq + Ts * v_eq
         self.qd_prev, self.v_eq_prev = qd.copy(), v_eq
@@ -186,6 +196,13 @@ class OpSpaceSMPC(Controller):
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
         s["qp_fallback"] = np.array([float(self._fallback)])
         return tau
+
+    def _dx(self, x: np.ndarray) -> np.ndarray:
+        """``x - x_d`` (m,), with Euler-angle components wrapped to (-pi, pi]."""
+        dx = x - self.x_d
+        if not self._position_only:
+            dx[self._angle_rows] = wrap(dx[self._angle_rows])
+        return dx
 
     def _x_of(self, q: np.ndarray) -> np.ndarray:
         if self._position_only:
@@ -203,21 +220,28 @@ class OpSpaceSMPC(Controller):
         sigma = J.T @ S
         if ns == "none":
             return sigma
-        # P sigma_0 with P = I - J^T (J J^T)^-1 J, without forming P
-        return sigma + sigma0 - J.T @ np.linalg.solve(J @ J.T, J @ sigma0)
+        # P sigma_0 with P = I - J^T (J J^T)^-1 J, without forming P; at a singular
+        # configuration the least-squares solution gives the projector on the row space
+        JJt, Js = J @ J.T, J @ sigma0
+        try:
+            y = np.linalg.solve(JJt, Js)
+        except np.linalg.LinAlgError:
+            y = np.linalg.lstsq(JJt, Js, rcond=1e-12)[0]
+        return sigma + sigma0 - J.T @ y
 
     def _equivalent_control(self, t, q, qd, kin, x, xd, J, Jd_qd, h) -> np.ndarray:
         """v_eq (n,) of the QP (4.10)-(4.16).
 
         ``formulation = "hierarchical"`` (default) first solves the well-conditioned problem
-        with the same optimum: with Q1/Q2 = 1e10 the weighted optimum is, to double
-        precision, the lexicographic one, so when the impedance rows can hold exactly the
+        with the same optimum: when ``Q1 >= 1e12 Q2 Ts^2`` (the thesis: 1e10 vs 1 at
+        Ts = 1 ms, a ratio of 1e16) the weighted optimum is, to double precision, the
+        lexicographic one, so when the impedance rows can hold exactly the
         problem is ``min ||v + qd/Ts||^2`` subject to ``M J v = b`` besides the constraints
         (identity Hessian). If that problem is infeasible (more rows than joints, or bounds in
         the way) the weighted problem is solved in its factored form, which is also what
         ``"factored"`` always does; ``"normal"`` passes the weighted normal equations.
         """
-        b = h - self.M * Jd_qd - self.D * xd - self.K * (x - self.x_d)
+        b = h - self.M * Jd_qd - self.D * xd - self.K * self._dx(x)
         A_imp = self.M[:, None] * J
         eqs = []
         lam_s, lam_p = self.l1 + self.l2, self.l1 * self.l2
@@ -225,7 +249,7 @@ class OpSpaceSMPC(Controller):
             k = self.hold_idx
             JA = kin.JA[k]
             eqs.append((JA, -kin.JdA_qd[k] - lam_s * (JA @ qd)
-                        - lam_p * (kin.theta[k] - self.theta0[k])))
+                        - lam_p * wrap(kin.theta[k] - self.theta0[k])))
         if len(self.locked):
             k = self.locked
             eqs.append((self._I[k], -lam_s * qd[k] - lam_p * (q[k] - self.q_lock[k])))
@@ -234,7 +258,7 @@ class OpSpaceSMPC(Controller):
             lb, ub = self.limits.bounds(q, qd)
         qp = self.qp
         n_rows = self.m + sum(len(r) for _, r in eqs)
-        if self.formulation == "hierarchical" and n_rows <= self.n:
+        if self._lexicographic and n_rows <= self.n:
             qp.reset()
             qp.add_cost(self._I, qd / self.Ts)  # 1/2 ||v + qd/Ts||^2 (+ const)
             qp.add_equality(A_imp, b)

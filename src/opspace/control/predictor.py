@@ -59,13 +59,6 @@ class ChainPredictor:
         self.buffer[self._i] = v
         self._i = (self._i + 1) % self.d
 
-    def pending(self) -> np.ndarray:
-        """The buffered commands ``v(k-d) ... v(k-1)``, oldest first, (d, n)."""
-        if self.d == 0:
-            return np.zeros((0, self.n))
-        i = self._i
-        return np.concatenate((self.buffer[i:], self.buffer[:i])) if i else self.buffer
-
     def step(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         """One step of the chain: ``A z + Bv v`` for z (L, n), v (n,)."""
         return self.A @ z + np.outer(self.Bv, v)

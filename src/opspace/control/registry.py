@@ -131,7 +131,8 @@ def _task_vector(p, key, m, ctx, positive=True):
         v = np.full(m, v[0])
     if v.shape != (m,):
         raise ScenarioError(f"{ctx.path}.{key}", p[key],
-                            f"expected 1 or {m} values (one per task coordinate)")
+                            f"expected {'1 value' if m == 1 else f'1 or {m} values'} (one per "
+                            "task coordinate of robot.task)")
     if positive and not np.all(v > 0):
         raise ScenarioError(f"{ctx.path}.{key}", p[key],
                             "must be > 0 (a positive-definite diagonal impedance)")
@@ -143,6 +144,14 @@ def _build_opspace_smpc(p, model, ctx):
     m, n = len(idx), model.n
     M, D, K = (_task_vector(p, k, m, ctx) for k in ("M", "D", "K"))
     x0 = model.pose(ctx.q0)[idx]
+    kin0 = model.kinematics(ctx.q0)
+    still = np.linalg.norm(kin0.J_task(idx), axis=1) < 1e-9
+    if still.any():
+        from ..model import TASK_COORDINATES
+        names = [TASK_COORDINATES[i] for i in idx[still]]
+        raise ScenarioError("robot.task", [TASK_COORDINATES[i] for i in idx],
+                            f"{', '.join(names)} cannot move on {model.name} (a zero Jacobian "
+                            "row); drop it from the task")
     x_d = _task_vector(p, "x_d", m, ctx, positive=False)
     if x_d is None:
         x_d = x0

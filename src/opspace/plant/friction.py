@@ -64,7 +64,7 @@ class FrictionModel:
         self._tau_th = (p.tc + (p.ts - p.tc) * np.exp(-p.a * p.qd_th)) + p.kv * p.qd_th
         self._band_slope = self._tau_th / p.qd_th
 
-    def _outer(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def _outer(self, qd: np.ndarray) -> np.ndarray:
         p = self.p
         aqd = np.abs(qd)
         return (p.tc + (p.ts - p.tc) * np.exp(-p.a * aqd)) * np.sign(qd) + p.kv * qd
@@ -74,7 +74,7 @@ class FrictionModel:
         on the left-hand side of ``B qdd + n + tau_f = tau``)."""
         p = self.p
         inside = np.abs(qd) < p.qd_th
-        tau = np.where(inside, self._band_slope * qd, self._outer(q, qd))
+        tau = np.where(inside, self._band_slope * qd, self._outer(qd))
         return tau + p.eta * (q + p.q0)
 
     def dtorque_dqd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

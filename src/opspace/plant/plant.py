@@ -43,10 +43,6 @@ class Wrench:
             return np.asarray(self.function(t), dtype=float)
         return self.value if self.t_on <= t < self.t_off else np.zeros(6)
 
-    @property
-    def is_zero(self) -> bool:
-        return self.function is None and not np.any(self.value)
-
 
 class Plant:
     """The simulated robot. Only the simulation loop talks to it.
@@ -60,6 +56,8 @@ class Plant:
     saturate : clip the motor torque at the model's effort limits.
     wrench : external wrench on the end-effector.
     q0, qd0 : initial state [rad], [rad/s].
+    hold_initial : start the torque channel holding q0 against gravity (the robot's own
+        controller held the arm before the run); False: it starts at zero torque.
     """
 
     GAMMA = 1.0 + 1.0 / np.sqrt(2.0)  # ROS2's gamma
@@ -67,7 +65,7 @@ class Plant:
     def __init__(self, model: RobotModel, Ts: float, substeps: int = 4, delay: int = 0,
                  torque_filter: TorqueFilter | None = None, saturate: bool = True,
                  wrench: Wrench | None = None, sensor: MeasurementOptions | None = None,
-                 q0=None, qd0=None, friction: bool = True):
+                 q0=None, qd0=None, friction: bool = True, hold_initial: bool = True):
         if Ts <= 0 or substeps < 1:
             raise ValueError(f"Ts = {Ts}, substeps = {substeps}: need Ts > 0, substeps >= 1")
         self.model, self.Ts, self.substeps = model, Ts, substeps
@@ -81,6 +79,7 @@ class Plant:
         self.wrench = wrench if wrench is not None else Wrench()
         self.friction = model.friction if friction else None
         self.sensor = Sensor(sensor or MeasurementOptions(), Ts, n)
+        self.hold_initial = hold_initial
         self.q0 = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.qd0 = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float)
         self._m, self._d, self._f = model.model, model.data, model.frame_id
@@ -89,9 +88,15 @@ class Plant:
     def reset(self) -> None:
         self.t, self.k = 0.0, 0
         self.q, self.qd = self.q0.copy(), self.qd0.copy()
-        self.delay.reset()
+        # before the run the robot's own controller held the arm: the torque channel (delay
+        # line and filter) starts full of the torque that holds q0 against gravity, so the
+        # first d steps do not drop the arm
+        hold = self.model.gravity(self.q0) if self.hold_initial else None
+        if hold is not None and self.filter is not None:
+            hold = hold / self.filter.dc_gain  # the command whose filtered torque holds
+        self.delay.reset(hold)
         if self.filter is not None:
-            self.filter.reset()
+            self.filter.reset(hold)
         self.sensor.reset()
         self.tau_m = np.zeros(self.n)  # mean motor torque over the last period
         self.saturated = np.zeros(self.n, dtype=bool)

@@ -21,14 +21,15 @@ HERE = Path(__file__).resolve().parent
 
 # Friction of the YuMi joints. The thesis takes its parameters from an earlier
 # identification it does not print, so these are plausible values, not identified ones:
-# Coulomb levels of a few tenths of a N m and breakaway ~1.6x Coulomb, as reported for small
-# harmonic-drive joints, with the wrist joints (5-7) given the larger low-speed (static and
-# Stribeck) friction the thesis describes ("the wrist joints have high friction at slow
-# speeds") relative to their torque range. qd_th = 0.01 rad/s is the half-width of the
-# linear band that keeps the model continuous through zero velocity.
+# Coulomb levels of a few tenths of a N m, as reported for small harmonic-drive joints, and
+# breakaway (static) friction ~1.4x Coulomb on joints 1-4; the wrist joints (5-7) get the
+# larger low-speed friction the thesis describes ("the wrist joints have high friction at
+# slow speeds"): breakaway 0.8-0.9 N m, above every other joint's, ~3x their Coulomb level.
+# qd_th = 0.01 rad/s is the half-width of the linear band that keeps the model continuous
+# through zero velocity.
 YUMI_FRICTION = FrictionParams(
     tc=np.array([0.50, 0.50, 0.40, 0.40, 0.30, 0.30, 0.25]),
-    ts=np.array([0.70, 0.70, 0.60, 0.60, 0.55, 0.55, 0.45]),
+    ts=np.array([0.70, 0.70, 0.60, 0.60, 0.90, 0.90, 0.80]),
     a=np.full(7, 20.0),
     kv=np.array([0.30, 0.30, 0.20, 0.20, 0.10, 0.10, 0.08]),
     eta=np.zeros(7),
