@@ -193,3 +193,21 @@ def test_progress_prints_quarters_when_not_a_terminal():
     p.close()
     lines = buf.getvalue().splitlines()
     assert [ln.split()[1] for ln in lines] == ["25%", "50%", "75%", "100%"]
+
+
+def test_friction_position_term_and_continuity_with_eta():
+    """With eta != 0 the position term eta (q + q0) is added everywhere, and the model stays
+    continuous at the band edges (the band's midline carries the same term)."""
+    from dataclasses import replace
+
+    p = replace(YUMI_FRICTION, eta=np.full(7, 0.3), q0=np.full(7, 0.1))
+    f = FrictionModel(p)
+    q = np.linspace(-1, 1, 7)
+    np.testing.assert_allclose(f.torque(q, np.zeros(7)), 0.3 * (q + 0.1))
+    th = p.qd_th
+    for s in (+1, -1):
+        np.testing.assert_allclose(f.torque(q, s * th * (1 - 1e-12)),
+                                   f.torque(q, s * th * (1 + 1e-12)), atol=1e-9)
+    qd = np.full(7, 0.5)
+    base = FrictionModel(YUMI_FRICTION).torque(q, qd)
+    np.testing.assert_allclose(f.torque(q, qd) - base, 0.3 * (q + 0.1))

@@ -82,6 +82,7 @@ class JointSMC(Controller):
         for j in range(d):
             Iref += Ts * self.reference(meas.t + j * Ts)[0]
         qr, qdr, qddr = self.reference(meas.t + d * Ts)
+        self._qr_now = qr if d == 0 else self.reference(meas.t)[0]
         e, ed = q - qr, qd - qdr
         sigma = self.Bb * ed + self.Cb * e + self.Gb * (Iq - Iref)
         v_eq = qddr - (self.Cb * ed + self.Gb * e) / self.Bb
@@ -112,7 +113,7 @@ class JointSMC(Controller):
             tau = tau + self.model.friction_torque(q, qd)
         self.predictor.push(v)
         self.Iq += self.Ts * meas.q
-        self.Iref += self.Ts * self.reference(meas.t)[0]
+        self.Iref += self.Ts * self._qr_now
         s = self.signals
         s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
         return tau
