@@ -12,12 +12,11 @@ solve of a QP of the same size (the controller's own last QP).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
 import pinocchio as pin
-from timing import stats
+from timing import report, stats
 
 from opspace.control.qp import get_solver
 from opspace.scenario import DEFAULT_SCENARIO, load_scenario
@@ -69,11 +68,7 @@ def main() -> None:
         "floor_total": stats(floor * us),
     }
     out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
-    text = json.dumps(out, indent=2)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as fh:
-            fh.write(text + "\n")
+    report(out, a.json)
 
 
 if __name__ == "__main__":

@@ -11,12 +11,11 @@ one kinematics evaluation of the 7-DOF arm).
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 
 import numpy as np
 import pinocchio as pin
-from timing import stats, time_calls
+from timing import report, stats, time_calls
 
 from opspace.scenario import DEFAULT_SCENARIO, load_scenario
 from opspace.simulate import simulate
@@ -46,11 +45,7 @@ def main() -> None:
     q, qd = np.full(m.n, 0.1), np.full(m.n, 0.2)
     out["floor_rnea"] = stats(time_calls(lambda: m.inverse_dynamics(q, qd, qd), 5000))
     out["floor_kinematics"] = stats(time_calls(lambda: m.kinematics(q, qd), 5000))
-    text = json.dumps(out, indent=2)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as f:
-            f.write(text + "\n")
+    report(out, a.json)
 
 
 if __name__ == "__main__":

@@ -22,3 +22,14 @@ def stats(us) -> dict:
     """Median and 99th percentile of times in us."""
     us = np.asarray(us)
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def report(out: dict, path: str | None) -> None:
+    """Print the results as JSON, and write them to ``path`` if given."""
+    import json
+
+    text = json.dumps(out, indent=2)
+    print(text)
+    if path:
+        with open(path, "w") as fh:
+            fh.write(text + "\n")

@@ -546,26 +546,17 @@ class SafeQPSolver:
                 reason = f"{reason}; lstsq: {exc}"
             x = np.clip(xu, lo, hi)
             if np.all(np.isfinite(x)):
-                return QPResult(
-                    x,
-                    first.status,
-                    self.name,
-                    message=reason,
-                    fallback="clipped_unconstrained",
-                    primal_violation=max(qp.primal_violation(x)),
-                )
+                return self._fallback_result(qp, x, first, reason, "clipped_unconstrained")
             reason = f"{reason}; clipped_unconstrained: non-finite"
         self._event(t, "zeros", reason)
         x = np.clip(np.zeros(qp.n), lo, hi)
         x = np.where(np.isfinite(x), x, 0.0)
-        return QPResult(
-            x,
-            first.status,
-            self.name,
-            message=reason,
-            fallback="zeros",
-            primal_violation=max(qp.primal_violation(x)),
-        )
+        return self._fallback_result(qp, x, first, reason, "zeros")
+
+    def _fallback_result(self, qp: QP, x, first: QPResult, reason: str, stage: str) -> QPResult:
+        """The result of a fallback stage: the original status, the stage's x."""
+        return QPResult(x, first.status, self.name, message=reason, fallback=stage,
+                        primal_violation=max(qp.primal_violation(x)))
 
     def _attempt(self, qp: QP) -> QPResult:
         """One backend call on ``qp`` (with scaling / formulation) and the residual check."""
