@@ -26,15 +26,9 @@ def random_state(model, rng, scale=1.0):
     return q, qd
 
 
-_RUNS: dict = {}
-
-
 def run_cached(name, *overrides):
-    """(result, metrics, built) of a scenario run, cached per session (claims tests share)."""
-    from opspace.simulate import run_scenario
+    """(result, metrics, built) of a scenario run, cached per session (shared with the
+    claims, :func:`opspace.claims.run`)."""
+    from opspace.claims import run
 
-    key = (name, overrides)
-    if key not in _RUNS:
-        res, built = run_scenario(name, overrides)
-        _RUNS[key] = (res, res.meta["metrics"], built)
-    return _RUNS[key]
+    return run(name, *overrides)

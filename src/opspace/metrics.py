@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .result import Result
+from .verdict import assess
 
 
 def tracked_coordinates(res: Result) -> np.ndarray:
@@ -95,4 +96,5 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         "sim_s_per_wall_s": T / wall if wall > 0 else None,
     }
     out["events"] = len(res.meta.get("events", []))
+    out["verdict"] = assess(res, out)
     return out

@@ -34,10 +34,18 @@ class Result:
     signals: dict[str, np.ndarray] = field(default_factory=dict)
     reference: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+    #: the exception that stopped the run (a programming error), kept for re-raising; not
+    #: saved (its traceback is in the "error" event)
+    error: BaseException | None = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
         return bool(self.meta.get("success", True))
+
+    @property
+    def verdict(self) -> str | None:
+        """The run's verdict (:mod:`opspace.verdict`), once its metrics are computed."""
+        return (self.meta.get("metrics") or {}).get("verdict", {}).get("verdict")
 
     @property
     def Ts(self) -> float:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import traceback
 
 import numpy as np
 
@@ -40,6 +41,7 @@ def simulate(plant: Plant, controller: Controller, duration: float,
     plant.reset()
     controller.reset(plant.measure())
     k = 0
+    error: BaseException | None = None
     try:
         k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
                   ctrl_time, signals, shapes, events, bar)
@@ -48,7 +50,9 @@ def simulate(plant: Plant, controller: Controller, duration: float,
         events.append({"t": plant.t, "kind": "interrupted"})
     except Exception as exc:  # noqa: BLE001 - a failing step must not lose the run so far
         k = plant.k
-        events.append({"t": plant.t, "kind": "error", "detail": f"{type(exc).__name__}: {exc}"})
+        error = exc
+        events.append({"t": plant.t, "kind": "error", "detail": f"{type(exc).__name__}: {exc}",
+                       "traceback": "".join(traceback.format_exception(exc))})
     if events and events[-1]["kind"] in ("non_finite_torque", "non_finite_state",
                                          "interrupted", "error"):
         success = False
@@ -62,7 +66,9 @@ def simulate(plant: Plant, controller: Controller, duration: float,
         bar.close()
     wall = time.perf_counter() - wall0
     sl = slice(0, k)
+    events.extend(getattr(plant, "events", []))
     events.extend(getattr(controller, "events", []))
+    events.sort(key=lambda ev: ev["t"] if isinstance(ev.get("t"), int | float) else np.inf)
     info = dict(meta or {})
     info.update(Ts=Ts, n=n, success=success, message=message, events=events,
                 wall_time_s=wall, controller=controller.name, robot=plant.model.name,
@@ -72,7 +78,7 @@ def simulate(plant: Plant, controller: Controller, duration: float,
         info["constraints"] = controller.constraint_info()
     res = Result(t=t[sl], q=q[sl], qd=qd[sl], tau_cmd=tau_cmd[sl], tau_m=tau_m[sl],
                  pose=pose[sl], wrench=wrench[sl], ctrl_time=ctrl_time[sl],
-                 signals={k_: v[sl] for k_, v in signals.items()}, meta=info)
+                 signals={k_: v[sl] for k_, v in signals.items()}, meta=info, error=error)
     if impedance is not None and k > 1:
         try:
             attach_reference(res, plant, impedance)

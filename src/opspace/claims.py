@@ -1,0 +1,501 @@
+"""The thesis's claims, measured: one function per claim computes its figures and checks.
+
+Each claim function runs its catalogue scenarios (full duration, cached per process) and
+returns a :class:`Claim`: the figures (named numbers), the checks (each a figure against the
+claim's own bound, with the reason for the bound) and the README text made from the figures.
+The tests (``tests/test_claims.py``) assert the required checks; ``tools/claims_report.py``
+prints the same claims as the README's table, and a test compares that table with the
+README. A check marked ``required=False`` is the thesis's statement where it does not
+reproduce here: the claim is then "partly reproduced", and its numbers say by how much.
+
+Bounds are never moved after a measurement moved: a bound that no longer holds turns its
+check into a reported shortfall, not a looser number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .metrics import total_variation_rate, tracking_error
+
+STATUSES = ("reproduced", "partly reproduced", "not reproduced")
+
+
+@dataclass(frozen=True)
+class Check:
+    """``value op bound``; ``why`` gives the bound's reason."""
+
+    name: str
+    value: float
+    op: str  # "<" or ">"
+    bound: float
+    why: str
+    required: bool = True
+
+    @property
+    def holds(self) -> bool:
+        v = float(self.value)
+        return bool(np.isfinite(v) and (v < self.bound if self.op == "<" else v > self.bound))
+
+    def __str__(self) -> str:
+        mark = "holds" if self.holds else "FAILS"
+        return f"{self.name}: {self.value:.4g} {self.op} {self.bound:.4g} {mark} ({self.why})"
+
+
+@dataclass
+class Claim:
+    """One claim of the thesis and what opspace measures for it."""
+
+    id: str
+    claim: str
+    figures: dict[str, float]
+    checks: list[Check]
+    text: str  # the README's "what opspace measures", made from the figures
+    test: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def status(self) -> str:
+        if not all(c.holds for c in self.checks if c.required):
+            return "not reproduced"
+        return "reproduced" if all(c.holds for c in self.checks) else "partly reproduced"
+
+    def failing(self, required: bool = True) -> list[Check]:
+        return [c for c in self.checks if c.required == required and not c.holds]
+
+    def row(self) -> str:
+        return f"| {self.id} | {self.claim} | {self.status} | {self.text} | `{self.test}` |"
+
+
+# -- runs -------------------------------------------------------------------------------
+_RUNS: dict = {}
+
+
+def run(name: str, *overrides: str):
+    """``(result, metrics, built)`` of a catalogue scenario, cached for the process."""
+    from .simulate import run_scenario
+
+    key = (name, tuple(overrides))
+    if key not in _RUNS:
+        res, built = run_scenario(name, overrides)
+        _RUNS[key] = (res, res.meta["metrics"], built)
+    return _RUNS[key]
+
+
+def steady_tv(res, frac: float = 0.5) -> float:
+    """Torque total variation per second over the last ``frac`` of the run, summed over
+    joints [N m/s]: chattering once the transient is over."""
+    k = int(len(res.t) * (1 - frac))
+    return float(total_variation_rate(res.tau_cmd[k:], frac * len(res.t) * res.Ts).sum())
+
+
+def tv(res, joints=slice(None)) -> float:
+    """Whole-run torque total variation per second, summed over ``joints`` [N m/s]."""
+    return float(total_variation_rate(res.tau_cmd[:, joints], len(res.t) * res.Ts).sum())
+
+
+def max_err(res) -> float:
+    return float(np.abs(tracking_error(res)).max())
+
+
+def rms_err(res) -> float:
+    return float(np.sqrt(np.mean(tracking_error(res) ** 2)))
+
+
+def _g(x: float, d: int = 2) -> str:
+    """``x`` to ``d`` significant digits as the README prints it: ``2.8e4``, ``7.3e-4``,
+    ``0.031``, ``400``."""
+    x = float(x)
+    if not np.isfinite(x) or x == 0.0:
+        return f"{x:g}"
+    if abs(x) < 1e-2 or abs(x) >= 1e4:
+        mant, exp = f"{x:.{d - 1}e}".split("e")
+        return f"{mant}e{int(exp)}"
+    return f"{float(f'{x:.{d}g}'):g}"
+
+
+# -- chapter 2-3 ---------------------------------------------------------------------------
+def c1() -> Claim:
+    _, mex, _ = run("fig2_4a_id_exact")
+    un, mun, _ = run("fig2_4b_id_uncertain")
+    final = np.asarray(mun["tracking"]["final_abs"])
+    order = np.argsort(final)[::-1]
+    e = np.abs(tracking_error(un))
+    one_s = int(round(1.0 / un.Ts))
+    f = {"exact_final": max(mex["tracking"]["final_abs"]),
+         "exact_transient": max(mex["tracking"]["max_abs"]),
+         "unc_final": float(final[order[0]]), "unc_joint": int(order[0]) + 1,
+         "unc_final_2": float(final[order[1]]), "unc_joint_2": int(order[1]) + 1,
+         "unc_decay": float(e[-1].max() / e[-one_s].max())}
+    checks = [
+        Check("exact final error", f["exact_final"], "<", 1e-6,
+              "goes to zero: a micro-radian, far below any encoder's resolution"),
+        Check("exact transient", f["exact_transient"], "<", 1e-2,
+              "only the zero-order hold's O(Ts) lag, no model error"),
+        Check("0.9 N final error", f["unc_final"], ">", 1e-2,
+              "never goes to zero: an offset of at least 10 mrad on some joint"),
+        Check("0.9 N / exact final", f["unc_final"] / max(f["exact_final"], 1e-300), ">", 1e3,
+              "the offset is the model error's, three orders above the exact model's"),
+        Check("error over the last second", f["unc_decay"], ">", 0.9,
+              "it does not decay: within 10% of its value one second earlier"),
+    ]
+    text = (f"exact model: final joint error ≤ {_g(f['exact_final'])} rad on every joint "
+            f"(transient max {_g(f['exact_transient'])} rad, the zero-order hold at Ts = 1 ms); "
+            f"`0.9 N`: the error settles at an offset of up to {_g(f['unc_final'])} rad "
+            f"(joint {f['unc_joint']}) and {_g(f['unc_final_2'])} rad (joint "
+            f"{f['unc_joint_2']}), {_g(f['unc_decay'], 3)}x its value one second earlier")
+    return Claim("C1", "fig. 2.4: ID + impedance tracks with the exact model; with "
+                 "`N_hat = 0.9 N` the error never goes to zero", f, checks, text,
+                 "test_claims.py::test_c1")
+
+
+def c2() -> Claim:
+    sign, sat, sig = (run(n)[0] for n in ("fig2_8a_smc_sign", "fig2_8b_smc_saturation",
+                                          "fig2_8c_smc_sigmoid"))
+    near = {}
+    for sw in ("sign", "saturation", "sigmoid"):
+        _, m, _ = run("fig3_2_delay_smc", f'controller.switching="{sw}"', "plant.delay=2",
+                      "controller.delta=0.05")
+        near[sw] = float(sum(m["chattering"]["tv_per_s"]))
+    f = {"tv_sign": steady_tv(sign), "tv_sat": steady_tv(sat), "tv_sig": steady_tv(sig),
+         "err_sign": max_err(sign), "err_sat": max_err(sat), "err_sig": max_err(sig),
+         "near_sign": near["sign"], "near_sat": near["saturation"],
+         "near_sig": near["sigmoid"]}
+    checks = [
+        Check("sign / saturation steady TV", f["tv_sign"] / f["tv_sat"], ">", 1e3,
+              "less chattering: three orders of magnitude, as fig. 2.8 shows"),
+        Check("max error, worst of the three", max(f["err_sign"], f["err_sat"], f["err_sig"]),
+              "<", 0.02, "tracking kept: 20 mrad, 17x below C4's reaching-phase error"),
+        Check("sigmoid / saturation steady TV", f["tv_sig"] / f["tv_sat"], "<", 1.0,
+              "the thesis: sigmoid smoother than saturation", required=False),
+        Check("near the limit: sigmoid / saturation TV", f["near_sig"] / f["near_sat"], "<",
+              1.0, "where the loop is near its stability limit the sigmoid is smoother"),
+        Check("near the limit: sigmoid / saturation TV (40% less)",
+              f["near_sig"] / f["near_sat"], "<", 0.6,
+              "a clear reduction, at least 40% (the bound this claim was first stated with)",
+              required=False),
+        Check("near the limit: sign / saturation TV", f["near_sign"] / f["near_sat"], ">", 100,
+              "sign chatters two orders more"),
+    ]
+    text = (f"steady-state torque variation (last 1.5 s, summed over joints): sign "
+            f"{_g(f['tv_sign'])}, saturation {_g(f['tv_sat'])}, sigmoid {_g(f['tv_sig'])} N m/s; "
+            f"max impedance error {_g(f['err_sign'])} / {_g(f['err_sat'])} / "
+            f"{_g(f['err_sig'])} rad. sign -> saturation cuts chattering "
+            f"{_g(f['tv_sign'] / f['tv_sat'])}x with tracking kept; saturation -> sigmoid: "
+            f"{_g(f['tv_sig'] / f['tv_sat'], 3)}x (both are chatter-free inside their "
+            f"boundary layer). Near the stability limit (delta = 0.05, 2-step delay) the "
+            f"whole-run variation is sign {_g(f['near_sign'])}, saturation "
+            f"{_g(f['near_sat'])}, sigmoid {_g(f['near_sig'])} N m/s "
+            f"({_g(f['near_sig'] / f['near_sat'])}x)")
+    return Claim("C2", "fig. 2.8: sign -> saturation -> sigmoid: less chattering, tracking "
+                 "kept", f, checks, text, "test_claims.py::test_c2")
+
+
+def c3() -> Claim:
+    sign, sat, sta = (run(n)[0] for n in ("fig2_8a_smc_sign", "fig2_8b_smc_saturation",
+                                          "fig2_9_smc_sta"))
+    reach = run("fig2_9_smc_sta", "controller.ismc=false")[0]
+    s = np.abs(reach.signals["sigma"])
+    bad = np.flatnonzero(~(s < 1e-4).all(axis=1))
+    t_conv = float((bad[-1] + 1) * reach.Ts) if len(bad) else 0.0
+    f = {"tv_sta": steady_tv(sta), "tv_sign": steady_tv(sign), "tv_sat": steady_tv(sat),
+         "sigma0_min": float(s[0].min()), "sigma0_max": float(s[0].max()), "t_conv": t_conv}
+    checks = [
+        Check("sign / STA steady TV", f["tv_sign"] / f["tv_sta"], ">", 50,
+              "smoother than first-order (sign) SMC by well over an order of magnitude"),
+        Check("|sigma(0)| smallest joint", f["sigma0_min"], ">", 1.0,
+              "the run starts far from the surface"),
+        Check("time to |sigma| < 1e-4", f["t_conv"], "<", 1.5,
+              "finite-time convergence within half of the 3 s run"),
+    ]
+    text = (f"STA steady torque variation {_g(f['tv_sta'])} N m/s vs {_g(f['tv_sign'])} for "
+            f"sign ({_g(f['tv_sign'] / f['tv_sta'])}x lower; saturation's is "
+            f"{_g(f['tv_sat'])}); started off the surface (`|sigma(0)|` up to "
+            f"{_g(f['sigma0_max'])}), `|sigma| < 1e-4` on all joints from t = "
+            f"{f['t_conv']:.2f} s on")
+    return Claim("C3", "fig. 2.9: STA smoother than first-order SMC, finite-time convergence",
+                 f, checks, text, "test_claims.py::test_c3")
+
+
+def c4() -> Claim:
+    ismc, std = run("fig2_10b_ismc")[0], run("fig2_10a_smc_reaching")[0]
+    f = {"ismc_sigma0": float(np.abs(ismc.signals["sigma"][0]).max()),
+         "std_sigma0_min": float(np.abs(std.signals["sigma"][0]).min()),
+         "std_sigma0_max": float(np.abs(std.signals["sigma"][0]).max()),
+         "ismc_err": max_err(ismc), "std_err": max_err(std)}
+    checks = [
+        Check("ISMC |sigma(0)|", f["ismc_sigma0"], "<", 1e-12, "zero from t = 0, to rounding"),
+        Check("standard |sigma(0)| smallest joint", f["std_sigma0_min"], ">", 1.0,
+              "the standard SMC starts off the surface"),
+        Check("ISMC max error", f["ismc_err"], "<", 0.01, "no reaching phase: 10 mrad"),
+        Check("standard max error", f["std_err"], ">", 0.1,
+              "a reaching phase: 0.1 rad, visible in fig. 2.10"),
+        Check("standard / ISMC max error", f["std_err"] / f["ismc_err"], ">", 10,
+              "an order of magnitude apart"),
+    ]
+    text = (f"ISMC: `|sigma(0)|` = {_g(f['ismc_sigma0'])}, max impedance error "
+            f"{_g(f['ismc_err'])} rad; standard SMC: `|sigma(0)|` up to "
+            f"{_g(f['std_sigma0_max'])}, max error {_g(f['std_err'])} rad during the reaching "
+            f"phase ({_g(f['std_err'] / f['ismc_err'])}x)")
+    return Claim("C4", "fig. 2.10: ISMC has `sigma = 0` from t = 0; standard SMC a reaching "
+                 "phase", f, checks, text, "test_claims.py::test_c4")
+
+
+def c5() -> Claim:
+    res, m, _ = run("fig3_2_delay_smc")
+    p2p_tail = np.asarray(m["limit_cycle"]["sigma_tail_peak_to_peak"])
+    k0, k1 = int(0.4 * len(res.t)), int(0.6 * len(res.t))
+    mid = res.signals["sigma"][k0:k1]
+    p2p_mid = mid.max(axis=0) - mid.min(axis=0)
+    _, m0, _ = run("fig3_2_delay_smc", "plant.delay=0")
+    f = {"p2p_min": float(p2p_tail.min()), "p2p_max": float(p2p_tail.max()),
+         "sustained": float(np.max(np.abs(p2p_tail / p2p_mid - 1.0))),
+         "no_delay": float(max(m0["limit_cycle"]["sigma_tail_peak_to_peak"]))}
+    checks = [
+        Check("sigma peak-to-peak, last 20%, smallest joint", f["p2p_min"], ">", 0.01,
+              "a limit cycle on every joint, 1% of the boundary layer's scale"),
+        Check("tail vs middle peak-to-peak, largest relative change", f["sustained"], "<", 0.3,
+              "sustained, not decaying: within 30% of its size over 40-60% of the run"),
+        Check("without the delay", f["no_delay"], "<", 1e-5,
+              "the delay causes it: the same controller without it is still"),
+    ]
+    text = (f"saturation SMC with `K Ts / delta = 1`: sigma peak-to-peak over the last 20% "
+            f"{_g(f['p2p_min'])} to {_g(f['p2p_max'])}, within {_g(100 * f['sustained'])}% of "
+            f"its size over 40-60% of the run (sustained); {_g(f['no_delay'])} without the "
+            f"delay")
+    return Claim("C5", "figs. 3.1, 3.2: 2-step delay + standard SMC: limit cycle", f, checks,
+                 text, "test_claims.py::test_c5")
+
+
+def c6() -> Claim:
+    _, ms, _ = run("fig3_2_delay_smc")
+    _, mp, _ = run("fig3_4_predictive_smc")
+    s_std = np.asarray(ms["limit_cycle"]["sigma_tail_peak_to_peak"])
+    s_pred = np.asarray(mp["limit_cycle"]["sigma_tail_peak_to_peak"])
+    e_std = np.asarray(ms["tracking"]["tail_peak_to_peak"])
+    e_pred = np.asarray(mp["tracking"]["tail_peak_to_peak"])
+    f = {"s_pred_min": float(s_pred.min()), "s_pred_max": float(s_pred.max()),
+         "s_ratio": float(np.min(s_std / s_pred)),
+         "e_pred_min": float(e_pred.min()), "e_pred_max": float(e_pred.max()),
+         "e_std_max": float(e_std.max()), "e_ratio": float(np.min(e_std / e_pred)),
+         "tv_pred": float(sum(mp["chattering"]["tv_per_s"])),
+         "tv_std": float(sum(ms["chattering"]["tv_per_s"]))}
+    checks = [
+        Check("sigma peak-to-peak, without / with prediction, every joint", f["s_ratio"], ">",
+              10, "the limit cycle is removed: an order of magnitude on every joint"),
+        Check("tracking-error peak-to-peak, without / with, every joint", f["e_ratio"], ">", 10,
+              "and with it the tracking error's oscillation"),
+    ]
+    text = (f"same delay, Euler predictor: sigma peak-to-peak {_g(f['s_pred_min'])} to "
+            f"{_g(f['s_pred_max'])} (>= {_g(f['s_ratio'])}x smaller), tracking-error "
+            f"peak-to-peak {_g(f['e_pred_min'])} to {_g(f['e_pred_max'])} rad vs up to "
+            f"{_g(f['e_std_max'])} (>= {_g(f['e_ratio'])}x), torque variation "
+            f"{_g(f['tv_pred'])} vs {_g(f['tv_std'])} N m/s")
+    return Claim("C6", "figs. 3.4, 3.5: predictive SMC removes the limit cycle", f, checks,
+                 text, "test_claims.py::test_c6")
+
+
+def joint_limits() -> Claim:
+    res, _, b = run("fig5_12_joint_limits")
+    free, _, _ = run("fig5_12_joint_limits", "controller.joint_limits=false")
+    sc_margin = float(res.meta["scenario"]["controller"]["limit_margin"])
+    amax = float(np.max(res.meta["scenario"]["controller"]["qdd_max"]))
+    qmax, qdmax = b.truth.q_max, b.truth.qd_max
+    qdd = np.diff(res.qd, axis=0) / res.Ts
+    f = {"q2_max": float(res.q[:, 1].max()), "q2_limit": float(qmax[1]), "margin": sc_margin,
+         "past_margin": float(np.max(res.q - (qmax - sc_margin))),
+         "qd_ratio": float(np.max(np.abs(res.qd) / qdmax)),
+         "qd2_max": float(np.abs(res.qd[:, 1]).max()), "qd2_limit": float(qdmax[1]),
+         "qdd_max": float(np.abs(qdd[5:]).max()), "qdd_bound": amax,
+         "free_q2_max": float(free.q[:, 1].max())}
+    checks = [
+        Check("q - (q_max - margin), worst", f["past_margin"], "<", 1e-3,
+              "stops inside the limit's margin (1 mrad: a period's braking at the ZOH)"),
+        Check("|qd| / qd_max, worst", f["qd_ratio"], "<", 1.01,
+              "speed limit kept (1%: the model error on the last step)"),
+        Check("|qdd| / qdd_max", f["qdd_max"] / f["qdd_bound"], "<", 1.1,
+              "acceleration bound kept up to the model error and the hold (10%)"),
+        Check("q2 reaches the limit's margin", f["q2_max"], ">",
+              f["q2_limit"] - f["margin"] - 5e-3, "the joint did go to its limit"),
+        Check("without the bounds, q2 past the limit", f["free_q2_max"] - f["q2_limit"], ">", 0,
+              "without the bounds the same move overshoots (so the test can fail)"),
+    ]
+    text = (f"joint 2 aimed at its limit {f['q2_limit']:.4f} rad stops at {f['q2_max']:.4f} "
+            f"(limit - {f['margin']:g} margin); max `|qd2|` {f['qd2_max']:.4f} (limit "
+            f"{f['qd2_limit']:.4f}); max realised `|qdd|` {_g(f['qdd_max'], 3)} (bound "
+            f"{f['qdd_bound']:g}, the excess is the model error); without the bounds it "
+            f"overshoots to {_g(f['free_q2_max'])} rad")
+    return Claim("limits", "fig. 5.12: joint limits as QP bounds", f, checks, text,
+                 "test_claims.py::test_joint_limits")
+
+
+# -- chapter 4 -----------------------------------------------------------------------------
+def exact_tracking() -> Claim:
+    res, m, _ = run("fig4_1_smpc_uncertain", "model.n_scale=1.0")
+    f = {"rms": rms_err(res), "max": max_err(res),
+         "orient": float(max(m["constraints"]["orientation_max_dev"]))}
+    checks = [
+        Check("RMS of x - x_ref", f["rms"], "<", 1e-4, "sub-millimetre: 0.1 mm"),
+        Check("held Euler angles", f["orient"], "<", 1e-3, "held to a milliradian"),
+    ]
+    text = (f"exact model, no delay/friction: RMS of `x - x_ref` {_g(f['rms'])} m (max "
+            f"{_g(f['max'])} m); held Euler angles within {_g(f['orient'])} rad")
+    return Claim("exact", "section 4.3: op-space SMPC tracks the ideal impedance", f, checks,
+                 text, "test_claims.py::test_exact")
+
+
+def shaping() -> Claim:
+    res, _, _ = run("impedance_wrench")
+    sc = res.meta["scenario"]
+    K = np.asarray(sc["controller"]["K"], dtype=float)
+    h = np.asarray(sc["plant"]["wrench"]["value"][:3])
+    ratio = (res.pose[-1, :3] - res.pose[0, :3]) / (h / K)
+    f = {"dev": float(np.max(np.abs(ratio - 1.0))), "hx": h[0], "hy": h[1], "hz": h[2],
+         "K": float(K[0])}
+    checks = [Check("displacement / (K^-1 h) - 1, worst axis", f["dev"], "<", 0.02,
+                    "the stiffness asked for, within 2% on every axis")]
+    text = (f"constant force ({f['hx']:g}, {f['hy']:g}, {f['hz']:g}) N with `K = {f['K']:g} "
+            f"N/m`: steady displacement = `K^-1 h` to {_g(f['dev'])} relative (under "
+            f"`0.9 N`, SMC)")
+    return Claim("shaping", "the impedance is imposed, not just a trajectory", f, checks, text,
+                 "test_claims.py::test_shaping")
+
+
+def c7() -> Claim:
+    w, mw, _ = run("fig4_1_smpc_uncertain")
+    wo, mwo, _ = run("fig4_1_smpc_uncertain", 'controller.switching="none"')
+    f = {"with": max_err(w), "without": max_err(wo),
+         "orient_with": float(max(mw["constraints"]["orientation_max_dev"])),
+         "orient_without": float(max(mwo["constraints"]["orientation_max_dev"]))}
+    checks = [
+        Check("max error with SMC", f["with"], "<", 0.01, "grows only slightly: under 1 cm"),
+        Check("without / with SMC", f["without"] / f["with"], ">", 10,
+              "far worse without: an order of magnitude"),
+    ]
+    text = (f"max impedance error {_g(f['with'] * 1e3)} mm with SMC, "
+            f"{_g(f['without'] * 1e3, 3)} mm without ({_g(f['without'] / f['with'])}x); held "
+            f"angles {_g(f['orient_with'])} vs {_g(f['orient_without'])} rad")
+    return Claim("C7", "figs. 4.1-4.3: op-space SMC with `0.9 N`: error grows only slightly; "
+                 "without SMC far worse", f, checks, text, "test_claims.py::test_c7")
+
+
+def c8() -> Claim:
+    p40, mp40, _ = run("fig4_5_smpc_delay_40ms")
+    n40, _, _ = run("fig4_5_smpc_delay_40ms_no_prediction")
+    p1, mp1, _ = run("fig4_5_smpc_delay_locked")
+    n1, _, _ = run("fig4_5_smpc_delay_no_prediction")
+    lost40 = float(np.abs(n40.pose[:, :3] - n40.reference["x_ref"]).max())
+    f = {"pred40": max_err(p40), "lost40": lost40, "diverged40": float(not n40.success),
+         "locked40": float(max(mp40["constraints"]["locked_max_dev"])),
+         "pred1": max_err(p1), "locked1": float(max(mp1["constraints"]["locked_max_dev"])),
+         "nopred1": max_err(n1), "tv_nopred1": tv(n1), "tv_pred1": tv(p1)}
+    checks = [
+        Check("40 ms, no prediction: max error", f["lost40"], ">", 0.3,
+              "loss of control: 0.3 m, half the arm's reach"),
+        Check("40 ms, predictive: max error", f["pred40"], "<", 0.06,
+              "tracks: 6 cm on a 20 cm move at a 20 ms control period"),
+        Check("40 ms: lost / predictive", f["lost40"] / f["pred40"], ">", 10,
+              "prediction makes the difference: an order of magnitude"),
+        Check("40 ms: locked joints", f["locked40"], "<", 0.15,
+              "locked joints stay (0.15 rad at a 20 ms period)"),
+        Check("1 ms, predictive: max error", f["pred1"], "<", 0.01, "tracks: 1 cm"),
+        Check("1 ms: locked joints", f["locked1"], "<", 5e-3, "locked joints stay: 5 mrad"),
+        Check("1 ms, no prediction: max error", f["nopred1"], ">", 0.3,
+              "the thesis: loss of control at its (unstated) period", required=False),
+    ]
+    text = (f"At a 40 ms delay (Ts = 20 ms, d = 2): without prediction the arm is lost "
+            f"({_g(f['lost40'])} m off" + (", then the state diverges" if f["diverged40"]
+                                           else "") +
+            f"); predictive SMPC tracks (max error {_g(f['pred40'] * 100)} cm) with the locked "
+            f"joints within {_g(f['locked40'])} rad. At Ts = 1 ms (a 2 ms delay) the loss of "
+            f"control does not reproduce: predictive max error {_g(f['pred1'] * 1e3)} mm, "
+            f"locked joints within {_g(f['locked1'])} rad; without prediction the delay puts "
+            f"a limit cycle on the torque (variation {_g(f['tv_nopred1'], 3)} vs "
+            f"{_g(f['tv_pred1'])} N m/s, {_g(f['tv_nopred1'] / f['tv_pred1'])}x) but tracking "
+            f"is kept ({_g(f['nopred1'] * 1e3)} mm)")
+    return Claim("C8", "fig. 4.5: delay without prediction: loss of control; predictive SMPC "
+                 "tracks; locked joints stay", f, checks, text, "test_claims.py::test_c8")
+
+
+NULL_SPACE = ("fig4_8_null_space_velocity", "fig4_8_null_space_one_step",
+              "fig4_11_simplified_surface")
+
+
+def c9() -> Claim:
+    runs = [run(n) for n in NULL_SPACE]
+    errs = [max_err(r) for r, _, _ in runs]
+    tails = [float(np.abs(r.signals["sigma"][-len(r.t) // 5:]).max()) for r, _, _ in runs]
+    orients = [float(max(m["constraints"]["orientation_max_dev"])) for _, m, _ in runs]
+    f = {"err_418": errs[0], "err_419": errs[1], "err_simpl": errs[2],
+         "sigma_tail": max(tails), "orient": max(orients), "spread": max(errs) / min(errs)}
+    checks = [
+        Check("max error, worst surface", max(errs), "<", 0.01, "each tracks: under 1 cm"),
+        Check("|sigma| over the last 20%, worst", f["sigma_tail"], "<", 1e-3,
+              "each converges"),
+        Check("held angles, worst", f["orient"], "<", 0.02, "orientation held: 20 mrad"),
+        Check("max / min max error", f["spread"], "<", 6,
+              "alike: within a factor 6 (the bound this claim was first stated with)",
+              required=False),
+    ]
+    text = (f"all three track and converge: max error {_g(errs[0] * 1e3)} (4.18) / "
+            f"{_g(errs[1] * 1e3)} (4.19, one-step) / {_g(errs[2] * 1e3)} (simplified) mm, "
+            f"`|sigma|` over the last 20% below {_g(f['sigma_tail'])}; \"alike\": a "
+            f"{_g(f['spread'])}x spread in max error")
+    return Claim("C9", "figs. 4.8-4.12: the null-space surfaces perform alike; the simplified "
+                 "surface converges", f, checks, text, "test_claims.py::test_c9")
+
+
+def c10() -> Claim:
+    fr = run("fig4_14_smpc_friction")[0]
+    nofr = run("fig4_14_smpc_friction", "plant.friction=false", 'model.friction="none"',
+               "controller.friction_compensation=false")[0]
+    hi = run("fig4_14_smpc_friction", "controller.W=20")[0]
+    smooth = run("fig4_16_smooth_sta_friction")[0]
+    j4 = slice(0, 4)
+    f = {"tv_fr": tv(fr), "tv_nofr": tv(nofr), "err_w2": max_err(fr), "err_w20": max_err(hi),
+         "tv4_w2": tv(fr, j4), "tv4_w20": tv(hi, j4), "tv4_smooth": tv(smooth, j4),
+         "wrist_share": tv(fr, [4, 6]) / tv(fr)}
+    checks = [
+        Check("torque TV with / without friction", f["tv_fr"] / f["tv_nofr"], ">", 20,
+              "friction adds chattering: more than an order of magnitude"),
+        Check("max error W = 20 / W = 2", f["err_w20"] / f["err_w2"], "<", 0.75,
+              "the trade-off: a higher gain tracks better (by a quarter at least)"),
+        Check("joints 1-4 TV W = 20 / W = 2", f["tv4_w20"] / f["tv4_w2"], ">", 1.0,
+              "... and chatters more"),
+        Check("joints 1-4 TV smoothed / plain STA", f["tv4_smooth"] / f["tv4_w2"], "<", 1.0,
+              "the smoothed STA is smoother"),
+        Check("joints 1-4 TV smoothed / plain STA (20% less)", f["tv4_smooth"] / f["tv4_w2"],
+              "<", 0.8, "the thesis's fig. 4.16 shows a considerable improvement: at least "
+              "20%", required=False),
+    ]
+    text = (f"friction (5% model error, compensated) raises the torque variation from "
+            f"{_g(f['tv_nofr'])} to {_g(f['tv_fr'], 4)} N m/s ({_g(100 * f['wrist_share'])}% of "
+            f"it on wrist joints 5 and 7); "
+            f"W = 2 -> 20: max error {_g(f['err_w2'] * 1e3)} -> {_g(f['err_w20'] * 1e3)} mm, "
+            f"joints 1-4 variation {_g(f['tv4_w2'], 3)} -> {_g(f['tv4_w20'], 3)} N m/s (the "
+            f"trade-off); smoothed STA: joints 1-4 variation {_g(f['tv4_w2'], 3)} -> "
+            f"{_g(f['tv4_smooth'], 3)} N m/s "
+            f"({_g(100 * (1 - f['tv4_smooth'] / f['tv4_w2']))}% smoother)")
+    return Claim("C10", "figs. 4.14-4.16: friction adds chattering; smoothed STA smoother; "
+                 "gain trade-off", f, checks, text, "test_claims.py::test_c10")
+
+
+#: every claim, in the README's order
+CLAIMS: dict[str, Callable[[], Claim]] = {
+    "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
+    "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
+}
+
+TABLE_HEADER = ("| id | claim | status | what opspace measures | test |\n"
+                "|----|-------|--------|-----------------------|------|")
+#: rows for what is not built yet (no figures)
+PENDING_ROWS = ("| C11-C14 | chapter 5 (torque filter, 3rd order) | not built yet | | |",)
+
+
+def table(claims: list[Claim] | None = None) -> str:
+    """The README's claims table (markdown)."""
+    claims = claims if claims is not None else [fn() for fn in CLAIMS.values()]
+    return "\n".join([TABLE_HEADER, *(c.row() for c in claims), *PENDING_ROWS])

@@ -1,0 +1,172 @@
+"""The thesis's claims (README table), asserted on the figures of :mod:`opspace.claims`.
+
+Each claim's checks carry their bounds and the reasons for them; a claim's required checks
+must hold. A check with ``required=False`` is the thesis's statement where it does not
+reproduce here; its failure makes the claim "partly reproduced" (asserted, so that the
+README's status changes when the measurement does). The README's table must equal the report
+(``tools/claims_report.py``) up to the rounding of its printed digits.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+from opspace import claims
+
+ROOT = Path(__file__).resolve().parent.parent
+_CACHE: dict = {}
+
+
+def claim(cid: str) -> claims.Claim:
+    if cid not in _CACHE:
+        _CACHE[cid] = claims.CLAIMS[cid]()
+    return _CACHE[cid]
+
+
+def assert_required(c: claims.Claim) -> None:
+    bad = c.failing(required=True)
+    assert not bad, f"{c.id}: " + "; ".join(str(ch) for ch in bad)
+
+
+#: the claims that do not fully reproduce here, with the check that falls short (README)
+PARTLY = {"C2": {"sigmoid / saturation steady TV",
+                 "near the limit: sigmoid / saturation TV (40% less)"},
+          "C8": {"1 ms, no prediction: max error"},
+          "C9": {"max / min max error"},
+          "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"}}
+
+
+@pytest.mark.parametrize("cid", list(claims.CLAIMS))
+def test_claim_required_checks_hold_and_status_is_as_stated(cid):
+    c = claim(cid)
+    assert_required(c)
+    short = {ch.name for ch in c.failing(required=False)}
+    assert short == PARTLY.get(cid, set()), (cid, [str(ch) for ch in c.checks])
+    assert c.status == ("partly reproduced" if cid in PARTLY else "reproduced")
+
+
+def test_c1():
+    """Exact model: the error goes to zero; 0.9 N: a non-decaying offset."""
+    f = claim("C1").figures
+    assert f["exact_final"] < 1e-6 and f["unc_final"] > 1e-2 and f["unc_decay"] > 0.9
+
+
+def test_c2():
+    """sign -> saturation cuts chattering by > 1000x with tracking kept; the sigmoid is
+    smoother than saturation only near the stability limit."""
+    f = claim("C2").figures
+    assert f["tv_sign"] > 1e3 * f["tv_sat"]
+    assert f["near_sig"] < f["near_sat"] and f["near_sign"] > 100 * f["near_sat"]
+
+
+def test_c3():
+    f = claim("C3").figures
+    assert f["tv_sta"] < f["tv_sign"] / 50 and f["t_conv"] < 1.5
+
+
+def test_c4():
+    f = claim("C4").figures
+    assert f["ismc_sigma0"] < 1e-12 and f["std_err"] > 10 * f["ismc_err"]
+
+
+def test_c5():
+    f = claim("C5").figures
+    assert f["p2p_min"] > 0.01 and f["sustained"] < 0.3 and f["no_delay"] < 1e-5
+
+
+def test_c6():
+    f = claim("C6").figures
+    assert f["s_ratio"] > 10 and f["e_ratio"] > 10
+
+
+def test_joint_limits():
+    assert_required(claim("limits"))
+
+
+def test_exact():
+    assert_required(claim("exact"))
+
+
+def test_shaping():
+    assert claim("shaping").figures["dev"] < 0.02
+
+
+def test_c7():
+    f = claim("C7").figures
+    assert f["with"] < 0.01 and f["without"] > 10 * f["with"]
+
+
+def test_c8():
+    """At a 40 ms delay prediction keeps control that is otherwise lost."""
+    f = claim("C8").figures
+    assert f["lost40"] > 0.3 and f["pred40"] < 0.06 and f["lost40"] > 10 * f["pred40"]
+
+
+def test_delay_without_prediction_at_1ms_puts_a_limit_cycle_on_the_torque():
+    """Not the thesis's loss of control (it does not reproduce at Ts = 1 ms), but what the
+    2 ms delay does without prediction: the torque variation >= 10x the predictive one's,
+    tracking kept (< 1 cm)."""
+    f = claim("C8").figures
+    assert f["tv_nopred1"] > 10 * f["tv_pred1"]
+    assert f["nopred1"] < 0.01 and f["pred1"] < 0.01
+
+
+def test_c9():
+    f = claim("C9").figures
+    assert max(f["err_418"], f["err_419"], f["err_simpl"]) < 0.01 and f["sigma_tail"] < 1e-3
+
+
+def test_c10():
+    f = claim("C10").figures
+    assert f["tv_fr"] > 20 * f["tv_nofr"] and f["err_w20"] < 0.75 * f["err_w2"]
+    assert f["tv4_w20"] > f["tv4_w2"] and f["tv4_smooth"] < f["tv4_w2"]
+
+
+# -- the README ------------------------------------------------------------------------------
+_NUM = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def _ulp(token: str) -> float:
+    """One unit in the last printed digit of ``token`` (e.g. "0.031" -> 0.001, "2.8e4" -> 1e3)."""
+    mant, _, exp = token.lower().partition("e")
+    dec = len(mant.split(".")[1]) if "." in mant else 0
+    if dec == 0 and not exp:  # an integer: 1547 to 4 digits (ulp 1), 1500 to 2 (ulp 100)
+        digits = mant.lstrip("+-")
+        return 10.0 ** (len(digits) - len(digits.rstrip("0")))
+    return 10.0 ** (-dec + (int(exp) if exp else 0))
+
+
+def agree(readme: str, report: str) -> list[str]:
+    """Differences between two renderings beyond rounding: the text around the numbers must be
+    equal, and each pair of numbers within one unit of the last printed digit."""
+    a, b = _NUM.split(readme), _NUM.split(report)
+    if a != b:
+        return [f"text differs: {x!r} vs {y!r}" for x, y in zip(a, b, strict=False) if x != y][:3] \
+            or ["text differs in length"]
+    out = []
+    for x, y in zip(_NUM.findall(readme), _NUM.findall(report), strict=True):
+        if abs(float(x) - float(y)) > max(_ulp(x), _ulp(y)) * (1 + 1e-9):
+            out.append(f"{x} vs {y}")
+    return out
+
+
+def test_number_comparison_detects_a_change_beyond_rounding():
+    assert agree("a 0.031 b 2.8e4 c", "a 0.032 b 2.9e4 c") == []
+    assert agree("a 0.031 b", "a 0.034 b") == ["0.031 vs 0.034"]
+    assert agree("a 0.031 b", "a 0.031 c") != []
+
+
+def test_readme_claims_table_matches_the_report():
+    spec = importlib.util.spec_from_file_location("claims_report",
+                                                  ROOT / "tools" / "claims_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    readme = mod.readme_table((ROOT / "README.md").read_text())
+    report = claims.table([claim(cid) for cid in claims.CLAIMS])
+    diffs = agree(readme, report)
+    assert not diffs, ("README claims table is stale; regenerate it with "
+                       f"`python tools/claims_report.py --write-readme`: {diffs[:5]}")
