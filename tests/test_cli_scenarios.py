@@ -11,6 +11,7 @@ import tomli_w
 from opspace.cli import main
 from opspace.result import Result
 from opspace.scenario import Scenario, _drop_none, catalogue, load_scenario
+from opspace.verdict import EXIT_CODES
 
 BASE = "fig2_4a_id_exact"
 
@@ -27,8 +28,8 @@ def _err(capsys, argv):
     ("robot.q0=[0.0, 0.1]", "robot.q0", "expected 7 values"),
     ("controller.kp=[1, 2, 3]", "controller.kp", "expected 7 values"),
     ("plant.wrench.value=[1, 2]", "plant.wrench.value", "expected 6 values"),
-    ("Ts=0", "Ts", "> 0"),
-    ("Ts=-0.001", "Ts", "> 0"),
+    ("Ts=0", "Ts", "between 1e-05 and 1 [s]"),
+    ("Ts=-0.001", "Ts", "between 1e-05 and 1 [s]"),
     ("duration=-1", "duration", "> 0"),
     ("controller.kp=-5", "controller.kp", "> 0"),
     ("controller.kv=0", "controller.kv", "> 0"),
@@ -37,7 +38,7 @@ def _err(capsys, argv):
     ("controller.type=magic", "controller.type", "one of"),
     ("plant.filter=F9", "plant.filter", "one of"),
     ("plant.filter={num=[1.0], den=[1.0, -2.0]}", "plant.filter.den", "stable"),
-    ("plant.delay=-1", "plant.delay", ">= 0"),
+    ("plant.delay=-1", "plant.delay", "integer between 0 and 1000"),
     ("plant.friction=3", "plant.friction", "true or false"),
     ("controller.q_final=[9, 0, 0, 0, 0, 0, 0]", "controller.q_final", "joint limits"),
     ("robot.q0=[0, 3, 0, 0, 0, 0, 0]", "robot.q0", "joint limits"),
@@ -47,12 +48,12 @@ def _err(capsys, argv):
     ("plant.measurement.velocity=guess", "plant.measurement.velocity", "one of"),
     ("substeps=1.5", "substeps", "integer"),
     ("robot=3", "robot", "table"),
-    ("Ts=10", "duration", "at least one control period"),
-    ("Ts=1e-7", "Ts", ">= 1e-5"),
-    ("substeps=100000", "substeps", "<= 1000"),
+    ("Ts=0.5", "duration", "at least one control period"),
+    ("Ts=1e-7", "Ts", "between 1e-05 and 1"),
+    ("substeps=100000", "substeps", "integer between 1 and 1000"),
     ("plant.delay=100000000", "plant.delay", "control steps"),
     ('controller.type=["a"]', "controller.type", "one of"),
-    ("plant.filter={num=[1.0], den=[nan, 1.0]}", "plant.filter.den", "finite numbers"),
+    ("plant.filter={num=[1.0], den=[nan, 1.0]}", "plant.filter.den", "finite number"),
     ("plant.wrench.t_off=0.0", "plant.wrench.t_off", "later than t_on"),
     ('name="a/../b"', "name", "letters, digits"),
     ('robot.urdf="/nonexistent.urdf"', "robot.urdf", "not a file"),
@@ -99,6 +100,41 @@ def test_show_prints_complete_toml_that_loads_back(capsys):
     assert Scenario(data).data == load_scenario(BASE).data
 
 
+def test_show_prints_one_line_per_vector(capsys):
+    """A 7-joint scenario's vectors each on one line; the text loads back as the same table."""
+    for name in ("default", "fig4_5_smpc_delay_locked", BASE):
+        assert main(["show", name, "--set", "plant.filter={num=[1.0], den=[0.01, 1.0]}"]) == 0
+        text = capsys.readouterr().out
+        lines = text.splitlines()
+        assert not [ln for ln in lines if ln.rstrip().endswith(("[", ","))]
+        sc = load_scenario(name, ["plant.filter={num=[1.0], den=[0.01, 1.0]}"])
+        assert tomllib.loads(text) == _drop_none(sc.data)
+        assert Scenario(tomllib.loads(text)).data == sc.data
+        q0 = next(ln for ln in lines if ln.startswith("q0 = "))
+        assert q0 == "q0 = " + str([float(x) for x in sc.data["robot"]["q0"]])
+        assert "den = [0.01, 1.0]" in lines
+    assert "locked_joints = [5, 6, 7]" in main_out(["show", "fig4_5_smpc_delay_locked"],
+                                                   capsys).splitlines()
+
+
+def main_out(argv, capsys) -> str:
+    assert main(argv) == 0
+    return capsys.readouterr().out
+
+
+def test_default_names_the_default_scenario(capsys, tmp_path):
+    from opspace.scenario import DEFAULT_SCENARIO
+
+    assert main_out(["show", "default"], capsys) == main_out(["show", DEFAULT_SCENARIO],
+                                                             capsys)
+    out = main_out(["run", "default", "--duration", "0.002", "--out", str(tmp_path),
+                    "--quiet", "--no-plots"], capsys)
+    assert out.startswith(f"scenario {DEFAULT_SCENARIO} ")
+    listing = main_out(["list"], capsys)
+    line = next(ln for ln in listing.splitlines() if ln.startswith(DEFAULT_SCENARIO))
+    assert "`opspace run default`" in line
+
+
 def test_list_names_every_catalogue_scenario(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
@@ -142,8 +178,11 @@ def test_default_run_prints_metrics_and_writes_files(capsys, tmp_path):
     ("controller.locked_joints=[9]", "controller.locked_joints", "between 1 and 7"),
     ("controller.locked_joints=[5.5]", "controller.locked_joints", "between 1 and 7"),
     ("controller.M=[1, 2]", "controller.M", "expected 1 or 3 values"),
-    ("controller.K=-1", "controller.K", "positive-definite"),
-    ("controller.D=[10, 0, 10]", "controller.D", "positive-definite"),
+    ("controller.K=-1", "controller.K", "> 0"),
+    ("controller.D=[10, 0, 10]", "controller.D", "> 0"),
+    ("controller.D=1e6", "controller.D", "fastest pole is 1e+06 rad/s, above 1/Ts = 1000"),
+    ("controller.K=1e8", "controller.K", "fastest pole is 1e+04 rad/s"),
+    ("controller.M=1e-9", "controller.D", "lower D/M"),
     ("controller.x_d=[3.0, 0.0, 0.5]", "controller.x_d", "unreachable"),
     ('controller.null_space="foo"', "controller.null_space", "one of velocity"),
     ('controller.switching="tanh"', "controller.switching", "one of"),
@@ -179,18 +218,171 @@ def test_bad_output_folder_is_refused_before_the_run(capsys, tmp_path):
     assert code == 2 and err.startswith(f"opspace: error: --out = '{f}'")
 
 
-def test_a_diverging_run_keeps_its_result_and_exits_3(capsys, tmp_path):
-    """The 40 ms-delay scenario without prediction diverges: exit 3, every file written, the
-    saved result holds the run up to the divergence and says why it stopped."""
+def test_a_lost_run_keeps_its_result_and_exits_with_its_verdict(capsys, tmp_path):
+    """The 40 ms-delay scenario without prediction loses control: every file is written,
+    the summary prints the verdict, and the exit code is the verdict's (not 0)."""
     code = main(["run", "fig4_5_smpc_delay_40ms_no_prediction", "--out", str(tmp_path),
                  "--quiet", "--no-plots"])
-    assert code == 3
-    err = capsys.readouterr().err
-    assert "run stopped early" in err
+    out = capsys.readouterr().out
+    v = json.loads((tmp_path / "metrics.json").read_text())["verdict"]
+    assert v["verdict"] in ("diverged", "tracking_lost", "limits_hit", "constraint_violated")
+    assert code == v["exit_code"] == EXIT_CODES[v["verdict"]] != 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("verdict: "))
+    assert line.startswith(f"verdict: {v['verdict']} (") and v["reasons"][0] in line
+    assert Result.load(tmp_path).q.shape[0] > 10
+
+
+def _sabotaged(monkeypatch, after: int, what):
+    """Make every built controller call ``what(meas, original_step)`` after ``after`` steps."""
+    orig_build = Scenario.build
+
+    def build(self):
+        b = orig_build(self)
+        step, calls = b.controller.step, {"n": 0}
+
+        def sabotaged(meas):
+            calls["n"] += 1
+            return step(meas) if calls["n"] <= after else what(meas, step)
+
+        b.controller.step = sabotaged
+        return b
+
+    monkeypatch.setattr(Scenario, "build", build)
+
+
+def test_a_diverging_run_keeps_its_result_and_exits_3(capsys, monkeypatch, tmp_path):
+    _sabotaged(monkeypatch, 20, lambda meas, step: step(meas) * np.nan)
+    code = main(["run", BASE, "--duration", "0.1", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"])
+    cap = capsys.readouterr()
+    assert code == 3 == EXIT_CODES["diverged"]
+    assert "verdict: diverged (non-finite torque command at t = " in cap.out
+    assert "run stopped early" in cap.err and "Traceback" not in cap.err
     back = Result.load(tmp_path)
-    assert not back.success and "diverged" in back.meta["message"]
-    assert 10 < len(back.t) < 150  # stopped before the 3 s (150 steps) end
+    assert not back.success and len(back.t) == 21
     assert json.loads((tmp_path / "metrics.json").read_text())["success"] is False
+
+
+def _boom(meas, step):
+    raise OverflowError("boom")
+
+
+def test_an_exception_in_a_step_saves_then_shows_the_traceback_exit_1(capsys, monkeypatch,
+                                                                      tmp_path):
+    _sabotaged(monkeypatch, 20, _boom)
+    code = main(["run", BASE, "--duration", "0.1", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"])
+    cap = capsys.readouterr()
+    assert code == 1 == EXIT_CODES["error"]
+    assert "verdict: error (OverflowError: boom at t = " in cap.out
+    assert "Traceback (most recent call last)" in cap.err
+    assert cap.err.rstrip().endswith("OverflowError: boom")
+    for f in ("result.npz", "result.json", "metrics.json", "scenario.toml"):
+        assert (tmp_path / f).is_file(), f
+    back = Result.load(tmp_path)
+    assert len(back.t) == 20 and back.meta["events"][0]["kind"] == "error"
+
+
+def test_debug_reraises_the_run_exception_after_saving(capsys, monkeypatch, tmp_path):
+    _sabotaged(monkeypatch, 5, _boom)
+    with pytest.raises(OverflowError, match="boom"):
+        main(["run", BASE, "--duration", "0.1", "--out", str(tmp_path), "--quiet",
+              "--no-plots", "--debug"])
+    assert "Traceback" not in capsys.readouterr().err  # raised, not printed
+    assert len(Result.load(tmp_path).t) == 5
+    assert (tmp_path / "metrics.json").is_file()
+
+
+def test_a_bug_outside_the_run_shows_its_traceback(capsys, monkeypatch, tmp_path):
+    """Not a user mistake: its traceback and exit 1 (with --debug: it propagates); never a
+    one-line 'error' nor a silent exit. Nothing is written."""
+    def broken(self):
+        raise RuntimeError("bug in a builder")
+
+    monkeypatch.setattr(Scenario, "build", broken)
+    out = tmp_path / "out"
+    for cmd in (["run", BASE, "--out", str(out)], ["show", BASE]):
+        assert main(cmd) == 1
+        err = capsys.readouterr().err
+        assert "Traceback (most recent call last)" in err
+        assert err.rstrip().endswith("RuntimeError: bug in a builder")
+        with pytest.raises(RuntimeError, match="bug in a builder"):
+            main([*cmd, "--debug"])
+    assert not out.exists()
+
+
+def test_a_bug_in_the_metrics_still_saves_the_run(capsys, monkeypatch, tmp_path):
+    import opspace.cli as cli
+
+    def broken(res):
+        raise ZeroDivisionError("metrics bug")
+
+    monkeypatch.setattr(cli, "compute_metrics", broken)
+    assert main(["run", BASE, "--duration", "0.01", "--out", str(tmp_path), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.rstrip().endswith("ZeroDivisionError: metrics bug")
+    assert len(Result.load(tmp_path).t) == 10 and (tmp_path / "scenario.toml").is_file()
+    assert not (tmp_path / "metrics.json").exists()
+
+
+def test_show_validates_like_run(capsys):
+    """The builders' checks (reachability, lengths, solver names) apply to `show` too."""
+    for override in ("controller.x_d=[3.0, 0.0, 0.5]", "controller.M=[1, 2]",
+                     'controller.solver="cplex"', "controller.D=1e9"):
+        assert main(["show", "default", "--set", override]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"opspace: error: {override.split('=')[0]} = "), err
+
+
+def test_the_exit_code_is_the_verdicts(capsys, monkeypatch, tmp_path):
+    import opspace.cli as cli
+
+    real = cli.compute_metrics
+
+    def fake(res):
+        m = real(res)
+        m["verdict"] = {"verdict": "limits_hit", "exit_code": 5, "reasons": [
+            "joint 3 hit its end stop at t = 1.23 s", "joint 4 went past its limit"]}
+        return m
+
+    monkeypatch.setattr(cli, "compute_metrics", fake)
+    assert main(["run", BASE, "--duration", "0.01", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"]) == 5
+    out = capsys.readouterr().out
+    assert ("verdict: limits_hit (joint 3 hit its end stop at t = 1.23 s; joint 4 went past "
+            "its limit)") in out.splitlines()
+
+
+def test_a_good_run_says_ok_and_exits_0(capsys, tmp_path):
+    assert main(["run", BASE, "--duration", "0.05", "--out", str(tmp_path), "--quiet",
+                 "--no-plots"]) == 0
+    assert "verdict: ok" in capsys.readouterr().out.splitlines()
+
+
+def test_the_exit_codes_are_documented(capsys):
+    import re
+
+    import opspace.cli as cli
+
+    for argv in (["--help"], ["run", "--help"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 0
+        text = capsys.readouterr().out
+        for doc in (text, cli.__doc__):
+            for verdict, code in EXIT_CODES.items():
+                assert re.search(rf"^\s+{code}\s+{verdict}\b", doc, re.M), (verdict, argv)
+            assert re.search(r"^\s+2\s+bad input", doc, re.M)
+    assert 2 not in EXIT_CODES.values()
+
+
+def test_argument_errors_are_one_line(capsys):
+    for argv in (["run", "--duration", "abc"], ["run", "--bogus"], ["show"],
+                 ["run", BASE, "--duration"], ["show", BASE, "extra"]):
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, (argv, err)
+        assert err.startswith("opspace: error: ") and "--help" in err
 
 
 def test_an_exception_inside_a_step_keeps_the_run(tmp_path):

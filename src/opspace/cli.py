@@ -1,22 +1,52 @@
 """Command line: ``opspace run | list | show``.
 
-Exit codes: 0 success; 2 invalid scenario or arguments (one-line message); 3 the run
-stopped early (diverged or interrupted; the partial result is still saved).
+Exit codes of ``opspace run`` (the verdict of the run, see :mod:`opspace.verdict`; every
+file is written first, also for a run that did not end well):
+
+  0    ok                   the run completed and kept control
+  1    error                an exception inside a controller or plant step (a programming
+                            error: the partial result is saved, then the traceback shown),
+                            or any other unexpected exception (its traceback)
+  2    bad input            an invalid scenario, option or file: one line on stderr, nothing
+                            written, nothing run
+  3    diverged             a non-finite torque command or plant state
+  4    tracking_lost        the impedance tracking error left the loss-of-control bounds
+  5    limits_hit           a joint hit its end stop or went past a position limit
+  6    constraint_violated  a locked joint or a held Euler angle left its bound
+  130  interrupted          Ctrl-C (the partial result is saved)
+
+``opspace list`` and ``opspace show`` exit with 0, 1 or 2 alike. ``--debug`` re-raises an
+exception from inside the run (after saving) and lets any unexpected one propagate.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+import traceback
 from pathlib import Path
 
-from .errors import OpspaceError, ScenarioError
+from .errors import OpspaceError, ScenarioError, UsageError
 from .metrics import compute_metrics
 from .plots import plot_result
 from .scenario import DEFAULT_SCENARIO, catalogue, load_raw, load_scenario
 from .simulate import simulate
+
+EXIT_CODES_HELP = """\
+exit codes (opspace run: the verdict of the run; files are written first):
+  0    ok                   the run completed and kept control
+  1    error                an exception inside a step (partial result saved, traceback
+                            shown) or any other unexpected exception
+  2    bad input            invalid scenario, option or file (one line, nothing written)
+  3    diverged             non-finite torque command or plant state
+  4    tracking_lost        the tracking error left the loss-of-control bounds
+  5    limits_hit           a joint hit its end stop or went past a position limit
+  6    constraint_violated  a locked joint or a held Euler angle left its bound
+  130  interrupted          Ctrl-C (partial result saved)
+"""
 
 EPILOG = """\
 examples:
@@ -24,12 +54,30 @@ examples:
   opspace run fig2_4a_id_exact --duration 2
   opspace run my.toml --set plant.delay=2 --set model.n_scale=0.9
   opspace list                              the scenario catalogue
-  opspace show fig2_4a_id_exact             the full TOML, defaults filled in
-"""
+  opspace show default                      the full TOML, defaults filled in
+
+""" + EXIT_CODES_HELP
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument error is one line (a UsageError, exit code 2), not usage + message."""
+
+    def error(self, message: str):
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def _duration(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds > 0")
+    return v
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="opspace", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Robust operational-space impedance control of robot arms, in "
                     "simulation: run a scenario, get metrics, plots and data. Without a "
@@ -37,11 +85,15 @@ def _parser() -> argparse.ArgumentParser:
         epilog=EPILOG.format(default=DEFAULT_SCENARIO))
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     r = sub.add_parser("run", help="simulate a scenario, print and save its metrics",
-                       description="Simulate a scenario (a catalogue name or a TOML file; "
-                                   f"none: {DEFAULT_SCENARIO}). Writes result.npz/.json, "
-                                   "metrics.json and PNG plots into the output folder.")
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Simulate a scenario (a catalogue name, `default` or a "
+                                   f"TOML file; none: {DEFAULT_SCENARIO}). Writes "
+                                   "result.npz/.json, metrics.json and PNG plots into the "
+                                   "output folder and prints the metrics and the verdict.",
+                       epilog=EXIT_CODES_HELP)
     r.add_argument("scenario", nargs="?", default=None, metavar="NAME|FILE")
-    r.add_argument("--duration", type=float, metavar="S", help="override duration [s]")
+    r.add_argument("--duration", type=_duration, metavar="S",
+                   help="override duration [s] (> 0)")
     r.add_argument("--out", metavar="DIR",
                    help="output folder (default: runs/NAME-YYYYmmdd-HHMMSS)")
     r.add_argument("--set", dest="overrides", action="append", default=[],
@@ -50,11 +102,18 @@ def _parser() -> argparse.ArgumentParser:
                         "e.g. --set controller.kp=50; repeatable")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--debug", action="store_true",
+                   help="re-raise an exception from inside the run (after saving the "
+                        "result) and let any unexpected exception propagate")
     sub.add_parser("list", help="list the scenario catalogue")
-    s = sub.add_parser("show", help="print a scenario's full TOML with defaults filled in")
-    s.add_argument("scenario", metavar="NAME|FILE")
+    s = sub.add_parser("show", help="print a scenario's full TOML with defaults filled in "
+                                    "(validated like `run`)")
+    s.add_argument("scenario", metavar="NAME|FILE", help="a catalogue name, `default` or a "
+                                                         "TOML file")
     s.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE")
+    s.add_argument("--debug", action="store_true",
+                   help="let any unexpected exception propagate")
     return p
 
 
@@ -89,7 +148,17 @@ def _summary(metrics: dict) -> str:
     lines.append(f"controller step: median {c['ctrl_step_median_us']:.0f} us, "
                  f"p99 {c['ctrl_step_p99_us']:.0f} us"
                  + (f"; {sps:.2f} simulated s per wall s" if sps else ""))
+    lines.append(_verdict_line(metrics["verdict"]))
     return "\n".join(lines)
+
+
+def _verdict_line(v: dict, shown: int = 3) -> str:
+    """``verdict: NAME (first reasons; and N more in metrics.json)``."""
+    rs = [" ".join(str(r).split()) for r in v.get("reasons", [])]
+    text = "; ".join(rs[:shown])
+    if len(rs) > shown:
+        text += f"; and {len(rs) - shown} more in metrics.json"
+    return f"verdict: {v['verdict']}" + (f" ({text})" if text else "")
 
 
 def cmd_run(a) -> int:
@@ -110,54 +179,80 @@ def cmd_run(a) -> int:
     res = simulate(built.plant, built.controller, sc.data["duration"],
                    impedance=built.impedance, meta={"name": sc.name, "scenario": sc.data},
                    progress=not a.quiet)
-    metrics = compute_metrics(res)
+    (out / "scenario.toml").write_text(sc.to_toml())
+    try:
+        metrics = compute_metrics(res)
+    except Exception:  # a bug in the metrics must not lose the run: save it, then fail
+        res.save(out)
+        print(f"opspace: the metrics failed; the result (without them) is in {out}",
+              file=sys.stderr)
+        raise
     res.meta["metrics"] = metrics
     npz, js = res.save(out)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    (out / "scenario.toml").write_text(sc.to_toml())
-    plots = [] if a.no_plots else plot_result(res, out)
     print(_summary(metrics))
+    plots = [] if a.no_plots else plot_result(res, out)
     print(f"wrote {npz}, {js}, {out / 'metrics.json'}, {out / 'scenario.toml'}"
           + (f" and {len(plots)} plots ({', '.join(p.name for p in plots)})" if plots else ""))
     if not res.success:
         print(f"run stopped early: {res.meta['message']}", file=sys.stderr)
-        return 3
-    return 0
+    if res.error is not None:
+        if a.debug:
+            a.reraise = res.error  # raised by main, outside its handlers
+        else:
+            traceback.print_exception(res.error, file=sys.stderr)
+    return int(metrics["verdict"]["exit_code"])
 
 
 def cmd_list(a) -> int:
     for name, path in catalogue().items():
         raw, _ = load_raw(str(path))
-        mark = "  (default)" if name == DEFAULT_SCENARIO else ""
+        mark = "  [`opspace run`, `opspace run default`]" if name == DEFAULT_SCENARIO else ""
         print(f"{name:34s} {raw.get('description', '')}{mark}")
     return 0
 
 
 def cmd_show(a) -> int:
-    print(load_scenario(a.scenario, a.overrides).to_toml(), end="")
+    sc = load_scenario(a.scenario, a.overrides)
+    sc.build()  # validates exactly like `run` (the builders check targets, lengths, ...)
+    print(sc.to_toml(), end="")
     return 0
 
 
+COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show}
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = _parser()
     args = list(argv if argv is not None else sys.argv[1:])
-    if not args or (args[0] not in ("run", "list", "show") and args[0] not in ("-h", "--help")):
+    if not args or (args[0] not in COMMANDS and args[0] not in ("-h", "--help")):
         args = ["run", *args]  # `opspace`, `opspace NAME ...`, `opspace --duration 2`
-    a = p.parse_args(args)
-    cmd = a.command
+    a = None
     try:
-        return {"run": cmd_run, "list": cmd_list, "show": cmd_show}[cmd](a)
-    except ScenarioError as exc:
-        print(f"opspace: error: {exc}", file=sys.stderr)
+        a = _parser().parse_args(args)
+        if a.command is None:
+            raise UsageError("a command is required: run, list or show (see `opspace "
+                             "--help`)")
+        a.reraise = None
+        code = COMMANDS[a.command](a)
+    except OpspaceError as exc:  # a user mistake (ScenarioError, UsageError, ...): one line
+        print(f"opspace: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    except OpspaceError as exc:
-        print(f"opspace: error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:  # outside the run (the run keeps its result and says so)
+        print("opspace: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # output piped into e.g. `head`: the files are already written
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception:  # a programming error: its traceback, never a silent exit
+        if getattr(a, "debug", False):
+            raise
+        traceback.print_exc()
+        return 1
+    if a.reraise is not None:
+        raise a.reraise
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,7 +15,17 @@ class ScenarioError(OpspaceError, ValueError):
 
     def __init__(self, field: str, value: object, allowed: str):
         self.field, self.value, self.allowed = field, value, allowed
-        super().__init__(f"{field} = {value!r}: {allowed}")
+        super().__init__(f"{field} = {_short_repr(value)}: {allowed}")
+
+
+def _short_repr(value: object, limit: int = 300) -> str:
+    """``repr(value)``, cut to ``limit`` characters (and safe for huge integers)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond sys.get_int_max_str_digits()
+        text = f"<an integer of about {int(value.bit_length() * 0.30103)} digits>" \
+            if isinstance(value, int) else f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class UnknownNameError(OpspaceError, KeyError):
@@ -35,3 +45,7 @@ class ModelError(OpspaceError, ValueError):
 
 class QPError(OpspaceError, RuntimeError):
     """A QP solver backend failed (infeasible, iteration limit, non-finite result)."""
+
+
+class UsageError(OpspaceError, ValueError):
+    """A command-line argument is invalid (a bad option, a missing or malformed value)."""

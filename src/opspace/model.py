@@ -11,6 +11,11 @@ in the order ``x, y, z, roll, pitch, yaw``. A task selects some of them.
 
 from __future__ import annotations
 
+import os
+import re
+import sys
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,6 +75,36 @@ class Kinematics:
         return np.concatenate([self.Jd_qd[:3], self.JdA_qd])[idx]
 
 
+@contextmanager
+def _stderr_fd_captured(into: list[str]):
+    """Redirect the process's file descriptor 2 (where C++ libraries write) to a temporary
+    file for the block; append what was written to ``into``. Without a usable fd 2, a no-op."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            into.append(tmp.read().decode(errors="replace"))
+
+
+def _one_line(text: str, limit: int = 200) -> str:
+    """C++ parser output as one short line: no "Error:" prefixes nor source locations."""
+    lines = [ln.strip() for ln in text.splitlines()]
+    lines = [re.sub(r"^(Error|Warning):\s*", "", ln) for ln in lines
+             if ln and not ln.startswith("at line ")]
+    out = " ".join(" ".join(lines).split())
+    return out if len(out) <= limit else out[: limit - 3] + "..."
+
+
 class RobotModel:
     """Kinematics and dynamics of a fixed-base arm with revolute/prismatic 1-DOF joints.
 
@@ -114,10 +149,13 @@ class RobotModel:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"urdf {str(path)!r}: no such file")
+        noise: list[str] = []
         try:
-            model = pin.buildModelFromUrdf(str(path))
+            with _stderr_fd_captured(noise):  # urdfdom prints its errors from C++ to fd 2
+                model = pin.buildModelFromUrdf(str(path))
         except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-            raise ModelError(f"urdf {str(path)!r}: cannot be parsed ({exc})") from None
+            said = _one_line(noise[0] if noise else "")
+            raise ModelError(f"urdf {str(path)!r}: cannot be parsed ({said or exc})") from None
         return cls(model, ee_frame, name=kw.pop("name", path.stem), **kw)
 
     def perturbed(self, n_scale: float = 1.0, mass_scale: float = 1.0,

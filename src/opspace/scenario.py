@@ -22,7 +22,17 @@ from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
 from .robots import ROBOTS, load_robot
-from .schema import Field, N, require, validate_section
+from .schema import (
+    MAX_DELAY_STEPS,
+    MAX_FILTER_ORDER,
+    MAX_SEED,
+    MAX_STEPS,
+    MAX_SUBSTEPS,
+    Field,
+    N,
+    require,
+    validate_section,
+)
 
 CATALOGUE = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_SCENARIO = "fig4_14_smpc_friction"
@@ -31,8 +41,9 @@ TOP = (
     Field("name", "str", "unnamed", "scenario name"),
     Field("description", "str", "", "what it shows"),
     Field("duration", "float", 5.0, "simulated time [s]", check="positive"),
-    Field("Ts", "float", 0.001, "control period [s]", check="positive"),
-    Field("substeps", "int", 4, "integrator steps per control period", check="positive"),
+    Field("Ts", "float", 0.001, "control period [s]", minimum=1e-5, maximum=1.0),
+    Field("substeps", "int", 4, "integrator steps per control period", minimum=1,
+          maximum=MAX_SUBSTEPS),
     Field("robot", "table", None), Field("plant", "table", None),
     Field("model", "table", None), Field("controller", "table", None),
 )
@@ -47,11 +58,19 @@ ROBOT = (
           choices=("world", "initial")),
 )
 PLANT = (
-    Field("delay", "int", 0, "torque delay [control steps]", check="nonnegative"),
+    Field("delay", "int", 0, "torque delay [control steps]", minimum=0,
+          maximum=MAX_DELAY_STEPS),
     Field("filter", "any", "none", "torque filter: none, F1, F2 or {num, den}"),
     Field("friction", "bool", False, "joint friction (4.20) on"),
     Field("saturate", "bool", True, "clip torques at the effort limits"),
     Field("wrench", "table", None), Field("measurement", "table", None),
+)
+FILTER = (  # plant.filter given as a table
+    Field("num", "vector", None, "numerator coefficients, powers of s, highest first",
+          length=None, broadcast=False, min_length=1, max_length=MAX_FILTER_ORDER + 1),
+    Field("den", "vector", None, "denominator coefficients, powers of s, highest first "
+          "(order >= 1: a static gain is no filter)", length=None, broadcast=False,
+          min_length=2, max_length=MAX_FILTER_ORDER + 1),
 )
 WRENCH = (
     Field("value", "vector", 0.0, "wrench [N, N m], world-aligned at the end-effector",
@@ -66,7 +85,7 @@ MEASUREMENT = (
     Field("velocity", "str", "exact", "qd source", choices=("exact", "difference")),
     Field("wrench", "str", "exact", "wrench measurement", choices=("none", "exact", "noisy")),
     Field("noise_h", "float", 0.0, "std [N]", check="nonnegative"),
-    Field("seed", "int", 0, "random seed", check="nonnegative"),
+    Field("seed", "int", 0, "random seed", minimum=0, maximum=MAX_SEED),
 )
 BELIEF = (
     Field("n_scale", "float", 1.0, "N_hat = n_scale N (thesis: 0.9)", check="positive"),
@@ -76,6 +95,12 @@ BELIEF = (
     Field("friction_scale", "float", 1.0, "friction model / true friction",
           check="positive"),
 )
+#: every fixed section by dotted path (the controller's fields depend on its type, see
+#: :data:`opspace.control.registry.CONTROLLERS`); "plant.filter" when it is a table
+SECTIONS: dict[str, tuple[Field, ...]] = {
+    "": TOP, "robot": ROBOT, "plant": PLANT, "plant.filter": FILTER, "plant.wrench": WRENCH,
+    "plant.measurement": MEASUREMENT, "model": BELIEF,
+}
 
 
 @dataclass
@@ -101,10 +126,42 @@ class Scenario:
         return self.data["name"]
 
     def to_toml(self) -> str:
-        return tomli_w.dumps(_drop_none(self.data))
+        return dumps_toml(_drop_none(self.data))
 
     def build(self) -> Built:
         return build(self.data)
+
+
+def dumps_toml(table: dict) -> str:
+    """TOML of a table like ``tomli_w.dumps``, but an array of scalars on one line
+    (``q0 = [0.0, 0.5, ...]``) instead of one element per line."""
+    lines: list[str] = []
+    _emit(table, [], lines)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _emit(table: dict, path: list[str], lines: list[str]) -> None:
+    plain = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    subs = {k: v for k, v in table.items() if isinstance(v, dict)}
+    if path and (plain or not subs):
+        lines += ["", "[" + ".".join(_toml_key(k) for k in path) + "]"]
+    for k, v in plain.items():
+        lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    for k, v in subs.items():
+        _emit(v, [*path, k], lines)
+
+
+def _toml_key(k: str) -> str:
+    return tomli_w.dumps({k: 0}).split(" = ", 1)[0] if not re.fullmatch(r"[A-Za-z0-9_-]+", k) \
+        else k
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, list) and not any(isinstance(x, dict | list) for x in v):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    text = tomli_w.dumps({"v": v})  # scalars (and anything nested) exactly as tomli_w
+    return " ".join(text.split(" = ", 1)[1].split()) if isinstance(v, list) \
+        else text.split(" = ", 1)[1].rstrip("\n")
 
 
 def _drop_none(d):
@@ -131,8 +188,11 @@ def _load_robot(r: dict) -> RobotModel:
         return load_robot(r["name"], urdf=r["urdf"], ee_frame=r["ee_frame"])
     except ModelError as exc:
         field = "robot.ee_frame" if "ee_frame" in str(exc) else "robot.urdf"
+        msg = str(exc)
+        if r["urdf"] is not None:  # the value already names the file
+            msg = msg.replace(f"urdf {str(Path(r['urdf']))!r}: ", "")
         raise ScenarioError(field, r.get("ee_frame") if field.endswith("frame")
-                            else r.get("urdf"), str(exc)) from None
+                            else r.get("urdf"), msg) from None
 
 
 def validate(raw: dict) -> dict:
@@ -141,10 +201,12 @@ def validate(raw: dict) -> dict:
     require(bool(re.fullmatch(r"[A-Za-z0-9_.+-]+", top["name"])) and top["name"] not in
             (".", ".."), "name", top["name"], "letters, digits and _ . + - only (it names the "
             "output folder)")
-    require(top["Ts"] >= 1e-5, "Ts", top["Ts"], "must be >= 1e-5 s")
     require(top["duration"] >= top["Ts"], "duration", top["duration"],
-            f"must be at least one control period Ts = {top['Ts']}")
-    require(top["substeps"] <= 1000, "substeps", top["substeps"], "must be <= 1000")
+            f"must be at least one control period Ts = {top['Ts']:g} s")
+    steps = round(top["duration"] / top["Ts"])
+    require(steps <= MAX_STEPS, "duration", top["duration"],
+            f"at most {MAX_STEPS} control steps: <= {MAX_STEPS * top['Ts']:g} s at "
+            f"Ts = {top['Ts']:g} s")
     robot_raw = top["robot"] or {}
     r0 = validate_section("robot", {k: v for k, v in robot_raw.items()
                                     if k in ("name", "urdf", "ee_frame")}, ROBOT[:3])
@@ -156,9 +218,6 @@ def validate(raw: dict) -> dict:
             robot["q0"], f"outside the joint limits [{model.q_min.round(3).tolist()}, "
             f"{model.q_max.round(3).tolist()}]")
     plant = validate_section("plant", top["plant"], PLANT, n)
-    steps = int(round(top["duration"] / top["Ts"]))
-    require(plant["delay"] <= max(steps, 1000), "plant.delay", plant["delay"],
-            f"must be <= {max(steps, 1000)} control steps")
     require(not (plant["friction"] and model.friction_params is None), "plant.friction", True,
             f"robot {model.name!r} (from a URDF) has no friction model; set it false")
     plant["wrench"] = validate_section("plant.wrench", plant["wrench"], WRENCH)
@@ -167,7 +226,7 @@ def validate(raw: dict) -> dict:
             f"must be later than t_on = {w['t_on']}")
     plant["measurement"] = validate_section("plant.measurement", plant["measurement"],
                                             MEASUREMENT)
-    _validate_filter(plant["filter"])
+    plant["filter"] = _validate_filter(plant["filter"])
     belief = validate_section("model", top["model"], BELIEF)
     craw = dict(top["controller"] or {})
     ctype = craw.pop("type", "inverse_dynamics")
@@ -184,25 +243,25 @@ def validate(raw: dict) -> dict:
     return top
 
 
-def _validate_filter(f) -> None:
+def _validate_filter(f):
     if isinstance(f, str):
         require(f in ("none", *NAMED_FILTERS), "plant.filter", f,
                 f"one of none, {', '.join(NAMED_FILTERS)}, or a table {{num, den}}")
-        return
-    require(isinstance(f, dict) and set(f) == {"num", "den"}, "plant.filter", f,
-            "a name (none, F1, F2) or a table with exactly the keys num, den")
-    for k in ("num", "den"):
-        v = f[k]
-        require(isinstance(v, list) and len(v) > 0 and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x)
-            for x in v),
-            f"plant.filter.{k}", v, "a non-empty list of finite numbers (powers of s, highest "
-            "first)")
-    require(len(f["num"]) <= len(f["den"]) and f["den"][0] != 0, "plant.filter", f,
-            "must be proper: deg num <= deg den, leading den coefficient non-zero")
-    den = np.asarray(f["den"], dtype=float)
-    require(bool(np.all(np.roots(den).real < 0)) if len(den) > 1 else True,
-            "plant.filter.den", f["den"], "must be stable (all poles in the left half-plane)")
+        return f
+    require(isinstance(f, dict), "plant.filter", f,
+            "a name (none, F1, F2) or a table with the keys num, den")
+    f = validate_section("plant.filter", f, FILTER)
+    num, den = f["num"], f["den"]
+    require(len(num) <= len(den) and den[0] != 0, "plant.filter", f,
+            "must be proper: deg num <= deg den, leading den coefficient non-zero "
+            f"(order <= {MAX_FILTER_ORDER})")
+    with np.errstate(all="ignore"):
+        poles = np.roots(np.asarray(den, dtype=float)) if len(den) > 1 else np.zeros(0)
+    require(bool(np.all(np.isfinite(poles)) and np.all(poles.real < 0)),
+            "plant.filter.den", den, "must be stable (all poles in the left half-plane)")
+    require(num[-1] != 0, "plant.filter.num", num, "the DC gain num[-1] / den[-1] must be "
+            "non-zero (the torque channel starts holding the arm through the filter)")
+    return f
 
 
 def build(data: dict) -> Built:
@@ -259,6 +318,8 @@ def apply_override(raw: dict, assignment: str) -> None:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    except (ValueError, RecursionError) as exc:  # e.g. an integer of more than 4300 digits
+        raise ScenarioError(key, text, f"not a usable TOML value ({exc})") from None
     node = raw
     for i, k in enumerate(parts[:-1]):
         nxt = node.get(k)
@@ -272,8 +333,10 @@ def apply_override(raw: dict, assignment: str) -> None:
 
 
 def load_raw(name_or_path: str | None) -> tuple[dict, str]:
-    """The raw table of a catalogue name or a TOML file path (None: the default)."""
-    name_or_path = name_or_path or DEFAULT_SCENARIO
+    """The raw table of a catalogue name or a TOML file path (None or "default": the
+    default scenario, :data:`DEFAULT_SCENARIO`)."""
+    if name_or_path is None or name_or_path == "default":  # like a catalogue name, wins
+        name_or_path = DEFAULT_SCENARIO
     cat = catalogue()
     if name_or_path in cat:
         path = cat[name_or_path]
@@ -281,14 +344,17 @@ def load_raw(name_or_path: str | None) -> tuple[dict, str]:
         path = Path(name_or_path)
         if not path.is_file():
             raise ScenarioError("scenario", name_or_path,
-                                f"not a file and not a scenario name; known: "
+                                f"not a file and not a scenario name; known: default, "
                                 f"{', '.join(cat)}")
     try:
         raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError("scenario", str(path), f"is not valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError("scenario", str(path), f"cannot be read ({exc})") from None
+    except (ValueError, RecursionError) as exc:  # TOMLDecodeError, an int of > 4300 digits
+        raise ScenarioError("scenario", str(path), f"is not valid TOML ({exc})") from None
+    if not raw:
+        raise ScenarioError("scenario", str(path), "is empty (no keys); write at least a "
+                            "name, or start from `opspace show default`")
     return raw, str(path)
 
 

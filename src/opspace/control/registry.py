@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ScenarioError, UnknownNameError
 from ..impedance import ImpedanceModel
 from ..model import RobotModel
-from ..schema import Field, N
+from ..schema import MAX_DELAY_STEPS, Field, N
 from .base import Controller
 from .inverse_dynamics import InverseDynamicsController
 from .joint_limits import JointLimits
@@ -70,8 +70,34 @@ def joint_target(p: dict, model: RobotModel, ctx: BuildContext) -> np.ndarray:
     return q
 
 
+def check_impedance(ctx: BuildContext, names: tuple[str, str, str], M, D, K,
+                    values: dict) -> None:
+    """Refuse an impedance ``M e'' + D e' + K e`` faster than the control rate: its fastest
+    pole (per coordinate) must be at most ``1 / Ts`` [rad/s]. A discrete controller cannot
+    realise a faster one, and the ideal response (an explicit ODE solve) would take a time
+    proportional to it. ``names``: the fields of M, D, K (M None: unit inertia)."""
+    with np.errstate(all="ignore"):
+        M, D, K = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (M, D, K)))
+        disc = D * D - 4.0 * M * K
+        over = disc > 0
+        fast = np.where(over, (D + np.sqrt(np.abs(disc))) / (2.0 * M), np.sqrt(K / M))
+    limit = 1.0 / ctx.Ts
+    bad = ~(np.isfinite(fast) & (fast <= limit))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        name = names[1] if over[i] else names[2]
+        ratio = f"{names[1]}/{names[0]}" if over[i] else f"{names[2]}/{names[0]}"
+        if names[0] == "1":
+            ratio = names[1] if over[i] else names[2]
+        raise ScenarioError(f"{ctx.path}.{name}", values[name],
+                            f"the impedance's fastest pole is {fast[i]:.3g} rad/s, above "
+                            f"1/Ts = {limit:g} rad/s, which a controller at Ts cannot realise; "
+                            f"lower {ratio} (or Ts)")
+
+
 def _build_inverse_dynamics(p, model, ctx):
     qf = joint_target(p, model, ctx)
+    check_impedance(ctx, ("1", "kv", "kp"), 1.0, p["kv"], p["kp"], p)
     ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
     ctrl = InverseDynamicsController(model, ctx.Ts, p["kp"], p["kv"], ref,
                                      friction_compensation=p["friction_compensation"])
@@ -90,6 +116,7 @@ def _build_joint_smc(p, model, ctx):
     qf = joint_target(p, model, ctx)
     ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
     n = model.n
+    check_impedance(ctx, ("Bb", "Cb", "Gb"), p["Bb"], p["Cb"], p["Gb"], p)
     sw, limits, delay = _smc_parts(p, model, ctx)
     ctrl = JointSMC(model, ctx.Ts, p["Bb"], p["Cb"], p["Gb"], ref, sw, ismc=p["ismc"],
                     delay=delay, prediction=p["prediction"], limits=limits,
@@ -113,7 +140,7 @@ def _smc_parts(p, model, ctx):
     if p["joint_limits"]:
         limits = JointLimits(model.q_min, model.q_max, model.qd_max, p["qdd_max"], ctx.Ts,
                              margin=p["limit_margin"])
-    delay = ctx.plant_delay if p["delay_estimate"] < 0 else p["delay_estimate"]
+    delay = ctx.plant_delay if p["delay_estimate"] == -1 else p["delay_estimate"]
     try:
         get_solver(p["solver"])
     except UnknownNameError:
@@ -143,6 +170,7 @@ def _build_opspace_smpc(p, model, ctx):
     idx = np.asarray(ctx.task_idx, dtype=int)
     m, n = len(idx), model.n
     M, D, K = (_task_vector(p, k, m, ctx) for k in ("M", "D", "K"))
+    check_impedance(ctx, ("M", "D", "K"), M, D, K, p)
     x0 = model.pose(ctx.q0)[idx]
     kin0 = model.kinematics(ctx.q0)
     still = np.linalg.norm(kin0.J_task(idx), axis=1) < 1e-9
@@ -164,9 +192,8 @@ def _build_opspace_smpc(p, model, ctx):
             raise ScenarioError(f"{ctx.path}.x_d", p["x_d"],
                                 f"unreachable by {model.name} within its joint limits "
                                 f"(closest point found is {resid:.3f} m away)")
-    locked = [int(j) for j in p["locked_joints"]]
-    bad = [j for j in p["locked_joints"] if not (float(j).is_integer() and 1 <= j <= n)]
-    if bad or len(set(locked)) != len(locked):
+    locked = [int(j) for j in p["locked_joints"]]  # integers in 1..n (the schema)
+    if len(set(locked)) != len(locked):
         raise ScenarioError(f"{ctx.path}.locked_joints", p["locked_joints"],
                             f"distinct joint numbers between 1 and {n}")
     sw, limits, delay = _smc_parts(p, model, ctx)
@@ -203,8 +230,9 @@ _SMC = (
     Field("ismc", "bool", True, "integral SMC: sigma(0) = 0"),
     Field("prediction", "str", "none", "predict the delayed state",
           choices=("none", "euler", "zoh")),
-    Field("delay_estimate", "int", -1, "delay the controller assumes [steps]; -1: the "
-          "plant's"),
+    Field("delay_estimate", "int", -1, "delay the controller assumes [control steps]; -1: "
+          "the plant's", minimum=0, maximum=MAX_DELAY_STEPS,
+          also=((-1, "the plant's delay"),)),
     Field("joint_limits", "bool", True, "joint limits as QP bounds"),
     Field("qdd_max", "vector", 20.0, "acceleration limit [rad/s^2]", check="positive",
           length=N),
@@ -216,9 +244,9 @@ _SMC = (
 
 _OPSPACE = (
     Field("M", "vector", 1.0, "task inertia, diagonal (one per task coordinate) [kg]",
-          length=None),
-    Field("D", "vector", 10.0, "task damping [N s/m]", length=None),
-    Field("K", "vector", 8.0, "task stiffness [N/m]", length=None),
+          check="positive", length=None),
+    Field("D", "vector", 10.0, "task damping [N s/m]", check="positive", length=None),
+    Field("K", "vector", 8.0, "task stiffness [N/m]", check="positive", length=None),
     Field("x_d", "vector", None, "target (task coordinates; default: the initial pose)",
           length=None, optional=True),
     Field("null_space", "str", "velocity", "null-space sliding surface",
@@ -229,7 +257,7 @@ _OPSPACE = (
     Field("l1", "float", 3.0, "constraint pole lambda_1 [1/s]", check="positive"),
     Field("l2", "float", 2.0, "constraint pole lambda_2 [1/s]", check="positive"),
     Field("locked_joints", "vector", [], "joint numbers (1-based) held at their start",
-          length=None, broadcast=False),
+          length=None, broadcast=False, integer=True, minimum=1, maximum=N),
     Field("formulation", "str", "hierarchical", "QP formulation (see OpSpaceSMPC)",
           choices=("hierarchical", "factored", "normal")),
     Field("use_wrench", "bool", True, "use the measured wrench h"),
@@ -245,7 +273,8 @@ _TARGET = (
     Field("x_final", "vector", None, "final end-effector position [m] (solved by IK)",
           length=3, broadcast=False, optional=True),
     Field("reference", "str", "step", "reference shape", choices=("step", "quintic")),
-    Field("reference_duration", "float", 2.0, "quintic duration [s]", check="positive"),
+    Field("reference_duration", "float", 2.0, "quintic duration [s]", check="positive",
+          maximum=1e6),  # the longest run (MAX_STEPS at Ts = 1 s); its T^5 overflows >1e61
 )
 
 CONTROLLERS: dict[str, ControllerType] = {
