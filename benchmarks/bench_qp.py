@@ -17,6 +17,14 @@ formulation "bare"), after a warm-up, and reports the median and the
 99th percentile [us], plus the largest deviation from a reference answer over the timed runs'
 problem (daqp on the factored formulation for ``n7_thesis``; daqp otherwise). Building the
 problem (``reset`` + ``add_*``) is timed separately, once per case.
+
+With ``--reliability N`` it also solves, untimed, ``N`` seeded variants of ``n7_thesis`` (and of
+the same QP with the velocity task ``I`` instead of ``Ts I``) and ``N`` random n = 7 problems
+(PD Hessian, 0-3 equalities, 4 inequality rows, bounds around a feasible point) with every
+backend and formulation, and reports per row how often ``SafeQPSolver`` returned ``ok``, which
+fallback stages it used otherwise, and the largest relative error of the ``ok`` answers against
+an independent reference (null space + ``lstsq`` on the square-root cost for the thesis QPs,
+quadprog for the random ones).
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+from collections import Counter
 
 import numpy as np
 from timing import stats, time_calls
@@ -31,11 +40,11 @@ from timing import stats, time_calls
 from opspace.control.qp import QP, SOLVERS, SafeQPSolver, get_solver
 
 
-def _builders(seed: int = 0) -> dict:
-    """Case name -> function filling a QP (reset first), and n."""
+def _builders(seed: int = 0, Ts: float = 1e-3) -> dict:
+    """Case name -> function filling a QP (reset first), and n. ``Ts`` scales the velocity task
+    of ``n7_thesis``."""
     rng = np.random.default_rng(seed)
     n = 7
-    Ts = 1e-3
     M = rng.standard_normal((n, n))
     B = M @ M.T + n * np.eye(n)  # an inertia-like PD matrix
     v_eq = 5.0 * rng.standard_normal(n)
@@ -80,10 +89,78 @@ def _builders(seed: int = 0) -> dict:
     }
 
 
+def _thesis_reference(qp: QP) -> np.ndarray:
+    """Minimiser of the square-root cost on the equalities (null space + lstsq; no bound is
+    active in ``n7_thesis``)."""
+    E, e = qp.A[qp.is_equality], qp.lbA[qp.is_equality]
+    vp = np.linalg.lstsq(E, e, rcond=None)[0]
+    Z = np.linalg.svd(E)[2][np.linalg.matrix_rank(E) :].T
+    w = np.linalg.lstsq(qp.F @ Z, qp.f - qp.F @ vp, rcond=None)[0]
+    return vp + Z @ w
+
+
+def _random_problem(seed: int, n_eq: int, n: int = 7) -> QP:
+    """PD H (smallest eigenvalue >= 0.1), 4 inequality rows and bounds around a feasible x0."""
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((n, n))
+    qp = QP(n)
+    qp.add_cost(M @ M.T + 0.1 * np.eye(n), 5.0 * rng.standard_normal(n))
+    x0 = rng.uniform(-1.0, 1.0, n)
+    if n_eq:
+        E = rng.standard_normal((n_eq, n))
+        qp.add_equality(E, E @ x0)
+    C = rng.standard_normal((4, n))
+    lo, hi = C @ x0 - rng.uniform(0.0, 1.0, 4), C @ x0 + rng.uniform(0.0, 1.0, 4)
+    lo[rng.random(4) < 0.3] = -np.inf
+    hi[rng.random(4) < 0.3] = np.inf
+    qp.add_inequality(C, lo, hi)
+    qp.set_bounds(x0 - rng.uniform(0.1, 1.0, n), x0 + rng.uniform(0.1, 1.0, n))
+    return qp
+
+
+def reliability(count: int) -> list[dict]:
+    """Outcome counts and accuracy per case, backend and formulation over ``count`` seeds."""
+    cases = {}
+    for case, Ts in (("n7_thesis", 1e-3), ("n7_thesis_vel_I", 1.0)):
+        probs = []
+        for seed in range(count):
+            qp = QP(7)
+            _builders(seed, Ts)["n7_thesis"][0](qp)
+            probs.append((qp, _thesis_reference(qp)))
+        cases[case] = probs
+    probs = []
+    for seed in range(count):
+        qp = _random_problem(seed, seed % 4)
+        probs.append((qp, SafeQPSolver("quadprog").solve(qp).x))
+    cases["n7_random"] = probs
+    rows = []
+    for case, probs in cases.items():
+        for formulation in ("normal", "factored"):
+            if formulation == "factored" and case == "n7_random":
+                continue  # no cost factors (add_cost)
+            for name in SOLVERS:
+                layer = SafeQPSolver(name, formulation=formulation)
+                n_ok, stages, err = 0, Counter(), 0.0
+                for qp, ref in probs:
+                    res = layer.solve(qp)
+                    if res.ok:
+                        n_ok += 1
+                        dev = np.max(np.abs(res.x - ref)) / (1.0 + np.max(np.abs(ref)))
+                        err = max(err, float(dev))
+                    else:
+                        stages[f"{res.fallback} ({res.message.split(';')[0]})"] += 1
+                rows.append({"case": case, "solver": name, "formulation": formulation,
+                             "n": len(probs), "ok": n_ok, "max_rel_err_ok": err,
+                             "fallbacks": dict(stages)})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=2000, help="timed solves per row")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    ap.add_argument("--reliability", type=int, default=0, metavar="N",
+                    help="also count outcomes over N seeded problems per case (untimed)")
     args = ap.parse_args()
 
     rows = []
@@ -131,10 +208,20 @@ def main() -> None:
     for case in dict.fromkeys(r["case"] for r in rows):
         build_us = next(r["build_median_us"] for r in rows if r["case"] == case)
         print(f"  {case:<10} {build_us:6.1f}")
+    rel = reliability(args.reliability) if args.reliability else []
+    if rel:
+        print(f"\nreliability over {args.reliability} seeds per case (SafeQPSolver; error of the "
+              "ok answers relative to 1 + |ref|):")
+        for r in rel:
+            fb = ", ".join(f"{v} x {k}" for k, v in r["fallbacks"].items()) or "-"
+            print(f"  {r['case']:<16} {r['solver']:<10} {r['formulation']:<9} "
+                  f"ok {r['ok']:>4}/{r['n']:<4} max err {r['max_rel_err_ok']:8.1e}  "
+                  f"fallbacks: {fb}")
     if args.json:
         meta = {"python": platform.python_version(), "machine": platform.machine()}
         with open(args.json, "w") as fh:
-            json.dump({"meta": meta, "reps": args.reps, "rows": rows}, fh, indent=2)
+            json.dump({"meta": meta, "reps": args.reps, "rows": rows, "reliability": rel},
+                      fh, indent=2)
         print(f"wrote {args.json}")
 
 

@@ -10,7 +10,8 @@ Backends (chosen by name, :data:`SOLVERS`, :func:`get_solver`):
   solve is retried once with ``H + 1e-10 max(1, max|diag H|) I`` and the message says so.
 - ``"proxsuite"``: ProxQP dense (``proxsuite.proxqp.dense.solve``), equalities as ``A x = b``,
   inequality rows as ``l <= C x <= u``, bounds as its box constraints; ``eps_abs = 1e-9`` and
-  a checked duality gap ``<= 1e-9``.
+  a checked duality gap ``<= 1e-9 + 1e-13 * (its largest term)``. An iterative method: it may
+  stop at its iteration limit (``"failed"``), which :class:`SafeQPSolver` handles as a failure.
 
 A backend never raises: a library exception becomes ``status = "failed"`` with the exception in
 ``message``; crossed sides (``lb > ub`` or ``lbA > ubA``) give ``"infeasible"`` without calling
@@ -281,6 +282,19 @@ class ProxsuiteSolver(QPSolver):
         Absolute duality-gap tolerance, checked (default ``1e-9``). Without this check ProxQP
         reports "solved" for points ~1e-6 inside an active constraint (complementarity is not
         enforced by its residual test), about 1 % of random n = 7 problems.
+    eps_duality_gap_rel : float
+        Relative duality-gap tolerance (default ``1e-13``, ~450 machine epsilons), relative to
+        the largest term of the gap (``|x^T H x|``, ``|g^T x|``, ``|b^T y|``, the bound terms).
+        The gap is a sum of such terms that cancel at the optimum, so it cannot be computed to
+        better than a few ulps of the largest one: with the absolute tolerance alone, a problem
+        whose terms exceed ~1e6 (``|g| > ~1e3``; the factored thesis QP has ``|g|^2 ~ 1e10``)
+        is declared solved only when the rounding happens to cancel, otherwise it runs to
+        ``max_iter`` on an exact solution, and which problems do depends on the BLAS kernels
+        of the machine (issue 7). For O(1)-O(10) data the relative term is < 1e-11, so the
+        absolute ``1e-9`` still decides there.
+    **options
+        Passed to ``proxsuite.proxqp.dense.solve``; they override the settings above (e.g.
+        ``eps_rel``).
     """
 
     name = "proxsuite"
@@ -290,6 +304,7 @@ class ProxsuiteSolver(QPSolver):
         eps_abs: float = 1e-9,
         max_iter: int = 1000,
         eps_duality_gap: float = 1e-9,
+        eps_duality_gap_rel: float = 1e-13,
         **options: Any,
     ):
         try:
@@ -298,6 +313,7 @@ class ProxsuiteSolver(QPSolver):
             raise QPError("QP solver 'proxsuite' needs: pip install proxsuite") from exc
         super().__init__(**options)
         self.eps_abs, self.max_iter, self.eps_gap = eps_abs, max_iter, eps_duality_gap
+        self.eps_gap_rel = eps_duality_gap_rel
         self._dense = proxqp.dense
         self._out = proxqp.QPSolverOutput
 
@@ -319,11 +335,11 @@ class ProxsuiteSolver(QPSolver):
             max_iter=self.max_iter,
             check_duality_gap=True,
             eps_duality_gap_abs=self.eps_gap,
-            eps_duality_gap_rel=0.0,
-            **self.options,
+            eps_duality_gap_rel=self.eps_gap_rel,
         )
         if box:
             kw.update(l_box=lb, u_box=ub)
+        kw.update(self.options)  # user options override (a repeated keyword would raise)
         r = self._dense.solve(**kw)
         st = r.info.status
         if st == self._out.PROXQP_SOLVED:
