@@ -5,7 +5,7 @@ Desired per-joint dynamics ``Bb e'' + Cb e' + Gb e = 0`` with ``e = q - q_ref`` 
 external-force term of (3.2) is dropped, as the thesis does from section 3.1 on).
 
     sigma = Bb e' + Cb e + Gb int(e) + c                                      (3.3)
-    v_eq  = qdd_ref - Bb^-1 (Cb e' + Gb e)      -> QP: H = I, g = -v_eq, joint-limit bounds
+    v_eq  = qdd_ref - Bb^-1 (Cb e' + Gb e)      -> QP: task v = v_eq, joint-limit bounds
     v     = v_eq* + v_smc(sigma),   tau = B_hat v + N_hat [+ tau_f_hat]
 
 ``c = 0`` for standard SMC; integral SMC chooses ``c`` so that ``sigma(0) = 0``. Where a joint
@@ -22,11 +22,13 @@ import numpy as np
 from ..model import RobotModel
 from ..plant.measurement import Measurement
 from .base import Controller
+from .constraints import JointLimitBounds
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
-from .qp import QP, SafeQPSolver
 from .reference import JointReference
+from .stack import TaskStack
 from .switching import SwitchingFunction
+from .tasks import JointAccelerationTask, StepState
 
 
 class JointSMC(Controller):
@@ -49,11 +51,12 @@ class JointSMC(Controller):
         self.predictor = ChainPredictor(n, 2, self.d, Ts, integral=True,
                                         method="euler" if prediction == "none" else prediction)
         self.limits = limits
-        self.qp = QP(n)
-        self.solver = SafeQPSolver(solver)
-        self.events = self.solver.events
+        # the QP: the desired joint acceleration as a task, the joint limits as bounds
+        self.stack = TaskStack(n, [JointAccelerationTask(n)],
+                               bounds=[JointLimitBounds(limits)] if limits is not None else [],
+                               solver=solver, formulation="normal")
+        self.events = self.stack.events
         self.friction_compensation = friction_compensation
-        self._eye = np.eye(n)
         self.reset_state()
 
     def signal_shapes(self):
@@ -70,7 +73,7 @@ class JointSMC(Controller):
         self.reference.reset(meas.q)
         self.switching.reset()
         self.predictor.reset()
-        self.events.clear()
+        self.stack.reset(meas.q, None)
         self.reset_state()
 
     def _sliding(self, meas: Measurement):
@@ -96,11 +99,7 @@ class JointSMC(Controller):
                 self.c = -sigma  # integral SMC: sigma(0) = 0
         sigma = sigma + self.c
         if self.limits is not None:
-            lb, ub = self.limits.bounds(q, qd)
-            self.qp.reset()
-            self.qp.add_task(self._eye, v_eq, 1.0)
-            self.qp.set_bounds(lb, ub)
-            v_qp = self.solver.solve(self.qp, t=meas.t).x
+            v_qp = self.stack.solve(StepState(meas.t, q, qd, self.Ts, extra={"v_des": v_eq}))
             # anti-windup: where a limit cuts v_eq, move the surface with it, so that sigma'
             # measures the deviation from the *constrained* nominal motion and the SMC
             # rejects only the disturbance instead of pushing through the limit

@@ -30,17 +30,15 @@ import numpy as np
 from ..model import RobotModel
 from ..plant.measurement import Measurement
 from .base import Controller
+from .constraints import JointLimitBounds, LockedJoints, OrientationHold, wrap
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
-from .qp import QP, SafeQPSolver, get_solver
+from .qp import get_solver
+from .stack import TaskStack
 from .switching import SwitchingFunction
+from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
 
 NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    """Angles [rad] wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
 class OpSpaceSMPC(Controller):
@@ -57,6 +55,12 @@ class OpSpaceSMPC(Controller):
     locked : 0-based indices of joints held at their initial angle.
     limits : JointLimits or None. delay, prediction : the delay the controller knows and the
     predictor ("none", "euler", "zoh"). use_wrench : take the measured wrench into account.
+    extra_tasks, extra_constraints : further :class:`Task` / :class:`EqualityConstraint`
+    objects composed into the QP (e.g. a posture task at priority 3).
+
+    The QP is a :class:`TaskStack` of an :class:`ImpedanceTask` (priority 1, weight Q1), a
+    :class:`JointVelocityTask` (priority 2, weight Q2), the :class:`LockedJoints` (priority 0)
+    and :class:`OrientationHold` (priority 1) constraints and the :class:`JointLimitBounds`.
     """
 
     name = "opspace_smpc"
@@ -67,7 +71,9 @@ class OpSpaceSMPC(Controller):
                  l2: float = 2.0, locked=(), limits: JointLimits | None = None,
                  delay: int = 0, prediction: str = "none", solver: str = "daqp",
                  formulation: str = "hierarchical", friction_compensation: bool = False,
-                 use_wrench: bool = True, ismc: bool = True):
+                 use_wrench: bool = True, ismc: bool = True,
+                 extra_tasks: tuple[Task, ...] = (),
+                 extra_constraints: tuple[EqualityConstraint, ...] = ()):
         super().__init__(model, Ts)
         self.idx = np.asarray(task_idx, dtype=int)
         m = len(self.idx)
@@ -88,24 +94,40 @@ class OpSpaceSMPC(Controller):
         self.d = delay if prediction != "none" else 0
         self.predictor = ChainPredictor(self.n, 2, self.d, Ts,
                                         method="euler" if prediction == "none" else prediction)
-        self.qp = QP(self.n)
+        if formulation not in ("hierarchical", "factored", "normal"):
+            raise ValueError(f"formulation {formulation!r}: one of hierarchical, factored, "
+                             "normal")
         self.formulation = formulation
-        # the shortcut is the weighted optimum only if Q1 dominates Q2 Ts^2 by far
-        self._lexicographic = (formulation == "hierarchical"
-                               and self.Q1 >= 1e12 * self.Q2 * Ts * Ts)
-        # the thesis's weighted problem, solved in the well-scaled factored form unless asked
-        self.solver = SafeQPSolver(solver, formulation="normal" if formulation == "normal"
-                                   else "factored")
-        self.backend = get_solver(solver)
-        self.events = self.solver.events
+        get_solver(solver)  # an unknown name fails here, not at the first step
+        tasks: list[Task] = [ImpedanceTask(self.M, self.D, self.K, priority=1, weight=self.Q1),
+                             JointVelocityTask(self.n, Ts, priority=2, weight=self.Q2),
+                             *extra_tasks]
+        constraints: list[EqualityConstraint] = list(extra_constraints)
+        if len(self.locked):
+            constraints.append(LockedJoints(self.locked, self.n, self.l1, self.l2, priority=0))
+        if len(self.hold_idx):
+            constraints.append(OrientationHold(self.hold_idx, self.l1, self.l2, priority=1))
+        bounds = [JointLimitBounds(limits)] if limits is not None else []
+        # the lexicographic shortcut is the weighted optimum only if Q1 dominates Q2 Ts^2 by
+        # far; otherwise, and for "factored" / "normal", the thesis's weighted problem
+        self.stack = TaskStack(
+            self.n, tasks, constraints, bounds, solver=solver,
+            formulation="normal" if formulation == "normal" else "factored",
+            lexicographic=(formulation == "hierarchical"
+                           and self.Q1 >= 1e12 * self.Q2 * Ts * Ts))
+        self.events = self.stack.events
         self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
                                                                   use_wrench, ismc)
         self._position_only = bool(np.all(self.idx < 3))
         self._angle_rows = self.idx >= 3
         self._z = np.zeros((2, self.n))
-        self._I = np.eye(self.n)
-        self._vel_A = Ts * self._I
+        self._fallback = False
         self._reset_state()
+
+    @property
+    def qp(self):
+        """The QP of the last solve (for inspection)."""
+        return self.stack.qp
 
     # -- interface ----------------------------------------------------------------------
     def constraint_info(self) -> dict:
@@ -125,17 +147,13 @@ class OpSpaceSMPC(Controller):
         self.qd_eq = np.zeros(n)    # int v_eq, in predicted time          [rad/s]
         self.qd_prev = np.zeros(n)  # for the one-step surface
         self.v_eq_prev = np.zeros(n)
-        self.theta0 = np.zeros(3)
-        self.q_lock = np.zeros(n)
         self._first = True
 
     def reset(self, meas: Measurement) -> None:
         self.switching.reset()
         self.predictor.reset()
-        self.events.clear()
         self._reset_state()
-        self.theta0 = self.model.kinematics(meas.q).theta.copy()
-        self.q_lock = meas.q.copy()
+        self.stack.reset(meas.q, self.model.kinematics(meas.q))
 
     def _h(self, meas: Measurement) -> np.ndarray:
         """The known/measured wrench on the task coordinates (m,): forces on positions,
@@ -168,7 +186,10 @@ class OpSpaceSMPC(Controller):
         for j in range(d):
             Ix += Ts * self._dx(self._x_of(traj[j][0]) if j else x_meas)
         # equivalent control by QP
-        v_eq = self._equivalent_control(meas.t, q, qd, kin, x, xd, J, Jd_qd, h)
+        state = StepState(meas.t, q, qd, Ts, kin=kin, x=x, xd=xd, J=J, Jd_qd=Jd_qd, h=h,
+                          dx=self._dx(x))
+        v_eq = self.stack.solve(state)
+        self._fallback = self.stack.fallback
         # sliding variable
         S = self.M * xd + self.D * self._dx(x) + self.K * Ix - Ih
         if self._first:
@@ -228,61 +249,3 @@ class OpSpaceSMPC(Controller):
         except np.linalg.LinAlgError:
             y = np.linalg.lstsq(JJt, Js, rcond=1e-12)[0]
         return sigma + sigma0 - J.T @ y
-
-    def _equivalent_control(self, t, q, qd, kin, x, xd, J, Jd_qd, h) -> np.ndarray:
-        """v_eq (n,) of the QP (4.10)-(4.16).
-
-        ``formulation = "hierarchical"`` (default) first solves the well-conditioned problem
-        with the same optimum: when ``Q1 >= 1e12 Q2 Ts^2`` (the thesis: 1e10 vs 1 at
-        Ts = 1 ms, a ratio of 1e16) the weighted optimum is, to double precision, the
-        lexicographic one, so when the impedance rows can hold exactly the
-        problem is ``min ||v + qd/Ts||^2`` subject to ``M J v = b`` besides the constraints
-        (identity Hessian). If that problem is infeasible (more rows than joints, or bounds in
-        the way) the weighted problem is solved in its factored form, which is also what
-        ``"factored"`` always does; ``"normal"`` passes the weighted normal equations.
-        """
-        b = h - self.M * Jd_qd - self.D * xd - self.K * self._dx(x)
-        A_imp = self.M[:, None] * J
-        eqs = []
-        lam_s, lam_p = self.l1 + self.l2, self.l1 * self.l2
-        if len(self.hold_idx):
-            k = self.hold_idx
-            JA = kin.JA[k]
-            eqs.append((JA, -kin.JdA_qd[k] - lam_s * (JA @ qd)
-                        - lam_p * wrap(kin.theta[k] - self.theta0[k])))
-        if len(self.locked):
-            k = self.locked
-            eqs.append((self._I[k], -lam_s * qd[k] - lam_p * (q[k] - self.q_lock[k])))
-        lb = ub = None
-        if self.limits is not None:
-            lb, ub = self.limits.bounds(q, qd)
-        qp = self.qp
-        n_rows = self.m + sum(len(r) for _, r in eqs)
-        if self._lexicographic and n_rows <= self.n:
-            qp.reset()
-            qp.add_cost(self._I, qd / self.Ts)  # 1/2 ||v + qd/Ts||^2 (+ const)
-            qp.add_equality(A_imp, b)
-            for A, r in eqs:
-                qp.add_equality(A, r)
-            if lb is not None:
-                qp.set_bounds(lb, ub)
-            res = self.backend.solve(qp)
-            x = res.x
-            if res.status == "optimal" and np.all(np.isfinite(x)):
-                scale = 1.0 + np.abs(x).max()
-                ok = np.abs(qp.A @ x - qp.lbA).max() <= 1e-7 * scale
-                if lb is not None:
-                    ok = ok and (lb - x).max() <= 1e-9 * scale and (x - ub).max() <= 1e-9 * scale
-                if ok:
-                    self._fallback = False
-                    return x
-        qp.reset()
-        qp.add_task(A_imp, b, self.Q1)
-        qp.add_task(self._vel_A, -qd, self.Q2)
-        for A, r in eqs:
-            qp.add_equality(A, r)
-        if lb is not None:
-            qp.set_bounds(lb, ub)
-        res = self.solver.solve(qp, t=t)
-        self._fallback = res.fallback is not None
-        return res.x

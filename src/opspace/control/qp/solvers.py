@@ -522,6 +522,16 @@ class SafeQPSolver:
                 primal_violation=max(qp.primal_violation(x)),
             )
 
+    def attempt(self, qp: QP) -> QPResult:
+        """One backend call on ``qp`` with this layer's formulation, scaling and residual
+        check, and no fallback: ``status == "optimal"`` only for an accepted answer. Never
+        raises. For callers that relax the problem themselves (the task stack)."""
+        try:
+            return self._attempt(qp)
+        except Exception as exc:  # noqa: BLE001 - as solve(): a failed attempt, not a crash
+            return QPResult(np.full(qp.n, np.nan), "failed", self.name,
+                            message=f"internal error {type(exc).__name__}: {exc}")
+
     # ------------------------------------------------------------------ internals
     def _event(self, t: float | None, stage: str, reason: str) -> None:
         self.events.append(

@@ -1,0 +1,119 @@
+"""What tasks and constraints are: objects that return their QP rows for the current state.
+
+The equivalent control ``v`` (joint accelerations [rad/s^2], (n,), at controller order 2) is
+the solution of a QP composed from
+
+- **tasks** (:class:`Task`): soft objectives ``||A v - b||^2``, each with a ``priority``
+  (1 = highest; lower levels are optimised in the null space of higher ones, solved
+  lexicographically or by the well-conditioned weighted form) and a ``weight`` within its
+  level;
+- **constraints** (:class:`EqualityConstraint`): hard rows ``A v = b``, each with a
+  ``priority`` (0 = highest) that orders which one gives way first when they contradict
+  each other (never silently: every relaxation is an event naming its rows);
+- **bounds** (:class:`BoundConstraint`): ``lb <= v <= ub`` (joint limits), never relaxed.
+
+:class:`opspace.control.stack.TaskStack` turns a list of them into QPs and solves them.
+Adding a task is one new class with ``rows``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...model import Kinematics
+
+
+@dataclass
+class StepState:
+    """The state tasks and constraints see at one control step (the predicted state when
+    the controller predicts a delay).
+
+    t [s]; q [rad], qd [rad/s] (n,); Ts [s]; order: controller order (2: ``v = qdd``);
+    kin: end-effector kinematics at (q, qd) or None; task-space quantities of the selected
+    coordinates (m,) when the controller has a task: x, xd, J (m, n), Jd_qd, h (the known
+    wrench's dual), dx = x - x_d (angles wrapped).
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    Ts: float
+    order: int = 2
+    kin: Kinematics | None = None
+    x: np.ndarray | None = None
+    xd: np.ndarray | None = None
+    J: np.ndarray | None = None
+    Jd_qd: np.ndarray | None = None
+    h: np.ndarray | None = None
+    dx: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _check_order(obj, s: StepState) -> None:
+    if s.order not in obj.orders:
+        raise NotImplementedError(f"{type(obj).__name__} has no rows at controller order "
+                                  f"{s.order} (has {obj.orders})")
+
+
+class Task:
+    """A soft objective ``||A v - b||^2`` (``weight`` scalar or per row) at ``priority``."""
+
+    name = "task"
+    orders: tuple[int, ...] = (2,)
+
+    def __init__(self, priority: int = 1, weight: float = 1.0, name: str | None = None):
+        if int(priority) < 1:
+            raise ValueError(f"{type(self).__name__}: priority = {priority!r}: tasks have "
+                             "priority >= 1 (0 is for constraints)")
+        self.priority, self.weight = int(priority), weight
+        if name is not None:
+            self.name = name
+
+    def reset(self, q: np.ndarray, kin: Kinematics | None) -> None:
+        """Capture what the task holds from the first measurement (default: nothing)."""
+
+    def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)``, shapes (r, n) and (r,)."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, priority={self.priority})"
+
+
+class EqualityConstraint:
+    """Hard rows ``A v = b``; ``priority`` 0 is the last to give way."""
+
+    name = "constraint"
+    orders: tuple[int, ...] = (2,)
+
+    def __init__(self, priority: int = 0, name: str | None = None):
+        self.priority = int(priority)
+        if name is not None:
+            self.name = name
+
+    def reset(self, q: np.ndarray, kin: Kinematics | None) -> None:
+        """Capture what the constraint holds from the first measurement."""
+
+    def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def __len__(self) -> int:  # number of rows
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, priority={self.priority})"
+
+
+class BoundConstraint:
+    """Bounds ``lb <= v <= ub`` (n,), never relaxed."""
+
+    name = "bounds"
+    orders: tuple[int, ...] = (2,)
+
+    def reset(self, q: np.ndarray, kin: Kinematics | None) -> None:
+        """Nothing to capture by default."""
+
+    def bounds(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError

@@ -1,0 +1,22 @@
+"""Joint-acceleration task ``v = v_des`` (the joint-space SMC's equivalent control, SPEC 4.3):
+the acceleration of the desired joint dynamics, kept as close as the bounds allow."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import StepState, Task, _check_order
+
+
+class JointAccelerationTask(Task):
+    """``v_des`` [rad/s^2] (n,) is set by the controller in ``s.extra["v_des"]``."""
+
+    name = "joint_acceleration"
+
+    def __init__(self, n: int, priority: int = 1, weight: float = 1.0):
+        super().__init__(priority, weight)
+        self.A = np.eye(n)
+
+    def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
+        _check_order(self, s)
+        return self.A, s.extra["v_des"]
