@@ -16,7 +16,7 @@ import re
 import sys
 import tempfile
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -144,8 +144,16 @@ class RobotModel:
         self._lower = np.tril_indices(self.n, -1)
 
     # -- construction -------------------------------------------------------------------
+    #: joints locked by :meth:`with_frozen_joints`: name -> position [rad or m]; a model
+    #: built directly (and the belief :meth:`perturbed` makes) has none
+    frozen: dict[str, float] = {}
+
     @classmethod
-    def from_urdf(cls, path: str | Path, ee_frame: str, **kw) -> RobotModel:
+    def from_urdf(cls, path: str | Path, ee_frame: str, freeze=(), freeze_q=None,
+                  **kw) -> RobotModel:
+        """The robot of a URDF file; ``freeze``: names of joints to lock at ``freeze_q``
+        (see :meth:`with_frozen_joints`; ``friction`` is then given for every joint of the
+        file and kept for the free ones)."""
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"urdf {str(path)!r}: no such file")
@@ -156,7 +164,63 @@ class RobotModel:
         except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
             said = _one_line(noise[0] if noise else "")
             raise ModelError(f"urdf {str(path)!r}: cannot be parsed ({said or exc})") from None
-        return cls(model, ee_frame, name=kw.pop("name", path.stem), **kw)
+        robot = cls(model, ee_frame, name=kw.pop("name", path.stem), **kw)
+        return robot.with_frozen_joints(freeze, freeze_q) if len(freeze) else robot
+
+    def with_frozen_joints(self, names, values=None) -> RobotModel:
+        """A new model of this robot with the joints ``names`` locked at ``values``.
+
+        Pinocchio's ``buildReducedModel`` merges each frozen joint's child bodies into its
+        parent at the given position: the free joints keep their order, position, velocity
+        and effort limits, and every frame (the end-effector frame among them). The friction
+        model keeps the free joints' parameters; n_scale, R_ref and the name are kept.
+        ``values`` default: 0 clipped to each joint's position limits (Pinocchio's neutral
+        configuration of a 1-DOF joint is 0).
+        """
+        names = list(names)
+        known = self.joint_names
+        if not all(isinstance(j, str) for j in names):
+            raise ModelError(f"freeze {names!r}: a list of joint names of robot "
+                             f"{self.name!r}; known joints: {', '.join(known)}")
+        bad = [j for j in names if j not in known]
+        if bad:
+            raise ModelError(f"freeze: unknown joint{'s' if len(bad) > 1 else ''} "
+                             f"{', '.join(bad)} of robot {self.name!r}; known joints: "
+                             f"{', '.join(known)}")
+        twice = sorted({j for j in names if names.count(j) > 1})
+        if twice:
+            raise ModelError(f"freeze: {', '.join(twice)} given twice")
+        if names and self.n - len(names) < 2:  # Pinocchio returns a 6 x 1 Jacobian as (6,)
+            raise ModelError(f"freeze: must leave at least 2 of the {self.n} joints of robot "
+                             f"{self.name!r} free; {len(names)} given")
+        m = self.model
+        iq = [m.joints[m.getJointId(j)].idx_q for j in names]
+        lo, hi = self.q_min[iq], self.q_max[iq]
+        vals = np.clip(0.0, lo, hi) if values is None \
+            else np.atleast_1d(np.asarray(values, dtype=float))
+        if vals.shape != (len(names),):
+            raise ModelError(f"freeze_q: expected {len(names)} values, one per frozen joint "
+                             f"({', '.join(names) or 'none'}), got {vals.size}")
+        out = [i for i in range(len(names)) if not (np.isfinite(vals[i])
+                                                    and lo[i] <= vals[i] <= hi[i])]
+        if out:
+            i = out[0]
+            raise ModelError(f"freeze_q: {names[i]} = {vals[i]:g} is outside its limits "
+                             f"[{lo[i]:g}, {hi[i]:g}]")
+        q_ref = pin.neutral(m)
+        q_ref[iq] = vals
+        reduced = pin.buildReducedModel(m, [m.getJointId(j) for j in names], q_ref) \
+            if names else m
+        iv = [m.joints[m.getJointId(j)].idx_v for j in names]
+        free = np.array([i for i in range(self.n) if i not in iv], dtype=int)
+        fr = self.friction_params
+        if fr is not None and names:
+            fr = replace(fr, **{f: getattr(fr, f)[free] for f in
+                                ("tc", "ts", "a", "kv", "eta", "q0", "qd_th")})
+        robot = RobotModel(reduced, self.ee_frame, friction=fr, n_scale=self.n_scale,
+                           R_ref=self.R_ref, name=self.name)
+        robot.frozen = {**self.frozen, **dict(zip(names, vals.tolist(), strict=True))}
+        return robot
 
     def perturbed(self, n_scale: float = 1.0, mass_scale: float = 1.0,
                   friction_scale: float | None = 1.0) -> RobotModel:

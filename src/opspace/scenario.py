@@ -21,7 +21,7 @@ from .errors import ModelError, ScenarioError, UnknownNameError
 from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
-from .robots import ROBOTS, load_robot
+from .robots import ROBOTS, home_position, load_robot, start_configuration
 from .schema import (
     MAX_DELAY_STEPS,
     MAX_FILTER_ORDER,
@@ -51,7 +51,12 @@ ROBOT = (
     Field("name", "str", "yumi_left", "shipped robot", choices=tuple(sorted(ROBOTS))),
     Field("urdf", "str", None, "path of any URDF (overrides name)", optional=True),
     Field("ee_frame", "str", None, "end-effector frame (default: the robot's)", optional=True),
-    Field("q0", "vector", 0.0, "initial joint angles [rad]", length=N),
+    Field("freeze", "strlist", None, "joints locked at freeze_q (default: the robot's, "
+          "panda: its fingers; [] none)", optional=True),
+    Field("freeze_q", "vector", None, "positions of the frozen joints [rad or m] (default: "
+          "their start pose)", length=None, broadcast=False, optional=True),
+    Field("q0", "vector", None, "initial joint angles [rad] (default: the robot's start "
+          "pose)", length=N, optional=True),
     Field("qd0", "vector", 0.0, "initial joint velocities [rad/s]", length=N),
     Field("task", "strlist", ["x", "y", "z"], "task coordinates", choices=TASK_COORDINATES),
     Field("euler_reference", "str", "initial", "Euler angles relative to",
@@ -170,7 +175,17 @@ def _drop_none(d):
     return d
 
 
+def _check_freeze(v):
+    """robot.freeze: None (the robot's default) or a list of joint names, possibly empty."""
+    if v is None or (isinstance(v, list) and all(isinstance(j, str) for j in v)):
+        return v
+    raise ScenarioError("robot.freeze", v, "must be a list of joint names (an empty list: "
+                        "freeze none)")
+
+
 def _load_robot(r: dict) -> RobotModel:
+    """The robot of a validated robot section, its ``freeze`` joints locked; fills in
+    ``r["freeze"]`` and ``r["freeze_q"]`` when they are None (the robot's defaults)."""
     if r["urdf"] is not None:
         path = Path(r["urdf"])
         require(path.is_file(), "robot.urdf", r["urdf"], "not a file")
@@ -185,14 +200,37 @@ def _load_robot(r: dict) -> RobotModel:
             raise ScenarioError("robot.ee_frame", None,
                                 f"required with robot.urdf; links of this URDF: {links}")
     try:
-        return load_robot(r["name"], urdf=r["urdf"], ee_frame=r["ee_frame"])
+        full = load_robot(r["name"], urdf=r["urdf"], ee_frame=r["ee_frame"], freeze=[])
     except ModelError as exc:
-        field = "robot.ee_frame" if "ee_frame" in str(exc) else "robot.urdf"
         msg = str(exc)
-        if r["urdf"] is not None:  # the value already names the file
-            msg = msg.replace(f"urdf {str(Path(r['urdf']))!r}: ", "")
-        raise ScenarioError(field, r.get("ee_frame") if field.endswith("frame")
-                            else r.get("urdf"), msg) from None
+        if "ee_frame" in msg:
+            field, value = "robot.ee_frame", r.get("ee_frame")
+        elif r["urdf"] is not None:
+            field, value = "robot.urdf", r.get("urdf")
+            msg = msg.replace(f"urdf {str(Path(r['urdf']))!r}: ", "")  # the value names it
+        else:  # a shipped robot whose package or file is missing
+            field, value = "robot.name", r["name"]
+        raise ScenarioError(field, value, msg) from None
+    spec = ROBOTS.get(r["name"]) if r["urdf"] is None else None
+    if r.get("freeze") is None:
+        r["freeze"] = list(spec.freeze) if spec is not None else []
+    freeze = r["freeze"]
+    if r.get("freeze_q") is None and all(j in full.joint_names for j in freeze):
+        r["freeze_q"] = [home_position(full, j, spec.home if spec else None) for j in freeze]
+    try:
+        model = full.with_frozen_joints(freeze, r.get("freeze_q"))
+    except ModelError as exc:
+        field, _, msg = str(exc).partition(": ")
+        raise ScenarioError(f"robot.{field}", r.get(field), msg) from None
+    where = ("robot.urdf", r["urdf"]) if r["urdf"] is not None else ("robot.name", r["name"])
+    lo, hi, vel, eff = model.q_min, model.q_max, model.qd_max, model.effort_max
+    bad = [j for j, a, b, v, e in zip(model.joint_names, lo, hi, vel, eff, strict=True)
+           if not (a < b and np.isfinite(v) and v > 0 and np.isfinite(e) and e > 0)]
+    require(not bad, *where, f"joint(s) {', '.join(bad)} without usable limits: every joint "
+            "needs lower < upper and a finite velocity and effort limit > 0 (the plant clips "
+            "torques at the effort limit and sizes its end stops by both); freeze them "
+            "(robot.freeze) or fix the URDF's <limit>")
+    return model
 
 
 def validate(raw: dict) -> dict:
@@ -207,12 +245,19 @@ def validate(raw: dict) -> dict:
     require(steps <= MAX_STEPS, "duration", top["duration"],
             f"at most {MAX_STEPS} control steps: <= {MAX_STEPS * top['Ts']:g} s at "
             f"Ts = {top['Ts']:g} s")
-    robot_raw = top["robot"] or {}
-    r0 = validate_section("robot", {k: v for k, v in robot_raw.items()
-                                    if k in ("name", "urdf", "ee_frame")}, ROBOT[:3])
-    model = _load_robot(r0)
+    robot_raw = dict(top["robot"] or {})
+    freeze = _check_freeze(robot_raw.pop("freeze", None))  # [] is allowed, unlike strlist
+    first = ("name", "urdf", "ee_frame", "freeze_q")
+    r0 = validate_section("robot", {k: v for k, v in robot_raw.items() if k in first},
+                          [f for f in ROBOT if f.name in first])
+    r0["freeze"] = freeze
+    model = _load_robot(r0)  # fills in freeze and freeze_q
     n = model.n
     robot = validate_section("robot", robot_raw, ROBOT, n)
+    robot["freeze"], robot["freeze_q"] = r0["freeze"], r0["freeze_q"]
+    if robot["q0"] is None:
+        robot["q0"] = start_configuration(r0["name"] if r0["urdf"] is None else None,
+                                          model).tolist()
     q0 = np.asarray(robot["q0"])
     require(bool(np.all(q0 >= model.q_min) and np.all(q0 <= model.q_max)), "robot.q0",
             robot["q0"], f"outside the joint limits [{model.q_min.round(3).tolist()}, "

@@ -4,11 +4,23 @@ Shipped: ``yumi_left``, ``yumi_right`` (one 7-DOF ABB YuMi arm each, inertials e
 the mesh volumes, see the URDF header), ``yumi_left_placeholder`` (the same kinematics with
 the public description's placeholder inertials) and ``planar2`` (the thesis's 2-DOF arm,
 closed forms in :mod:`opspace.robots.planar2`).
+
+From the ``example-robot-data`` package (a dependency; see :mod:`opspace.robots.external`):
+``panda`` (Franka Emika Panda, 7 DOF; its two finger joints are frozen closed by default),
+``ur5`` (Universal Robots UR5, 6 DOF) and ``xarm7`` (UFACTORY xArm 7, 7 DOF). Their joint
+limits (position, velocity, effort) are the URDFs' (every one finite and non-zero; position
+and velocity as the manufacturers' datasheets, see tests/test_more_robots.py); they have no
+friction model, so ``plant.friction`` is refused for them.
+
+Every robot has a start pose (``home``, by joint name; a joint it does not name starts at 0
+clipped to its limits): the default of a scenario's ``robot.q0`` and of the positions of
+the joints it freezes (``robot.freeze_q``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +28,7 @@ import numpy as np
 from ..errors import UnknownNameError
 from ..model import RobotModel
 from ..plant.friction import FrictionParams
+from . import external
 
 HERE = Path(__file__).resolve().parent
 
@@ -47,18 +60,75 @@ PLANAR2_FRICTION = FrictionParams(
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """A shipped robot: its URDF, end-effector frame and (true) joint friction."""
+    """A shipped robot: its URDF, end-effector frame, (true) joint friction, the joints it
+    freezes by default and its start pose.
+
+    urdf: a path, or with ``package = "example-robot-data"`` a path inside that package's
+    ``robots`` folder. home: start pose by joint name [rad or m] (joints not named: 0
+    clipped to their limits).
+    """
 
     name: str
-    urdf: Path
+    urdf: Path | str
     ee_frame: str
     friction: FrictionParams | None
     description: str
+    freeze: tuple[str, ...] = ()
+    home: dict[str, float] = field(default_factory=dict)
+    package: str | None = None
 
-    def load(self, with_friction: bool = True) -> RobotModel:
-        return RobotModel.from_urdf(self.urdf, self.ee_frame, name=self.name,
+    def urdf_path(self) -> Path:
+        """The URDF file (raises ModelError when its package is not installed)."""
+        if self.package is None:
+            return Path(self.urdf)
+        return external.example_robot_data_urdf(str(self.urdf))
+
+    def load(self, with_friction: bool = True, ee_frame: str | None = None,
+             freeze: Sequence[str] | None = None,
+             freeze_q: Sequence[float] | None = None) -> RobotModel:
+        """The model; ``freeze`` None: this robot's default frozen joints; ``freeze_q``
+        None: their start-pose values."""
+        full = RobotModel.from_urdf(self.urdf_path(), ee_frame or self.ee_frame,
+                                    name=self.name,
                                     friction=self.friction if with_friction else None)
+        freeze = list(self.freeze if freeze is None else freeze)
+        if not freeze:
+            return full
+        if freeze_q is None and all(isinstance(j, str) and j in full.joint_names
+                                    for j in freeze):  # else with_frozen_joints says why
+            freeze_q = [home_position(full, j, self.home) for j in freeze]
+        return full.with_frozen_joints(freeze, freeze_q)
 
+
+def home_position(model: RobotModel, joint: str, home: dict[str, float] | None = None
+                  ) -> float:
+    """Start position of one joint of ``model``: ``home[joint]``, else 0 clipped to the
+    joint's limits."""
+    if home and joint in home:
+        return float(home[joint])
+    i = model.joint_names.index(joint)
+    return float(np.clip(0.0, model.q_min[i], model.q_max[i]))
+
+
+def start_configuration(name: str | None, model: RobotModel) -> np.ndarray:
+    """The start pose of the joints of ``model`` (possibly reduced): the shipped robot
+    ``name``'s home values, 0 clipped to the limits for the others (and for a robot loaded
+    from a URDF by path, ``name`` None)."""
+    home = ROBOTS[name].home if name in ROBOTS else {}
+    return np.array([home_position(model, j, home) for j in model.joint_names])
+
+
+#: the Panda's "ready" pose (franka_ros / MoveIt), mid-range on every joint, wrist down
+PANDA_READY = {"panda_joint1": 0.0, "panda_joint2": -0.785, "panda_joint3": 0.0,
+               "panda_joint4": -2.356, "panda_joint5": 0.0, "panda_joint6": 1.571,
+               "panda_joint7": 0.785}
+#: the UR5's upright "home" of the ROS/MoveIt configurations: elbow bent 90 deg, tool down
+UR5_HOME = {"shoulder_pan_joint": 0.0, "shoulder_lift_joint": -1.571, "elbow_joint": 1.571,
+            "wrist_1_joint": -1.571, "wrist_2_joint": -1.571, "wrist_3_joint": 0.0}
+#: the xArm 7's factory home (all zeros) is the arm straight up, a singularity: this pose
+#: bends the elbow (joint 4) and the wrist (joint 6) so the tool points down
+XARM7_READY = {"joint1": 0.0, "joint2": -0.5, "joint3": 0.0, "joint4": 0.8, "joint5": 0.0,
+               "joint6": 1.3, "joint7": 0.0}
 
 ROBOTS: dict[str, RobotSpec] = {
     "yumi_left": RobotSpec("yumi_left", HERE / "yumi_left.urdf", "yumi_tool0_l", YUMI_FRICTION,
@@ -71,6 +141,21 @@ ROBOTS: dict[str, RobotSpec] = {
         YUMI_FRICTION, "YuMi left arm with the public description's placeholder inertials"),
     "planar2": RobotSpec("planar2", HERE / "planar2.urdf", "ee", PLANAR2_FRICTION,
                          "thesis 2-DOF planar arm in a vertical plane (section 5.2.1)"),
+    "panda": RobotSpec(
+        "panda", "panda_description/urdf/panda.urdf", "panda_hand_tcp", None,
+        "Franka Emika Panda (example-robot-data), 7 DOF, fingers frozen closed, TCP frame",
+        freeze=("panda_finger_joint1", "panda_finger_joint2"), home=PANDA_READY,
+        package=external.PACKAGE),
+    "ur5": RobotSpec(
+        "ur5", "ur_description/urdf/ur5_robot.urdf", "tool0", None,
+        "Universal Robots UR5 (example-robot-data), 6 DOF, flange frame tool0",
+        home=UR5_HOME, package=external.PACKAGE),
+    # its URDF's <dynamics damping friction> (simulator values) are not used: opspace's
+    # friction is the model of eq. (4.20), which this robot does not have
+    "xarm7": RobotSpec(
+        "xarm7", "xarm_description/urdf/xarm7.urdf", "link_eef", None,
+        "UFACTORY xArm 7 (example-robot-data), 7 DOF, flange frame link_eef",
+        home=XARM7_READY, package=external.PACKAGE),
 }
 
 
@@ -79,19 +164,20 @@ def robot_names() -> list[str]:
 
 
 def load_robot(name: str, urdf: str | None = None, ee_frame: str | None = None,
-               with_friction: bool = True) -> RobotModel:
+               with_friction: bool = True, freeze: Sequence[str] | None = None,
+               freeze_q: Sequence[float] | None = None) -> RobotModel:
     """A robot by shipped name, or any URDF by path plus an end-effector frame name.
 
     A URDF loaded by path has no friction model unless the caller attaches one.
+    ``freeze``: joints to lock (None: the shipped robot's default, none for a URDF by
+    path), at ``freeze_q`` (None: their start-pose values, see :func:`home_position`).
     """
     if urdf is not None:
         if ee_frame is None:
             raise UnknownNameError("ee_frame for urdf", str(urdf), ["<a frame of the URDF>"])
-        return RobotModel.from_urdf(urdf, ee_frame, name=Path(urdf).stem)
+        full = RobotModel.from_urdf(urdf, ee_frame, name=Path(urdf).stem)
+        return full.with_frozen_joints(freeze or [], freeze_q) if freeze else full
     if name not in ROBOTS:
         raise UnknownNameError("robot", name, list(ROBOTS))
-    spec = ROBOTS[name]
-    if ee_frame is not None and ee_frame != spec.ee_frame:
-        return RobotModel.from_urdf(spec.urdf, ee_frame, name=name,
-                                    friction=spec.friction if with_friction else None)
-    return spec.load(with_friction)
+    return ROBOTS[name].load(with_friction, ee_frame=ee_frame, freeze=freeze,
+                             freeze_q=freeze_q)
