@@ -36,7 +36,6 @@ def assert_required(c: claims.Claim) -> None:
 PARTLY = {"C2": {"sigmoid / saturation steady TV",
                  "near the limit: sigmoid / saturation TV (40% less)"},
           "C8": {"1 ms, no prediction: max error"},
-          "C9": {"max / min max error"},
           "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"}}
 
 

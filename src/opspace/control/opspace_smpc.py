@@ -236,7 +236,10 @@ class OpSpaceSMPC(Controller):
             sigma0 = qd - (self.qd_prev + self.Ts * self.v_eq_prev)
         else:
             sigma0 = qd - self.qd_eq
-        if ns == "simplified":
+        if ns == "simplified" or self.stack.relaxed:
+            # the simplified surface, and while the impedance gives way to the constraints:
+            # then J^T S would drive the SMC through the constraints toward an impedance
+            # that cannot hold, while qd - qd_eq follows the QP's constrained motion
             return sigma0
         sigma = J.T @ S
         if ns == "none":

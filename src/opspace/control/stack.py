@@ -7,9 +7,9 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
    identity Hessian of ``min ||v + qd/Ts||^2``). With the thesis's weights (1e10 vs
    ``Ts^2``) this *is* the weighted optimum to double precision, and well conditioned.
 2. **weighted**: every task with its weight (levels by weight, the thesis's 2.16) subject to
-   the constraints, in the factored (well-scaled) or normal formulation. After a failed
-   step 1 this means the top task *gave way* (least squares instead of exact): an event
-   ``qp_relaxed`` names its rows.
+   the constraints, in the factored (well-scaled) or normal formulation. When its solution
+   leaves a residual on the top task (above 1e-6 of the rows' scale), the top task *gave
+   way* (least squares instead of exact): an event ``qp_relaxed`` names its rows.
 3. **constraints give way**, lowest priority first: a contradicting constraint's rows move
    into the cost with weight ``relax_weight`` (above every task), until the problem solves;
    each is an event ``qp_fallback`` (``stage = "relax_constraint"``) naming its rows. Hard
@@ -101,8 +101,7 @@ class TaskStack:
                 res = self.exact.attempt(qp)
                 if res.status == "optimal":
                     return self._done(s.t, res.x, (), False)
-        gave_way = tuple(t.name for t, _, _ in task_rows if t.priority == top) \
-            if self.lexicographic else ()
+        top_rows = [r for r in task_rows if r[0].priority == top]
         soft: list = []  # constraints that gave way
         reason = ""
         for k in range(len(cons) + 1):
@@ -119,13 +118,28 @@ class TaskStack:
                 qp.set_bounds(lb, ub)
             res = self.weighted.attempt(qp)
             if res.status == "optimal":
-                names = gave_way + tuple(c.name for c, _, _ in soft)
+                names = self._gave_way(top_rows, res.x) + tuple(c.name for c, _, _ in soft)
                 return self._done(s.t, res.x, names, bool(soft), reason)
             reason = res.message
         # last resort: every constraint soft, bounds only, SafeQPSolver's own chain
         res = self.weighted.solve(qp, t=s.t)
-        names = gave_way + tuple(c.name for c, _, _ in cons) + ("last_resort",)
+        names = (tuple(t.name for t, _, _ in top_rows) + tuple(c.name for c, _, _ in cons)
+                 + ("last_resort",))
         return self._done(s.t, res.x, names, True, reason)
+
+    @staticmethod
+    def _gave_way(top_rows, x) -> tuple[str, ...]:
+        """The top-level tasks that ``x`` does not realise exactly: residual above 1e-6 of
+        the rows' scale (the weighted optimum with the thesis's 1e10 : Ts^2 weights realises
+        a feasible top task to ~1e-12, so a larger residual means it gave way)."""
+        out = []
+        for t, A, b in top_rows:
+            r = float(np.max(np.abs(A @ x - b)))
+            scale = 1.0 + float(np.max(np.abs(b))) + float(np.max(np.abs(A))) * float(
+                np.max(np.abs(x)))
+            if r > 1e-6 * scale:
+                out.append(t.name)
+        return tuple(out)
 
     def _add_cost(self, qp: QP, rows) -> None:
         """The lower levels' weighted cost, divided by its largest diagonal (same minimiser,
