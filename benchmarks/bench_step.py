@@ -1,11 +1,12 @@
 """Cost of the simulation's pieces on this machine.
 
-    .venv/bin/python benchmarks/bench_step.py [--scenario NAME] [--json FILE]
+    .venv/bin/python benchmarks/bench_step.py [--scenario NAME] [--substeps N] [--json FILE]
 
 Measures: one plant step (one control period with its sub-steps), one controller step
 (median and 99th percentile over a closed-loop run), and simulated seconds per wall second
 of the scenario (default: the default scenario), plus the library floor (one dynamics and
-one kinematics evaluation of the 7-DOF arm).
+one kinematics evaluation of the 7-DOF arm). ``--substeps`` overrides the scenario's
+integrator steps per period (all of it: plant with and without friction).
 """
 
 from __future__ import annotations
@@ -25,9 +26,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
     ap.add_argument("--duration", type=float, default=4.0)
+    ap.add_argument("--substeps", type=int, default=None)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
-    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
+    extra = [] if a.substeps is None else [f"substeps={a.substeps}"]
+    sc = load_scenario(a.scenario, [f"duration={a.duration}", *extra])
     b = sc.build()
     res = simulate(b.plant, b.controller, a.duration, impedance=b.impedance)
     out = {"scenario": a.scenario, "python": platform.python_version(),
@@ -39,7 +42,7 @@ def main() -> None:
     plant.reset()
     tau = b.truth.gravity(plant.q)
     out["plant_step"] = stats(time_calls(lambda: plant.advance(tau), 2000))
-    b2 = load_scenario(a.scenario, ["plant.friction=true"]).build()
+    b2 = load_scenario(a.scenario, ["plant.friction=true", *extra]).build()
     out["plant_step_friction"] = stats(time_calls(lambda: b2.plant.advance(tau), 2000))
     m = b.belief
     q, qd = np.full(m.n, 0.1), np.full(m.n, 0.2)

@@ -95,7 +95,7 @@ def test_show_prints_complete_toml_that_loads_back(capsys):
     assert main(["show", BASE]) == 0
     text = capsys.readouterr().out
     data = tomllib.loads(text)
-    assert data["plant"]["delay"] == 0 and data["substeps"] == 4
+    assert data["plant"]["delay"] == 0 and data["substeps"] == 2
     assert len(data["controller"]["kp"]) == 7
     assert Scenario(data).data == load_scenario(BASE).data
 

@@ -6,7 +6,7 @@ import pytest
 
 from opspace.plant import DelayLine, FrictionModel, Plant, TorqueFilter, Wrench
 from opspace.plant.torque_filter import F1, F2
-from opspace.robots import YUMI_FRICTION, load_robot
+from opspace.robots import YUMI_FRICTION, load_robot, planar2
 from opspace.scenario import load_scenario
 from opspace.simulate import simulate
 
@@ -108,6 +108,36 @@ def test_torque_channel_starts_holding_the_arm():
 
 
 # -- integrator -----------------------------------------------------------------------------
+@pytest.mark.parametrize("name, order", [("ROS34PW2", 3), ("ROS2", 2)])
+def test_rosenbrock_w_tableaus_keep_their_order_with_any_jacobian(name, order):
+    """The transformed tableaus, on a forced damped pendulum, with the exact Jacobian replaced
+    by zero and by a random matrix (a W-method keeps its order for any): halving the step
+    cuts the error by 2^order (measured 7.8-8.0 for order 3, 3.7-4.0 for order 2; bound
+    2^order * 0.85)."""
+    from opspace.plant import integrators
+
+    R = getattr(integrators, name)
+
+    def f(t, y):
+        return np.array([y[1], -np.sin(y[0]) - 0.3 * y[1] + np.cos(2 * t)])
+
+    def run(N, J):
+        y, h = np.array([1.0, 0.2]), 1.0 / N
+        Minv = np.linalg.inv(np.eye(2) / (R.gamma * h) - J)
+        for k in range(N):
+            U = np.zeros((R.stages, 2))
+            for i in range(R.stages):
+                Y = y + R.a[i, :i] @ U[:i]
+                U[i] = Minv @ (f(k * h + R.alpha[i] * h, Y) + R.c[i, :i] @ U[:i] / h)
+            y = y + R.m @ U
+        return y
+
+    for J in (np.zeros((2, 2)), np.random.default_rng(1).normal(size=(2, 2))):
+        ref = run(2048, J)
+        e1, e2 = (np.abs(run(N, J) - ref).max() for N in (32, 64))
+        assert e1 / e2 > 0.85 * 2**order
+
+
 def _trajectory(substeps, friction, T=1.0):
     """Closed-loop reference trajectory: the inverse-dynamics move of fig. 2.4a, 1 s, with
     the joints coming to rest (so friction's stiff band is crossed and held)."""
@@ -117,18 +147,51 @@ def _trajectory(substeps, friction, T=1.0):
     return simulate(b.plant, b.controller, T).q
 
 
-@pytest.mark.parametrize("friction", [False, True])
-def test_integrator_converges_when_halving_the_step(friction):
-    """Halving the sub-step (4 -> 8 at Ts = 1 ms) changes the trajectory by < 2e-5 rad, and
-    the next halving shrinks the change by > 2.5x (second order would be 4x)."""
-    a, b, c = (_trajectory(s, friction) for s in (4, 8, 16))
+@pytest.mark.parametrize("friction, base", [(False, 1), (True, 4)])
+def test_integrator_converges_when_halving_the_step(friction, base):
+    """Halving the sub-step (``base`` -> 2 ``base`` sub-steps at Ts = 1 ms) changes the
+    trajectory by < 2e-5 rad, and the next halving shrinks the change by > 2.5x (second
+    order would be 4x). Without friction the plant steps with RK4, 4th order, so there the
+    shrink must also exceed 8x; it starts at 1 sub-step because from 4 on the changes are at
+    rounding level (~1e-14 rad). With friction the ROS34PW2/ROS2 steps start at 4 sub-steps,
+    as this test always did."""
+    a, b, c = (_trajectory(s, friction) for s in (base, 2 * base, 4 * base))
     d1, d2 = np.abs(a - b).max(), np.abs(b - c).max()
     assert d1 < 2e-5
     assert d2 < d1 / 2.5
+    if not friction:
+        assert d2 < d1 / 8
+
+
+@pytest.mark.parametrize("substeps", [Plant.DEFAULT_SUBSTEPS, 1, 4])
+def test_a_joint_pushed_below_breakaway_creeps_inside_the_friction_band(substeps):
+    """The last wrist joint, gravity compensated, pushed by 0.5-0.69 N m: less than the
+    friction at the band's edge (tau_th = 0.70 N m), so it must creep at
+    v = tau / (tau_th / qd_th) inside the band and never break away. (A plain ROS34PW2 step
+    throws it out of the band, where the Stribeck friction is lower, and it spins up to
+    ~5 rad/s; the steps that cross the band edge are therefore redone with ROS2.) rtol 1e-5:
+    the other joints' residual creep couples in (measured 4.6e-7 at 1, 2 and 4 sub-steps)."""
+    m = load_robot("yumi_left")
+    fp = m.friction_params
+    f = FrictionModel(fp)
+    slope = f.dtorque_dqd(np.zeros(7), np.zeros(7))[6]  # the band's slope tau_th / qd_th
+    q0 = np.array([0.4, -1.0, -0.4, -0.9, 1.6, 1.1, -1.8])
+    for push in (0.5, 0.6, 0.69):
+        assert push < slope * fp.qd_th[6]
+        plant = Plant(m, 0.001, substeps, q0=q0, saturate=False)
+        vmax = 0.0
+        for _ in range(50):
+            tau = m.gravity(plant.q)
+            tau[6] += push
+            plant.advance(tau)
+            vmax = max(vmax, abs(plant.qd[6]))
+        assert vmax < fp.qd_th[6], (push, vmax)
+        assert plant.qd[6] == pytest.approx(push / slope, rel=1e-5)
 
 
 def test_kinetic_energy_conserved_without_friction_torque_or_gravity():
-    """Free motion: KE drifts by < 1e-6 (relative) over 1 s (ROS2, 4 sub-steps, Ts 1 ms)."""
+    """Free motion: KE drifts by < 1e-6 (relative) over 1 s (4 sub-steps, Ts 1 ms; RK4, which
+    measures ~3e-15 here, ~7e-13 at 1 sub-step)."""
     m = load_robot("yumi_left", with_friction=False)
     m.model.gravity = pin.Motion.Zero()
     plant = Plant(m, 0.001, substeps=4, q0=np.full(7, 0.1), qd0=np.linspace(-1, 1, 7),
@@ -148,17 +211,67 @@ def test_saturation_clips_at_effort_limits():
     assert plant.saturated.all()
 
 
+def _planar2_jacobian(q):
+    """The planar arm's end-effector Jacobian (6, 2), world-aligned, by differentiating the
+    closed-form forward kinematics of opspace.robots.planar2 by hand: in-plane x -> world x,
+    in-plane y -> world z, both joint axes along world -y (so the angular row is about y)."""
+    p = planar2.DEFAULT
+    s1, s12 = np.sin(q[0]), np.sin(q[0] + q[1])
+    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+    J = np.zeros((6, 2))
+    J[0] = [-p.a1 * s1 - p.a2 * s12, -p.a2 * s12]  # d x / d q
+    J[2] = [p.a1 * c1 + p.a2 * c12, p.a2 * c12]    # d y_plane / d q = d z_world / d q
+    J[4] = [-1.0, -1.0]                            # both axes along -y
+    return J
+
+
+def test_planar2_hand_jacobian_matches_its_forward_kinematics():
+    q, eps = np.array([0.3, 0.5]), 1e-6
+    J = _planar2_jacobian(q)
+    for j in range(2):
+        dq = np.zeros(2)
+        dq[j] = eps
+        fd = (planar2.forward_kinematics(q + dq) - planar2.forward_kinematics(q - dq)) / (2 * eps)
+        np.testing.assert_allclose(J[[0, 2], j], fd, atol=1e-9)  # central difference: O(eps^2)
+
+
 def test_wrench_enters_as_jacobian_transpose():
-    """A planar arm held by gravity compensation: a vertical force F at the tip gives
-    qdd = B^-1 J^T F at the first step."""
+    """A planar arm held by gravity compensation (closed-form g): a wrench h at the tip moves it
+    exactly as the joint torque J^T h does, J from the closed form, not from the model. The
+    wrench has every component; the out-of-plane force and the in-plane moments (x, z) must do
+    nothing. rtol 1e-6: over the one 0.1 ms step the arm moves ~5e-8 rad from rest, so the
+    plant's J(q) at its stages differs from J(q0) by that much relatively."""
     m = load_robot("planar2", with_friction=False)
     q0 = np.array([0.3, 0.5])
-    F = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
-    plant = Plant(m, 1e-5, substeps=1, q0=q0, wrench=Wrench(F), saturate=False)
-    plant.advance(m.gravity(q0))
-    J = m.kinematics(q0).J
-    qdd = np.linalg.solve(m.mass_matrix(q0), J.T @ F)
-    np.testing.assert_allclose(plant.qd / 1e-5, qdd, rtol=1e-4)
+    h = np.array([3.0, -4.0, 10.0, 0.5, 2.0, -1.0])
+    hold = planar2.g(q0)
+    Ts = 1e-4
+    pw = Plant(m, Ts, q0=q0, wrench=Wrench(h), saturate=False)
+    pt = Plant(m, Ts, q0=q0, saturate=False)
+    pw.advance(hold)
+    pt.advance(hold + _planar2_jacobian(q0).T @ h)
+    assert np.abs(pt.qd).min() > 1e-4  # it does move
+    np.testing.assert_allclose(pw.qd, pt.qd, rtol=1e-6)
+    np.testing.assert_allclose(pw.q - q0, pt.q - q0, rtol=1e-6)
+
+
+def test_filtered_torque_enters_at_its_exact_zoh_value():
+    """Torque filter F1 at rest, a step command, no gravity: over one period the joint
+    velocity is B^-1 times the integral of the filter's analytic step response
+    (alpha / beta) (1 - e^{-beta t}) u, because every stage sees the filter's exact output at
+    its instant. rtol 1e-6: from rest the arm moves ~2e-7 rad in 1 ms, which changes B(q) by
+    ~1e-7 relatively (measured 1.0e-7); the integration error of the smooth response is far
+    below (RK4, ~ (beta h)^4 / 2880 ~ 4e-11 at h = 0.5 ms). Evaluating the filter only at the
+    sub-step ends (as the former ROS2 plant did) misses by 7.5e-4 at 4 sub-steps."""
+    m = load_robot("planar2", with_friction=False)
+    m.model.gravity = pin.Motion.Zero()
+    q0, u, Ts = np.array([0.3, 0.5]), np.array([2.0, -1.0]), 1e-3
+    plant = Plant(m, Ts, q0=q0, torque_filter=TorqueFilter(*F1, n=2), saturate=False,
+                  hold_initial=False)
+    plant.advance(u)
+    alpha, beta = 74.93, 72.9
+    integral = alpha / beta * (Ts - (1 - np.exp(-beta * Ts)) / beta) * u
+    np.testing.assert_allclose(plant.qd, np.linalg.solve(planar2.B(q0), integral), rtol=1e-6)
 
 
 # -- measurements ----------------------------------------------------------------------------

@@ -42,7 +42,7 @@ TOP = (
     Field("description", "str", "", "what it shows"),
     Field("duration", "float", 5.0, "simulated time [s]", check="positive"),
     Field("Ts", "float", 0.001, "control period [s]", minimum=1e-5, maximum=1.0),
-    Field("substeps", "int", 4, "integrator steps per control period", minimum=1,
+    Field("substeps", "int", 2, "integrator steps per control period", minimum=1,
           maximum=MAX_SUBSTEPS),
     Field("robot", "table", None), Field("plant", "table", None),
     Field("model", "table", None), Field("controller", "table", None),

@@ -1,12 +1,36 @@
 """The plant: the true robot driven by a torque command (SPEC section 3).
 
-    B(q) qdd + C(q, qd) qd + g(q) + tau_f(q, qd) = tau_m + J(q)^T h
+    B(q) qdd + C(q, qd) qd + g(q) + tau_f(q, qd) + tau_stop(q, qd) = tau_m + J(q)^T h
 
 ``tau_m`` is the command, held over the control period, delayed by ``d`` steps, filtered
-(optional) and saturated at the effort limits. Integration: ``substeps`` fixed steps per
-control period of the second-order Rosenbrock-W method ROS2, whose linear solve takes the
-friction's velocity slope implicitly; this keeps the scheme stable inside the friction's steep
-linear band ``|qd| < qd_th``, where an explicit method would need micro-second steps.
+(optional) and saturated at the effort limits; ``tau_stop`` are the mechanical end stops
+(:mod:`opspace.plant.end_stops`), a stiff damped stop 0.03 rad past each position limit.
+
+Integration: ``substeps`` fixed steps per control period (default
+:attr:`Plant.DEFAULT_SUBSTEPS` = 2), each
+
+* without friction: one step of classical RK4 on ``qdd = aba(q, qd, tau + J^T h)``
+  (Pinocchio's articulated-body algorithm). The ODE is not stiff there; RK4 is 4th order at
+  4 dynamics evaluations per step. Against MuJoCo (RK4 at 2e-5 s, the same URDF,
+  tests/test_plant_mujoco.py) the default plant is within 2.2e-9 rad after 0.5 s of free
+  fall under gravity (3.5e-8 at 1 sub-step, 1.4e-10 at 4; the former ROS2 plant at 4
+  sub-steps: 1.3e-4).
+* with friction: one step of the Rosenbrock-W method ROS34PW2 (Rang & Angermann 2005; 3rd
+  order for any approximation of the Jacobian, L-stable, stiffly accurate), whose linear
+  solve holds the friction's velocity slope, so the steep linear band ``|qd| < qd_th`` is
+  integrated implicitly where an explicit method would need micro-second steps. The band's
+  edges are kinks of the right-hand side (the slope jumps from ``tau_th / qd_th`` to the
+  Stribeck region's negative slope), and ROS34PW2's stages reach up to 3x past the step's
+  stiff limit (its stage positions are ``y0 + (0, 2, 1.68, 2.91) (y* - y0)`` as ``h lambda ->
+  -inf``): a joint creeping just inside the band would be thrown out of it and break away.
+  A step in which some joint's velocity is inside the band at some stages and outside at
+  others is therefore redone as two ROS2 steps of half the length (Verwer et al. 1999;
+  2nd order, L-stable, stage at ``0.59 (y* - y0)``: it stays between start and limit). On the
+  closed-loop fig. 2.4a move with friction the default (2 sub-steps) is 2.0e-7 rad from the
+  converged trajectory over 1 s (ROS2 at 4 sub-steps: 1.0e-6), at lower cost.
+
+A step in which a joint can reach its end stop is cut into steps that resolve the stop
+(:meth:`Plant.advance`).
 """
 
 from __future__ import annotations
@@ -16,8 +40,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import expm
 
 from .delay import DelayLine
+from .end_stops import EndStops
+from .integrators import RK4_NODES, ROS2, ROS34PW2, RosenbrockW
 from .measurement import Measurement, MeasurementOptions, Sensor
 from .torque_filter import TorqueFilter
 
@@ -43,6 +70,45 @@ class Wrench:
             return np.asarray(self.function(t), dtype=float)
         return self.value if self.t_on <= t < self.t_off else np.zeros(6)
 
+    @property
+    def never_acts(self) -> bool:
+        """True for the zero wrench (no function, zero value): the plant skips it."""
+        return self.function is None and not self.value.any()
+
+
+class _FilterNodes:
+    """Output of a torque filter at fractions ``s`` of a sub-step ``h``, input held (ZOH).
+
+    The filter ``x' = A x + B u``, ``y = C x + D u`` with ``u`` constant over the step has
+    ``x(t + s h) = Ad(s h) x + Bd(s h) u`` exactly, so ``y(t + s h) = x . cA_s + gB_s u`` with
+    ``cA_s = Ad(s h)^T C`` and ``gB_s = C . Bd(s h) + D`` (computed once per fraction). The
+    filter's own state is still advanced by :meth:`TorqueFilter.advance` once per sub-step.
+    """
+
+    def __init__(self, filt: TorqueFilter, h: float):
+        self.key = (id(filt), h)
+        self.filt, self.h = filt, h
+        self.rows: dict[float, tuple[np.ndarray, float]] = {}
+
+    def _row(self, s: float) -> tuple[np.ndarray, float]:
+        f, k = self.filt, self.filt.order
+        if k == 0:
+            return np.zeros(0), f.D
+        M = np.zeros((k + 1, k + 1))
+        M[:k, :k], M[:k, k] = f.A, f.B
+        E = expm(M * (s * self.h))
+        return E[:k, :k].T @ f.C, float(f.C @ E[:k, k]) + f.D
+
+    def output(self, x: np.ndarray, u: np.ndarray, s: float) -> np.ndarray:
+        """The output at ``t + s h`` from the state ``x`` (n, order) at ``t``."""
+        row = self.rows.get(s)
+        if row is None:
+            if len(self.rows) > 4096:
+                self.rows.clear()
+            row = self.rows[s] = self._row(s)
+        cA, gB = row
+        return x @ cA + gB * u
+
 
 class Plant:
     """The simulated robot. Only the simulation loop talks to it.
@@ -58,14 +124,26 @@ class Plant:
     q0, qd0 : initial state [rad], [rad/s].
     hold_initial : start the torque channel holding q0 against gravity (the robot's own
         controller held the arm before the run); False: it starts at zero torque.
+    end_stops : mechanical end stops past the position limits (True: sized for the model by
+        :meth:`EndStops.for_model`; an :class:`EndStops` to choose them; False: none).
+
+    Attributes
+    ----------
+    events : list of ``{"t", "kind": "end_stop", "joint", "side", "q"}``, one per contact
+        episode with an end stop (on entering it); cleared by :meth:`reset`.
+    end_stop_hits : number of such episodes.
+    kink_steps : ROS34PW2 steps redone as ROS2 half-steps (a friction band edge crossed).
     """
 
-    GAMMA = 1.0 + 1.0 / np.sqrt(2.0)  # ROS2's gamma
+    #: integrator steps per control period when not given (see the module docstring)
+    DEFAULT_SUBSTEPS = 2
 
-    def __init__(self, model: RobotModel, Ts: float, substeps: int = 4, delay: int = 0,
-                 torque_filter: TorqueFilter | None = None, saturate: bool = True,
-                 wrench: Wrench | None = None, sensor: MeasurementOptions | None = None,
-                 q0=None, qd0=None, friction: bool = True, hold_initial: bool = True):
+    def __init__(self, model: RobotModel, Ts: float, substeps: int = DEFAULT_SUBSTEPS,
+                 delay: int = 0, torque_filter: TorqueFilter | None = None,
+                 saturate: bool = True, wrench: Wrench | None = None,
+                 sensor: MeasurementOptions | None = None, q0=None, qd0=None,
+                 friction: bool = True, hold_initial: bool = True,
+                 end_stops: bool | EndStops = True):
         if Ts <= 0 or substeps < 1:
             raise ValueError(f"Ts = {Ts}, substeps = {substeps}: need Ts > 0, substeps >= 1")
         self.model, self.Ts, self.substeps = model, Ts, substeps
@@ -78,11 +156,26 @@ class Plant:
         self.effort_max = model.effort_max
         self.wrench = wrench if wrench is not None else Wrench()
         self.friction = model.friction if friction else None
+        if isinstance(end_stops, EndStops):
+            if end_stops.n != n:
+                raise ValueError(f"end stops for {end_stops.n} joints, robot has {n}")
+            self.end_stops = end_stops
+        else:
+            self.end_stops = EndStops.for_model(model) if end_stops else None
         self.sensor = Sensor(sensor or MeasurementOptions(), Ts, n)
         self.hold_initial = hold_initial
         self.q0 = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.qd0 = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float)
         self._m, self._d, self._f = model.model, model.data, model.frame_id
+        self._nodes: _FilterNodes | None = None
+        self._M = np.zeros((2 * n, 2 * n))  # ROS34PW2's stage matrix (scratch)
+        self._eye = np.eye(n)
+        self._ac_cache: dict[tuple[str, float], list[np.ndarray]] = {}
+        # per period / sub-step scratch of advance(): is the wrench zero, the filter state at
+        # the sub-step's start, (input, motor torque at the sub-step's start and end)
+        self._no_wrench = True
+        self._x0: np.ndarray | None = None
+        self._sub: tuple | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -100,6 +193,18 @@ class Plant:
         self.sensor.reset()
         self.tau_m = np.zeros(self.n)  # mean motor torque over the last period
         self.saturated = np.zeros(self.n, dtype=bool)
+        if self.end_stops is not None:
+            self.end_stops.reset()
+        self.kink_steps = 0  # ROS34PW2 steps redone with ROS2 (friction band edge crossed)
+
+    @property
+    def events(self) -> list[dict]:
+        """End-stop contact episodes so far (see the class docstring)."""
+        return self.end_stops.events if self.end_stops is not None else []
+
+    @property
+    def end_stop_hits(self) -> int:
+        return self.end_stops.hits if self.end_stops is not None else 0
 
     def wrench_now(self) -> np.ndarray:
         return self.wrench(self.t)
@@ -107,69 +212,266 @@ class Plant:
     def measure(self) -> Measurement:
         return self.sensor.read(self.t, self.q, self.qd, self.wrench(self.t))
 
-    def _motor_torque(self, u: np.ndarray) -> np.ndarray:
-        tau = self.filter.output(u) if self.filter is not None else u
+    def _motor_torque(self, u: np.ndarray, s: float | None = None) -> np.ndarray:
+        """Motor torque for the held input ``u``: filtered (None: the filter's present
+        output; ``s``: its output at the fraction ``s`` of the current sub-step, from the
+        state at the sub-step's start) and saturated."""
+        if self.filter is None:
+            tau = u
+        elif s is None:
+            tau = self.filter.output(u)
+        else:
+            fn = self._nodes
+            if fn is None or fn.key != (id(self.filter), self.h):
+                fn = self._nodes = _FilterNodes(self.filter, self.h)
+            tau = fn.output(self._x0, u, s)
         if self.saturate:
             sat = np.abs(tau) > self.effort_max
             self.saturated |= sat
             tau = np.clip(tau, -self.effort_max, self.effort_max)
         return tau
 
-    def _generalised_force(self, q, qd, tau_m, t) -> np.ndarray:
-        """Everything but inertia on the right-hand side: ``tau_m + J^T h - tau_f``."""
-        w = self.wrench(t)
+    def _generalised_force(self, q, qd, tau_m, t, stops: bool = False) -> np.ndarray:
+        """Everything but inertia on the right-hand side: ``tau_m + J^T h - tau_f
+        - tau_stop`` (the stops only when ``stops``)."""
         tau = tau_m
-        if np.any(w):
-            J = pin.computeFrameJacobian(self._m, self._d, q, self._f, pin.LOCAL_WORLD_ALIGNED)
-            tau = tau + J.T @ w
+        if not self._no_wrench:
+            w = self.wrench(t)
+            if w.any():
+                J = pin.computeFrameJacobian(self._m, self._d, q, self._f,
+                                             pin.LOCAL_WORLD_ALIGNED)
+                tau = tau + J.T @ w
         if self.friction is not None:
             tau = tau - self.friction.torque(q, qd)
+        if stops:
+            tau = tau + self.end_stops.torque(q, qd)
         return tau
 
     def advance(self, tau_cmd: np.ndarray) -> None:
         """Apply this period's command and integrate the plant over one period ``Ts``.
 
-        Each sub-step is one step of the 2-stage Rosenbrock-W method ROS2 (Verwer et al.,
-        1999; second order for any approximate Jacobian, L-stable for the exact one) on
-        ``y = (q, qd)``, with the approximate Jacobian holding only the friction's velocity
-        slope ``-B^-1 max(dtau_f/dqd, 0)``, the stiff part (inside the band ``|qd| < qd_th``).
-        The Stribeck region's negative slope is left explicit: it is a physical
-        instability (stick-slip), which no integrator should damp away.
+        Each of the ``substeps`` steps of length ``h = Ts / substeps`` is one RK4 step
+        without friction and one ROS34PW2 step with it, redone as two ROS2 half-steps when
+        it crosses a friction band edge (see the module docstring). A step in which a joint
+        may touch its stop (:meth:`EndStops.near`) is cut into ``m`` equal steps that
+        resolve the stop (:meth:`EndStops.subcycles`), with the stop force in every stage.
+
+        The motor torque enters each stage at its own time: with a torque filter it is the
+        filter's exact zero-order-hold response at that instant (then saturated); the filter
+        state itself is advanced exactly once per sub-step by :meth:`TorqueFilter.advance`.
+        ``tau_m`` is the period's mean motor torque by the trapezoidal rule over the
+        sub-steps.
+
+        Stability. RK4 is used only where the ODE is not stiff: no friction, and a joint at
+        its stop only in steps resolved to ``h max(sqrt(k / I), d / I) <= 1`` (``I`` the
+        joint's inertia with the others free), inside RK4's stability region (which reaches
+        |z| ~ 2.8 on both axes). In a Rosenbrock step the stiff terms (the friction's velocity
+        slope where positive, the stops' ``k`` and ``d`` for joints in contact) are in the
+        method's matrix, with ``B`` frozen at the step's start; on that linear stiff part the
+        step is the method's stability function ``R(z)``, L-stable (``|R(z)| <= 1`` for
+        ``Re z <= 0``, ``R(inf) = 0``): the friction band is stable at any ``h``. The stop
+        is resolved in time in these steps too (with the size of the friction's negative
+        slope, if any, added to ``d``), because its force is only piecewise linear (it
+        switches on at contact and is clipped at zero): where it switches inside a step the
+        matrix no longer matches the force, and an unresolved, mismatched step can feed
+        energy into the stop's vibration. The Stribeck region's negative slope is left
+        explicit: it is a physical instability (stick-slip), which no integrator should damp
+        away.
         """
         u = self.delay.push(np.asarray(tau_cmd, dtype=float))
-        m, d, h = self._m, self._d, self.h
-        g = self.GAMMA * h
+        h = self.h
+        self._no_wrench = self.wrench.never_acts
         q, qd = self.q, self.qd
         tau_sum = np.zeros(self.n)
         self.saturated[:] = False
-        tau_a = self._motor_torque(u)
+        stops = self.end_stops
+        # no joint can reach a stop this period and none is touching one: skip them
+        if stops is not None and stops.quiet(q, qd, self.Ts):
+            stops = None
+        stiff = self.friction is not None
+        tau_b = self._motor_torque(u)
         for _ in range(self.substeps):
+            tau_a = tau_b
             if self.filter is not None:
+                self._x0 = self.filter.x.copy()  # the state at the sub-step's start
                 self.filter.advance(u, h)
                 tau_b = self._motor_torque(u)
-            else:
-                tau_b = tau_a
+            self._sub = (u, tau_a, tau_b)
             tau_sum += 0.5 * (tau_a + tau_b)
-            B = self.model.mass_matrix(q)
-            W = B.copy()
-            if self.friction is not None:
-                slope = np.maximum(self.friction.dtorque_dqd(q, qd), 0.0)
-                W[np.diag_indices(self.n)] += g * slope
-            # stage 1: W k1 = F(y_n)
-            rhs1 = self._generalised_force(q, qd, tau_a, self.t) - pin.nonLinearEffects(m, d, q,
-                                                                                         qd)
-            k1_qd = np.linalg.solve(W, rhs1)
-            k1_q = qd + g * k1_qd
-            # stage 2: W k2 = F(y_n + h k1) - 2 k1
-            q2, qd2 = q + h * k1_q, qd + h * k1_qd
-            qdd2 = pin.aba(m, d, q2, qd2, self._generalised_force(q2, qd2, tau_b, self.t + h))
-            k2_qd = np.linalg.solve(W, B @ (qdd2 - 2.0 * k1_qd))
-            k2_q = (qd2 - 2.0 * k1_q) + g * k2_qd
-            q = q + h * (1.5 * k1_q + 0.5 * k2_q)
-            qd = qd + h * (1.5 * k1_qd + 0.5 * k2_qd)
-            tau_a = tau_b
-            self.t += h
+            near = stops.near(q, qd, h) if stops is not None else None
+            contact = near is not None and bool(near.any())
+            m = 1
+            if contact:
+                slope = self.friction.dtorque_dqd(q, qd) if stiff else None
+                m = stops.subcycles(self.model.mass_matrix(q), near, h, slope)
+            t0 = self.t
+            for i in range(m):
+                s0, s1 = i / m, (i + 1) / m
+                if stiff:
+                    q, qd, touched = self._w_piece(q, qd, s0, s1, near)
+                else:
+                    q, qd, touched = self._rk4(q, qd, s0, s1, contact)
+                if contact:
+                    stops.update(t0 + s1 * h, q, touched)
+            self.t = t0 + h
         self.q, self.qd = q, qd
         self.k += 1
         self.t = self.k * self.Ts  # no drift from summing sub-steps
         self.tau_m = tau_sum / self.substeps
+
+    def _torques(self, s0: float, s1: float, nodes) -> list[np.ndarray]:
+        """Motor torque at the fractions ``s0 + a (s1 - s0)`` (``a`` in ``nodes``) of the
+        current sub-step."""
+        u, tau_a, tau_b = self._sub
+        if self.filter is None:
+            return [tau_a] * len(nodes)
+        out = []
+        for a in nodes:
+            s = s0 if a == 0.0 else s1 if a == 1.0 else s0 + float(a) * (s1 - s0)
+            out.append(tau_a if s == 0.0 else tau_b if s == 1.0 else self._motor_torque(u, s))
+        return out
+
+    # -- one step of each method -----------------------------------------------------------
+    def _rk4(self, q, qd, s0, s1, stops: bool = False):
+        """Classical RK4 over the fraction ``[s0, s1]`` of the current sub-step, on
+        ``qdd = aba(q, qd, tau + J^T h - tau_stop)`` (never with friction; the stops only if
+        ``stops``). Returns ``q, qd`` and the joints whose stop acted at some stage (None
+        without ``stops``)."""
+        m, d = self._m, self._d
+        h = (s1 - s0) * self.h
+        t = self.t + s0 * self.h
+        t0, t1, t2 = self._torques(s0, s1, RK4_NODES)
+        hh = 0.5 * h
+        aba = pin.aba
+        touched = None
+        if stops:
+            es, gf = self.end_stops, self._generalised_force
+            a1 = aba(m, d, q, qd, gf(q, qd, t0, t, True))
+            q2, v2 = q + hh * qd, qd + hh * a1
+            a2 = aba(m, d, q2, v2, gf(q2, v2, t1, t + hh, True))
+            q3, v3 = q + hh * v2, qd + hh * a2
+            a3 = aba(m, d, q3, v3, gf(q3, v3, t1, t + hh, True))
+            q4, v4 = q + h * v3, qd + h * a3
+            a4 = aba(m, d, q4, v4, gf(q4, v4, t2, t + h, True))
+            touched = np.zeros(self.n, dtype=bool)
+            for qi in (q, q2, q3, q4):
+                touched |= es.penetration(qi) > 0
+        elif self._no_wrench:  # the motor torque is all there is
+            a1 = aba(m, d, q, qd, t0)
+            q2, v2 = q + hh * qd, qd + hh * a1
+            a2 = aba(m, d, q2, v2, t1)
+            q3, v3 = q + hh * v2, qd + hh * a2
+            a3 = aba(m, d, q3, v3, t1)
+            q4, v4 = q + h * v3, qd + h * a3
+            a4 = aba(m, d, q4, v4, t2)
+        else:
+            gf = self._generalised_force
+            a1 = aba(m, d, q, qd, gf(q, qd, t0, t))
+            q2, v2 = q + hh * qd, qd + hh * a1
+            a2 = aba(m, d, q2, v2, gf(q2, v2, t1, t + hh))
+            q3, v3 = q + hh * v2, qd + hh * a2
+            a3 = aba(m, d, q3, v3, gf(q3, v3, t1, t + hh))
+            q4, v4 = q + h * v3, qd + h * a3
+            a4 = aba(m, d, q4, v4, gf(q4, v4, t2, t + h))
+        h6 = h / 6.0
+        return (q + h6 * (qd + 2.0 * (v2 + v3) + v4),
+                qd + h6 * (a1 + 2.0 * (a2 + a3) + a4), touched)
+
+    def _w_piece(self, q, qd, s0, s1, near):
+        """ROS34PW2 over ``[s0, s1]`` of the sub-step; if a joint's velocity crossed the edge
+        of the friction band within it (at any stage), the step is redone as two ROS2 steps
+        of half the length (see the module docstring)."""
+        q1, qd1, touched, kink = self._rosenbrock(ROS34PW2, q, qd, s0, s1, near)
+        if not kink:
+            return q1, qd1, touched
+        self.kink_steps += 1
+        sm = 0.5 * (s0 + s1)
+        q1, qd1, ta, _ = self._rosenbrock(ROS2, q, qd, s0, sm, near)
+        q1, qd1, tb, _ = self._rosenbrock(ROS2, q1, qd1, sm, s1, near)
+        return q1, qd1, (None if ta is None else ta | tb)
+
+    def _ac_rows(self, R: RosenbrockW, h: float) -> list[np.ndarray]:
+        """Per stage of ``R``, its rows ``a_i.`` and ``c_i. / h`` stacked (2, i)."""
+        key = (R.name, h)
+        rows = self._ac_cache.get(key)
+        if rows is None:
+            if len(self._ac_cache) > 256:
+                self._ac_cache.clear()
+            rows = self._ac_cache[key] = [np.vstack((a, c / h)) for a, c in
+                                          zip(R.a_rows, R.c_rows, strict=True)]
+        return rows
+
+    def _rosenbrock(self, R: RosenbrockW, q, qd, s0, s1, near):
+        """One step of the Rosenbrock-W method ``R`` (ROS34PW2 or ROS2) over the fraction
+        ``[s0, s1]`` of the current sub-step, on ``y = (q, qd)`` in the transformed form (see
+        :mod:`opspace.plant.integrators`), with the approximate Jacobian
+
+            J = [[0, I], [-B^-1 K, -B^-1 D]],
+
+        ``D = max(dtau_f/dqd, 0) + d_stop``, ``K = k_stop`` (diagonal; the stop terms only for
+        joints in contact at the step's start, ``B`` at the step's start). Every stage solves
+        ``(I / (gamma h) - J) u = r``; with ``W = B + gamma h D + (gamma h)^2 K`` its solution
+        is ``u_qd = gamma h W^-1 (B r_qd - gamma h K r_q)``, ``u_q = gamma h (r_q + u_qd)``,
+        i.e. ``u = M r`` with the (2n, 2n) matrix ``M`` built once per step from ``W^-1``.
+        The stop force is in the stages if any joint is ``near`` its stop.
+
+        Returns ``q, qd``, the joints whose stop acted at some stage (None: no stops) and
+        whether some joint's velocity was inside the friction band at some stages and outside
+        at others (the band edge was crossed)."""
+        m, d, n = self._m, self._d, self.n
+        h = (s1 - s0) * self.h
+        t = self.t + s0 * self.h
+        taus = self._torques(s0, s1, R.alpha)
+        gh = R.gamma * h
+        B = self.model.mass_matrix(q)
+        fr = self.friction
+        if fr is not None:
+            Dd = np.maximum(fr.dtorque_dqd(q, qd), 0.0)
+            V = np.empty((R.stages + 1, n))  # the velocities of the stages and the result
+        else:
+            Dd = np.zeros(n)
+        stops = near is not None and bool(near.any())
+        M = self._M
+        if stops:
+            es = self.end_stops
+            on = es.penetration(q) > 0  # in contact now: the stop's terms go into J
+            Kd = np.where(on, es.k, 0.0)
+            Dd = Dd + np.where(on, es.d, 0.0)
+            Wi = np.linalg.inv(B + np.diag(gh * Dd + gh * gh * Kd))
+            WiK = Wi * Kd  # W^-1 K
+            M[:n, :n] = gh * (self._eye - (gh * gh) * WiK)
+            M[n:, :n] = -(gh * gh) * WiK
+            touched = np.zeros(n, dtype=bool)
+        else:
+            Wi = np.linalg.inv(B + np.diag(gh * Dd))
+            M[:n, :n] = gh * self._eye
+            M[n:, :n] = 0.0
+            touched = None
+        WiB = Wi @ B
+        M[:n, n:] = (gh * gh) * WiB
+        M[n:, n:] = gh * WiB
+        y = np.concatenate((q, qd))
+        U = np.empty((R.stages, 2 * n))
+        gf = self._generalised_force
+        ac, alpha = self._ac_rows(R, h), R.alpha
+        for i in range(R.stages):
+            if i == 0:
+                qi, vi = q, qd
+            else:
+                AC = ac[i] @ U[:i]  # rows: sum_j a_ij u_j, sum_j (c_ij / h) u_j
+                Yi = y + AC[0]
+                qi, vi = Yi[:n], Yi[n:]
+            acc = pin.aba(m, d, qi, vi, gf(qi, vi, taus[i], t + alpha[i] * h, stops))
+            F = np.concatenate((vi, acc))
+            U[i] = M @ (F if i == 0 else F + AC[1])
+            if stops:
+                touched |= self.end_stops.penetration(qi) > 0
+            if fr is not None:
+                V[i] = vi
+        y = y + R.m @ U
+        q1, qd1 = y[:n], y[n:]
+        if fr is None:
+            return q1, qd1, touched, False
+        V[-1] = qd1
+        inside = np.abs(V) < fr.p.qd_th
+        return q1, qd1, touched, bool((inside != inside[0]).any())
