@@ -2,7 +2,11 @@
 
 A RobotModel is a *description plus scratch buffers* (Pinocchio's Model/Data). The plant owns
 one (the truth); each controller owns another (its belief, see :meth:`RobotModel.perturbed`).
-They never share a Pinocchio model or data object.
+Every model owns everything it holds: its constructor copies the Pinocchio model, the
+friction parameters and ``R_ref`` it is given, so two models never share an array, a
+Pinocchio model or a Pinocchio data object. The library never changes a model once built: a
+variant is a new model (:meth:`RobotModel.replace`, :meth:`RobotModel.perturbed`,
+:meth:`RobotModel.with_frozen_joints`).
 
 Task coordinates: the end-effector position ``p`` [m] (world frame) and Z-Y-X Euler angles
 ``Theta`` [rad] of ``R_ref^T R`` (``R_ref`` the reference orientation, identity by default),
@@ -16,7 +20,7 @@ import re
 import sys
 import tempfile
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +109,19 @@ def _one_line(text: str, limit: int = 200) -> str:
     return out if len(out) <= limit else out[: limit - 3] + "..."
 
 
+#: "not given" for :meth:`RobotModel.replace` (None is a value there)
+_KEEP = object()
+
+
+def _own_friction(fr: FrictionParams | None) -> FrictionParams | None:
+    """``fr`` with a copy of each of its arrays (a FrictionParams is frozen, its arrays are
+    not): a model never holds the arrays of another model or of the robot catalogue."""
+    if fr is None:
+        return None
+    return replace(fr, **{f.name: np.array(getattr(fr, f.name), dtype=float)
+                          for f in fields(fr) if isinstance(getattr(fr, f.name), np.ndarray)})
+
+
 class RobotModel:
     """Kinematics and dynamics of a fixed-base arm with revolute/prismatic 1-DOF joints.
 
@@ -112,16 +129,17 @@ class RobotModel:
     ----------
     model : pinocchio.Model (copied; the instance owns its copy).
     ee_frame : name of the end-effector frame.
-    friction : the friction this model believes in (None: frictionless).
+    friction : the friction this model believes in (None: frictionless; copied).
     n_scale : factor on ``N = C qd + g`` (the thesis's ``N_hat = rho N``).
-    R_ref : reference orientation for the Euler angles (3, 3).
+    R_ref : reference orientation for the Euler angles (3, 3) (None: identity; copied).
     """
 
     def __init__(self, model: pin.Model, ee_frame: str, friction: FrictionParams | None = None,
                  n_scale: float = 1.0, R_ref: np.ndarray | None = None, name: str = "robot"):
-        self.model = pin.Model(model)
+        self.model = pin.Model(model)  # C++ copy constructor: a deep copy
         self.data = self.model.createData()
         self.name = name
+        self.frozen: dict[str, float] = {}  # see the annotation below the constructor
         if self.model.nq != self.model.nv:
             raise ModelError(f"robot {name!r}: nq = {self.model.nq} != nv = {self.model.nv}; "
                              "only 1-DOF joints are supported")
@@ -131,12 +149,14 @@ class RobotModel:
         self.ee_frame = ee_frame
         self.frame_id = self.model.getFrameId(ee_frame)
         self.n = self.model.nv
-        self.friction_params = friction
         if friction is not None and friction.n != self.n:
             raise ModelError(f"friction has {friction.n} joints, robot {name!r} has {self.n}")
-        self.friction = FrictionModel(friction) if friction is not None else None
+        self.friction_params = _own_friction(friction)
+        self.friction = FrictionModel(self.friction_params) if friction is not None else None
         self.n_scale = float(n_scale)
-        self.R_ref = np.eye(3) if R_ref is None else np.asarray(R_ref, dtype=float)
+        self.R_ref = np.eye(3) if R_ref is None else np.array(R_ref, dtype=float)  # a copy
+        if self.R_ref.shape != (3, 3):
+            raise ModelError(f"R_ref: expected a (3, 3) rotation, got shape {self.R_ref.shape}")
         self._zero = np.zeros(self.n)
         # Pinocchio >= 3.? fills the whole CRBA matrix; older ones only its upper triangle
         M = pin.crba(self.model, self.data, pin.neutral(self.model) + 0.1)
@@ -144,9 +164,10 @@ class RobotModel:
         self._lower = np.tril_indices(self.n, -1)
 
     # -- construction -------------------------------------------------------------------
-    #: joints locked by :meth:`with_frozen_joints`: name -> position [rad or m]; a model
-    #: built directly (and the belief :meth:`perturbed` makes) has none
-    frozen: dict[str, float] = {}
+    #: joints locked by :meth:`with_frozen_joints`: name -> position [rad or m] (each model
+    #: its own dict); a model built directly has none, :meth:`replace` and :meth:`perturbed`
+    #: keep them (the belief describes the same reduced robot)
+    frozen: dict[str, float]
 
     @classmethod
     def from_urdf(cls, path: str | Path, ee_frame: str, freeze=(), freeze_q=None,
@@ -222,13 +243,34 @@ class RobotModel:
         robot.frozen = {**self.frozen, **dict(zip(names, vals.tolist(), strict=True))}
         return robot
 
+    def replace(self, *, friction: FrictionParams | None | object = _KEEP,
+                n_scale: float | object = _KEEP, R_ref: np.ndarray | None | object = _KEEP,
+                name: str | object = _KEEP) -> RobotModel:
+        """A new model of this robot with the options given changed, like
+        :func:`dataclasses.replace`: ``friction`` (None: frictionless), ``n_scale``,
+        ``R_ref`` (None: identity), ``name``. The Pinocchio model, the frozen joints and
+        every option not given are this model's, copied; this model is not changed. A
+        scenario builds its truth this way (``robot.replace(R_ref=..., friction=...)``)."""
+        robot = RobotModel(
+            self.model, self.ee_frame,
+            friction=self.friction_params if friction is _KEEP else friction,
+            n_scale=self.n_scale if n_scale is _KEEP else n_scale,
+            R_ref=self.R_ref if R_ref is _KEEP else R_ref,
+            name=self.name if name is _KEEP else name)
+        robot.frozen = dict(self.frozen)
+        return robot
+
     def perturbed(self, n_scale: float = 1.0, mass_scale: float = 1.0,
                   friction_scale: float | None = 1.0) -> RobotModel:
         """A separate model instance: the controller's belief about this robot.
 
         n_scale multiplies ``N = C qd + g``; mass_scale multiplies every link's mass and
         rotational inertia (so ``B`` and ``N``); friction_scale multiplies the friction
-        levels (None: the belief has no friction model).
+        levels (None: the belief has no friction model). Everything else (kinematics,
+        limits, ``R_ref``, the end-effector frame, the frozen joints, the name) is this
+        model's. The belief shares nothing with this model: its Pinocchio model is a deep
+        copy, its data its own, its friction parameters and ``R_ref`` copies, so changing
+        either model afterwards never changes the other.
         """
         m = pin.Model(self.model)
         for i in range(1, m.njoints):
@@ -237,8 +279,10 @@ class RobotModel:
         fr = None
         if friction_scale is not None and self.friction_params is not None:
             fr = self.friction_params.scaled(friction_scale)
-        return RobotModel(m, self.ee_frame, friction=fr, n_scale=self.n_scale * n_scale,
-                          R_ref=self.R_ref, name=self.name)
+        robot = RobotModel(m, self.ee_frame, friction=fr, n_scale=self.n_scale * n_scale,
+                           R_ref=self.R_ref, name=self.name)
+        robot.frozen = dict(self.frozen)
+        return robot
 
     # -- limits ---------------------------------------------------------------------------
     @property

@@ -310,20 +310,25 @@ def _validate_filter(f):
 
 
 def build(data: dict) -> Built:
-    """Plant (truth) and controller (on its own belief model) from a validated table."""
+    """Plant (truth) and controller (on its own belief model) from a validated table.
+
+    Truth and belief are built apart from the robot's description (its files, frozen
+    joints, friction and the Euler-angle reference): the truth complete with the plant's
+    friction choice, the belief by :meth:`RobotModel.perturbed` with the scenario's model
+    error. Neither is changed after it is built, and they share no array (each model owns
+    copies, see :mod:`opspace.model`)."""
     r, p, b, c = data["robot"], data["plant"], data["model"], data["controller"]
-    truth = _load_robot(r)
+    robot = _load_robot(r)  # the description; not handed to the plant nor the controller
     q0, qd0 = np.asarray(r["q0"]), np.asarray(r["qd0"])
-    if r["euler_reference"] == "initial":
-        truth.R_ref = truth.kinematics(q0).R
-    if not p["friction"]:
-        truth.friction = None
+    R_ref = robot.kinematics(q0).R if r["euler_reference"] == "initial" else None
+    described = robot.replace(R_ref=R_ref)
+    truth = described.replace(friction=robot.friction_params if p["friction"] else None)
     fr_scale = b["friction_scale"] if b["friction"] == "scaled" else None
-    if b["friction"] == "scaled" and truth.friction_params is None:
+    if b["friction"] == "scaled" and robot.friction_params is None:
         raise ScenarioError("model.friction", "scaled",
-                            f"robot {truth.name!r} has no friction model to scale")
-    belief = truth.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
-                             friction_scale=fr_scale)
+                            f"robot {robot.name!r} has no friction model to scale")
+    belief = described.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
+                                 friction_scale=fr_scale)
     filt = None
     if p["filter"] != "none":
         num, den = NAMED_FILTERS[p["filter"]] if isinstance(p["filter"], str) \
