@@ -5,13 +5,12 @@ touched), from rest and from a moving start: the plant at its default integratio
 must stay within 1e-4 rad of MuJoCo integrated with RK4 at a fine step.
 """
 
-import re
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from opspace.plant import Plant
+from opspace.plant.mujoco_plant import mujoco_model
 from opspace.robots import ROBOTS, load_robot
 from opspace.scenario import TOP
 
@@ -26,23 +25,10 @@ TOL = 1e-4
 
 
 def _mujoco_model(dt: float):
-    """yumi_left's URDF as MuJoCo reads it: no visuals, fixed links kept as bodies, the
-    URDF's inertials as given; no joint damping, armature, friction loss, limits or
-    contacts; RK4 at ``dt``."""
-    text = ROBOTS["yumi_left"].urdf.read_text()
-    text = re.sub(r"<!--.*?-->", "", text, flags=re.S)
-    compiler = ('<mujoco><compiler discardvisual="true" fusestatic="false" '
-                'inertiafromgeom="false" balanceinertia="false"/></mujoco>')
-    text = re.sub(r"(<robot [^>]*>)", r"\1" + compiler, text, count=1)
-    mj = mujoco.MjModel.from_xml_string(text)
-    mj.opt.timestep = dt
-    mj.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    mj.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    mj.dof_damping[:] = 0.0
-    mj.dof_armature[:] = 0.0
-    mj.dof_frictionloss[:] = 0.0
-    mj.jnt_limited[:] = 0
-    return mj
+    """yumi_left's URDF as MuJoCo reads it (:func:`opspace.plant.mujoco_plant.mujoco_model`:
+    no visuals, fixed links kept as bodies, the URDF's inertials as given; no joint damping,
+    armature, friction loss, limits or contacts); RK4 at ``dt``."""
+    return mujoco_model(ROBOTS["yumi_left"].urdf, timestep=dt, integrator="rk4")
 
 
 def _mujoco_run(mj, q0, qd0) -> np.ndarray:

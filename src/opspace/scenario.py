@@ -21,6 +21,7 @@ from .errors import ModelError, ScenarioError, UnknownNameError
 from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
+from .plant.protocol import ENGINES, make_plant
 from .robots import ROBOTS, home_position, load_robot, start_configuration
 from .schema import (
     MAX_DELAY_STEPS,
@@ -68,6 +69,8 @@ PLANT = (
     Field("filter", "any", "none", "torque filter: none, F1, F2 or {num, den}"),
     Field("friction", "bool", False, "joint friction (4.20) on"),
     Field("saturate", "bool", True, "clip torques at the effort limits"),
+    Field("engine", "str", "own", "simulation engine: own (Pinocchio) or mujoco (the same "
+          "URDF)", choices=ENGINES),
     Field("wrench", "table", None), Field("measurement", "table", None),
 )
 FILTER = (  # plant.filter given as a table
@@ -337,9 +340,10 @@ def build(data: dict) -> Built:
     w = p["wrench"]
     wrench = Wrench(w["value"], t_on=w["t_on"],
                     t_off=np.inf if w["t_off"] is None else w["t_off"])
-    plant = Plant(truth, data["Ts"], data["substeps"], delay=p["delay"], torque_filter=filt,
-                  saturate=p["saturate"], wrench=wrench,
-                  sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0)
+    plant = make_plant(p["engine"], truth, data["Ts"], data["substeps"], delay=p["delay"],
+                       torque_filter=filt, saturate=p["saturate"], wrench=wrench,
+                       sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0,
+                       urdf=r["urdf"] or ROBOTS[r["name"]].urdf_path())
     ct = controller_type(c["type"])
     params = {k: v for k, v in c.items() if k != "type"}
     ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"],

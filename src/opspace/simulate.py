@@ -10,18 +10,19 @@ import numpy as np
 from .control.base import Controller
 from .impedance import ImpedanceModel, ideal_response
 from .model import TASK_COORDINATES
-from .plant.plant import Plant
+from .plant.protocol import PlantProtocol
 from .progress import Progress
 from .result import Result
 
 
-def simulate(plant: Plant, controller: Controller, duration: float,
+def simulate(plant: PlantProtocol, controller: Controller, duration: float,
              impedance: ImpedanceModel | None = None, meta: dict | None = None,
              progress: bool = False) -> Result:
     """Run ``duration`` seconds of closed loop and return the logged :class:`Result`.
 
     A non-finite command or state stops the run early; the result then has
     ``meta["success"] = False`` and a message, and holds everything up to that step.
+    The plant is used through :class:`~opspace.plant.protocol.PlantProtocol` only.
     """
     Ts, n = plant.Ts, plant.n
     K = int(round(duration / Ts))
@@ -41,15 +42,16 @@ def simulate(plant: Plant, controller: Controller, duration: float,
     plant.reset()
     controller.reset(plant.measure())
     k = 0
+    done = [0]  # periods the plant has completed (what is logged if a step fails)
     error: BaseException | None = None
     try:
         k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
-                  ctrl_time, signals, shapes, events, bar)
+                  ctrl_time, signals, shapes, events, bar, done)
     except KeyboardInterrupt:
-        k = plant.k
+        k = done[0]
         events.append({"t": plant.t, "kind": "interrupted"})
     except Exception as exc:  # noqa: BLE001 - a failing step must not lose the run so far
-        k = plant.k
+        k = done[0]
         error = exc
         events.append({"t": plant.t, "kind": "error", "detail": f"{type(exc).__name__}: {exc}",
                        "traceback": "".join(traceback.format_exception(exc))})
@@ -66,7 +68,7 @@ def simulate(plant: Plant, controller: Controller, duration: float,
         bar.close()
     wall = time.perf_counter() - wall0
     sl = slice(0, k)
-    events.extend(getattr(plant, "events", []))
+    events.extend(plant.events)
     events.extend(getattr(controller, "events", []))
     events.sort(key=lambda ev: ev["t"] if isinstance(ev.get("t"), int | float) else np.inf)
     info = dict(meta or {})
@@ -88,7 +90,7 @@ def simulate(plant: Plant, controller: Controller, duration: float,
     return res
 
 
-def attach_reference(res: Result, plant: Plant, imp: ImpedanceModel) -> None:
+def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel) -> None:
     """Store the ideal impedance response from the run's initial state in ``res``."""
     idx = np.asarray(imp.idx, dtype=int)
     if imp.coordinate == "joint":
@@ -107,7 +109,7 @@ def attach_reference(res: Result, plant: Plant, imp: ImpedanceModel) -> None:
 
 
 def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench, ctrl_time,
-          signals, shapes, events, bar) -> int:
+          signals, shapes, events, bar, done) -> int:
     """The hot loop; returns the number of logged steps."""
     perf = time.perf_counter
     for k in range(K):
@@ -123,6 +125,7 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
             events.append({"t": plant.t, "kind": "non_finite_torque"})
             return k + 1
         plant.advance(tau)
+        done[0] = k + 1
         tau_m[k] = plant.tau_m
         if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.qd))):
             events.append({"t": plant.t, "kind": "non_finite_state"})
