@@ -1,7 +1,141 @@
 """opspace: robust operational-space impedance control of robot manipulators, in simulation.
 
-Main entry points: :func:`opspace.scenario.load_scenario`, :func:`opspace.simulate.simulate`,
-:class:`opspace.model.RobotModel`, :class:`opspace.plant.Plant`.
+The public API is the names in ``__all__``, all available as ``opspace.NAME``:
+
+* robot models: :func:`load_robot`, :class:`RobotModel`, :data:`ROBOTS`;
+* the plant (the simulated robot): :class:`Plant`, :class:`Wrench`, :class:`TorqueFilter`,
+  :class:`MeasurementOptions`; what a controller sees: :class:`Measurement`;
+* controllers: :class:`InverseDynamicsController`, :class:`JointSMC`,
+  :class:`OpSpaceSMPC`, :data:`CONTROLLERS` (by scenario name), :class:`JointReference`
+  (the joint-space controllers' reference), :func:`make_switching` (switching functions);
+  their typed configurations (:class:`ControllerConfig` and one class per controller type:
+  :class:`InverseDynamicsConfig`, :class:`JointSMCConfig`, :class:`OpSpaceSMPCConfig`,
+  :class:`GravityCompensationConfig`, from :mod:`opspace.control.config`);
+* tasks and constraints of the equivalent-control QP: :class:`ImpedanceTask`,
+  :class:`JointVelocityTask`, :class:`PostureTask`, :class:`JointAccelerationTask`,
+  :class:`OrientationHold`, :class:`LockedJoints`, :class:`JointLimitBounds`,
+  :class:`TaskStack`, :class:`JointLimits`;
+* running and judging: :func:`simulate`, :class:`ImpedanceModel` (the ideal response a run
+  is compared with), :func:`run_scenario`, :class:`Result`, :func:`load_scenario`,
+  :class:`Scenario`, :func:`compute_metrics`, :func:`assess` and :data:`EXIT_CODES` (the
+  verdict).
+
+Each name is imported from its module on first use, so ``import opspace`` (which the
+command line does) loads none of NumPy, SciPy or Pinocchio. ``opspace.simulate`` is always
+the function, also after the submodule of the same name is imported; import from the
+submodule by its dotted name (``from opspace.simulate import run_scenario``), it is
+``sys.modules["opspace.simulate"]``.
 """
 
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from typing import TYPE_CHECKING
+
 __version__ = "0.1.0"
+
+#: public name -> the module it is imported from (relative to this package)
+_EXPORTS: dict[str, str] = {
+    "load_robot": ".robots", "ROBOTS": ".robots",
+    "RobotModel": ".model",
+    "Plant": ".plant", "Wrench": ".plant", "TorqueFilter": ".plant",
+    "MeasurementOptions": ".plant", "Measurement": ".plant",
+    "InverseDynamicsController": ".control.inverse_dynamics",
+    "JointSMC": ".control.joint_smc",
+    "OpSpaceSMPC": ".control.opspace_smpc",
+    "CONTROLLERS": ".control.registry",
+    "JointReference": ".control.reference",
+    "make_switching": ".control.switching",
+    "ControllerConfig": ".control.config", "InverseDynamicsConfig": ".control.config",
+    "JointSMCConfig": ".control.config", "OpSpaceSMPCConfig": ".control.config",
+    "GravityCompensationConfig": ".control.config",
+    "ImpedanceTask": ".control.tasks", "JointVelocityTask": ".control.tasks",
+    "PostureTask": ".control.tasks", "JointAccelerationTask": ".control.tasks",
+    "OrientationHold": ".control.constraints", "LockedJoints": ".control.constraints",
+    "JointLimitBounds": ".control.constraints",
+    "TaskStack": ".control.stack",
+    "JointLimits": ".control.joint_limits",
+    "ImpedanceModel": ".impedance",
+    "simulate": ".simulate", "run_scenario": ".simulate",
+    "Result": ".result",
+    "load_scenario": ".scenario", "Scenario": ".scenario",
+    "compute_metrics": ".metrics",
+    "assess": ".verdict", "EXIT_CODES": ".verdict",
+}
+
+__all__ = [
+    "__version__",
+    "load_robot", "ROBOTS", "RobotModel",
+    "Plant", "Wrench", "TorqueFilter", "MeasurementOptions", "Measurement",
+    "InverseDynamicsController", "JointSMC", "OpSpaceSMPC", "CONTROLLERS", "JointReference",
+    "make_switching",
+    "ControllerConfig", "InverseDynamicsConfig", "JointSMCConfig", "OpSpaceSMPCConfig",
+    "GravityCompensationConfig",
+    "ImpedanceTask", "JointVelocityTask", "PostureTask", "JointAccelerationTask",
+    "OrientationHold", "LockedJoints", "JointLimitBounds", "TaskStack", "JointLimits",
+    "ImpedanceModel", "simulate", "run_scenario", "Result", "load_scenario", "Scenario",
+    "compute_metrics", "assess", "EXIT_CODES",
+]
+
+
+def __getattr__(name: str):
+    """Import a public name on first use (PEP 562) and keep it in the package."""
+    where = _EXPORTS.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(where, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """This package's module type: importing the submodule ``opspace.simulate`` makes
+    Python set the package attribute ``simulate`` to that module; the public function of
+    that name is kept instead (the module stays importable by its dotted name)."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in _EXPORTS and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+if TYPE_CHECKING:  # for type checkers and editors; at run time the names load lazily
+    from .control.config import (
+        ControllerConfig,
+        GravityCompensationConfig,
+        InverseDynamicsConfig,
+        JointSMCConfig,
+        OpSpaceSMPCConfig,
+    )
+    from .control.constraints import JointLimitBounds, LockedJoints, OrientationHold
+    from .control.inverse_dynamics import InverseDynamicsController
+    from .control.joint_limits import JointLimits
+    from .control.joint_smc import JointSMC
+    from .control.opspace_smpc import OpSpaceSMPC
+    from .control.reference import JointReference
+    from .control.registry import CONTROLLERS
+    from .control.stack import TaskStack
+    from .control.switching import make_switching
+    from .control.tasks import (
+        ImpedanceTask,
+        JointAccelerationTask,
+        JointVelocityTask,
+        PostureTask,
+    )
+    from .impedance import ImpedanceModel
+    from .metrics import compute_metrics
+    from .model import RobotModel
+    from .plant import Measurement, MeasurementOptions, Plant, TorqueFilter, Wrench
+    from .result import Result
+    from .robots import ROBOTS, load_robot
+    from .scenario import Scenario, load_scenario
+    from .simulate import run_scenario, simulate
+    from .verdict import EXIT_CODES, assess

@@ -49,3 +49,15 @@ class QPError(OpspaceError, RuntimeError):
 
 class UsageError(OpspaceError, ValueError):
     """A command-line argument is invalid (a bad option, a missing or malformed value)."""
+
+
+class ConfigError(ScenarioError, TypeError):
+    """A controller configuration given from Python is invalid: an unknown (misspelt)
+    keyword, a value of the wrong type or out of its bounds. One line naming the keyword,
+    the value and what is allowed, like a :class:`ScenarioError` (and a ``TypeError``, as
+    Python's own error for an unknown keyword argument)."""
+
+
+class StepContractError(OpspaceError, RuntimeError):
+    """The controller step contract is broken: ``step`` before ``reset``, a time stamp that
+    does not increase, or a measurement of the wrong shape. One line."""

@@ -10,14 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..measurement import Measurement
 from ..model import RobotModel
-from ..plant.measurement import Measurement
 from .base import Controller
 from .reference import JointReference
 
 
 class InverseDynamicsController(Controller):
-    """Parameters: kp [1/s^2] (n,), kv [1/s] (n,), reference, friction_compensation."""
+    """Parameters: kp [1/s^2] (n,), kv [1/s] (n,), reference, friction_compensation.
+
+    The documented way to build one is :class:`opspace.control.config.InverseDynamicsConfig`
+    (validated keywords, the reference from ``q_final`` / ``x_final``); this constructor
+    takes the built parts. It has no state integrated over time."""
 
     name = "inverse_dynamics"
 
@@ -37,10 +41,10 @@ class InverseDynamicsController(Controller):
     def signal_shapes(self):
         return {"q_d": (self.n,), "v": (self.n,)}
 
-    def reset(self, meas: Measurement) -> None:
+    def _reset(self, meas: Measurement) -> None:
         self.reference.reset(meas.q)
 
-    def step(self, meas: Measurement) -> np.ndarray:
+    def _step(self, meas: Measurement, dt: float) -> np.ndarray:
         q_d, qd_d, qdd_d = self.reference(meas.t)
         v = qdd_d + self.kv * (qd_d - meas.qd) + self.kp * (q_d - meas.q)
         tau = self.model.inverse_dynamics(meas.q, meas.qd, v)

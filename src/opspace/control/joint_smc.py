@@ -13,14 +13,19 @@ limit cuts the equivalent control, ``c`` absorbs the cut (anti-windup), so the S
 disturbance around the constrained motion rather than pushing through the limit. With a known
 delay of ``d`` steps, predictive SMC evaluates sigma, v_eq, the limits and the torque at the
 state predicted ``d`` steps ahead by a chain of integrators ``(int q, q, qd)``.
+
+Time: the integrals ``int q``, ``int q_ref`` and the anti-windup offset ``c`` integrate over
+the measured intervals between the measurements' time stamps (forward Euler: the value of
+step k over ``t(k+1) - t(k)``, added at step k + 1); the prediction horizon is ``d`` nominal
+periods ``Ts``. See :mod:`opspace.control.base` for the step contract.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..measurement import Measurement
 from ..model import RobotModel
-from ..plant.measurement import Measurement
 from .base import Controller
 from .constraints import JointLimitBounds
 from .joint_limits import JointLimits
@@ -34,7 +39,11 @@ from .tasks import JointAccelerationTask, StepState
 class JointSMC(Controller):
     """Parameters: Bb, Cb, Gb (n,) desired joint impedance [-, 1/s, 1/s^2 relative to Bb];
     reference; switching; ``ismc``; ``delay`` known to the controller and ``prediction``
-    ("none", "euler", "zoh"); ``limits`` (JointLimits or None); QP ``solver`` name."""
+    ("none", "euler", "zoh"); ``limits`` (JointLimits or None); QP ``solver`` name.
+
+    The documented way to build one is :class:`opspace.control.config.JointSMCConfig`
+    (validated keywords; it builds the reference, switching function and limits); this
+    constructor takes the built parts."""
 
     name = "joint_smc"
 
@@ -55,7 +64,7 @@ class JointSMC(Controller):
         self.stack = TaskStack(n, [JointAccelerationTask(n)],
                                bounds=[JointLimitBounds(limits)] if limits is not None else [],
                                solver=solver, formulation="normal")
-        self.events = self.stack.events
+        self._share_events(self.stack)
         self.friction_compensation = friction_compensation
         self.reset_state()
 
@@ -68,8 +77,11 @@ class JointSMC(Controller):
         self.Iref = np.zeros(self.n)  # int q_ref
         self.c = np.zeros(self.n)
         self._first = True
+        # this step's integrands, integrated over the interval to the next stamp (at the
+        # next step, when that interval is measured)
+        self._q_prev = self._qr_prev = self._cut_prev = None
 
-    def reset(self, meas: Measurement) -> None:
+    def _reset(self, meas: Measurement) -> None:
         self.reference.reset(meas.q)
         self.switching.reset()
         self.predictor.reset()
@@ -91,7 +103,12 @@ class JointSMC(Controller):
         v_eq = qddr - (self.Cb * ed + self.Gb * e) / self.Bb
         return q, qd, qr, sigma, v_eq
 
-    def step(self, meas: Measurement) -> np.ndarray:
+    def _step(self, meas: Measurement, dt: float) -> np.ndarray:
+        if not self._first:  # the integrals over the measured interval since the last step
+            self.Iq += dt * self._q_prev
+            self.Iref += dt * self._qr_prev
+            if self._cut_prev is not None:
+                self.c += dt * self.Bb * self._cut_prev
         q, qd, qr, sigma, v_eq = self._sliding(meas)
         if self._first:
             self._first = False
@@ -102,17 +119,18 @@ class JointSMC(Controller):
             v_qp = self.stack.solve(StepState(meas.t, q, qd, self.Ts, extra={"v_des": v_eq}))
             # anti-windup: where a limit cuts v_eq, move the surface with it, so that sigma'
             # measures the deviation from the *constrained* nominal motion and the SMC
-            # rejects only the disturbance instead of pushing through the limit
-            self.c += self.Ts * self.Bb * (v_eq - v_qp)
+            # rejects only the disturbance instead of pushing through the limit (c moves by
+            # dt Bb (v_eq - v_qp) at the next step, dt the measured interval)
+            self._cut_prev = v_eq - v_qp
             v_eq = v_qp
-        v_smc = self.switching(sigma)
+        v_smc = self.switching(sigma, dt)
         v = v_eq + v_smc
         tau = self.model.inverse_dynamics(q, qd, v)
         if self.friction_compensation:
             tau = tau + self.model.friction_torque(q, qd)
         self.predictor.push(v)
-        self.Iq += self.Ts * meas.q
-        self.Iref += self.Ts * self._qr_now
+        self._q_prev = meas.q.copy()
+        self._qr_prev = self._qr_now
         s = self.signals
         s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
         return tau

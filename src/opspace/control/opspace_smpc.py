@@ -21,14 +21,20 @@ erratum), locked joints ``v_i = -(l1 + l2) qd_i - l1 l2 (q_i - q_i0)``, joint li
 ``v = v_eq + v_smc(sigma)``; ``tau = B_hat v + N_hat + tau_f_hat - J^T h``. With a known delay
 of ``d`` steps (predictive SMPC), sigma, the QP and the torque use the state predicted ``d``
 steps ahead.
+
+Time: ``int(x - x_d)``, ``int(h)``, ``qd_eq = int(v_eq)`` and the one-step surface's
+``Ts v_eq(k-1)`` use the measured intervals between the measurements' time stamps (forward
+Euler: step k's integrand over ``t(k+1) - t(k)``, added at step k + 1); the prediction
+horizon (the intermediate states of the integrals included) is ``d`` nominal periods ``Ts``.
+See :mod:`opspace.control.base` for the step contract.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..measurement import Measurement
 from ..model import RobotModel
-from ..plant.measurement import Measurement
 from .base import Controller
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold, wrap
 from .joint_limits import JointLimits
@@ -61,6 +67,10 @@ class OpSpaceSMPC(Controller):
     The QP is a :class:`TaskStack` of an :class:`ImpedanceTask` (priority 1, weight Q1), a
     :class:`JointVelocityTask` (priority 2, weight Q2), the :class:`LockedJoints` (priority 0)
     and :class:`OrientationHold` (priority 1) constraints and the :class:`JointLimitBounds`.
+
+    The documented way to build one is :class:`opspace.control.config.OpSpaceSMPCConfig`
+    (validated keywords; it resolves the target, the switching function and the limits);
+    this constructor takes the built parts.
     """
 
     name = "opspace_smpc"
@@ -115,7 +125,7 @@ class OpSpaceSMPC(Controller):
             formulation="normal" if formulation == "normal" else "factored",
             lexicographic=(formulation == "hierarchical"
                            and self.Q1 >= 1e12 * self.Q2 * Ts * Ts))
-        self.events = self.stack.events
+        self._share_events(self.stack)
         self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
                                                                   use_wrench, ismc)
         self._position_only = bool(np.all(self.idx < 3))
@@ -148,8 +158,11 @@ class OpSpaceSMPC(Controller):
         self.qd_prev = np.zeros(n)  # for the one-step surface
         self.v_eq_prev = np.zeros(n)
         self._first = True
+        # this step's integrands, integrated over the interval to the next stamp (at the
+        # next step, when that interval is measured)
+        self._dx_prev = self._h_prev = None
 
-    def reset(self, meas: Measurement) -> None:
+    def _reset(self, meas: Measurement) -> None:
         self.switching.reset()
         self.predictor.reset()
         self._reset_state()
@@ -167,8 +180,12 @@ class OpSpaceSMPC(Controller):
         return np.concatenate([w[:3], self._E.T @ self.model.R_ref.T @ w[3:]])
 
     # -- the control law ------------------------------------------------------------------
-    def step(self, meas: Measurement) -> np.ndarray:
+    def _step(self, meas: Measurement, dt: float) -> np.ndarray:
         Ts, d, idx = self.Ts, self.d, self.idx
+        if not self._first:  # the integrals over the measured interval since the last step
+            self.Ix += dt * self._dx_prev
+            self.Ih += dt * self._h_prev
+            self.qd_eq = self.qd_eq + dt * self.v_eq_prev
         self._z[0], self._z[1] = meas.q, meas.qd
         traj = self.predictor.predict(self._z, trajectory=True)
         q, qd = traj[-1]
@@ -198,9 +215,9 @@ class OpSpaceSMPC(Controller):
             if self.ismc:
                 self.c = -S
         S = S + self.c
-        sigma = self._sigma(J, S, qd)
+        sigma = self._sigma(J, S, qd, dt)
         self._first = False
-        v_smc = self.switching(sigma)
+        v_smc = self.switching(sigma, dt)
         v = v_eq + v_smc
         tau = self.model.inverse_dynamics(q, qd, v)
         if self.friction_compensation:
@@ -209,9 +226,7 @@ class OpSpaceSMPC(Controller):
             tau = tau - kin.J.T @ meas.h
         # state updates
         self.predictor.push(v)
-        self.Ix += Ts * self._dx(x_meas)
-        self.Ih += Ts * h
-        self.qd_eq = self.qd_eq + Ts * v_eq
+        self._dx_prev, self._h_prev = self._dx(x_meas), h
         self.qd_prev, self.v_eq_prev = qd.copy(), v_eq
         s = self.signals
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
@@ -230,10 +245,10 @@ class OpSpaceSMPC(Controller):
             return self.model.position(q)[self.idx]
         return self.model.pose(q)[self.idx]
 
-    def _sigma(self, J, S, qd) -> np.ndarray:
+    def _sigma(self, J, S, qd, dt: float) -> np.ndarray:
         ns = self.null_space
-        if ns == "one_step":
-            sigma0 = qd - (self.qd_prev + self.Ts * self.v_eq_prev)
+        if ns == "one_step":  # dt: the measured interval since the last step
+            sigma0 = qd - (self.qd_prev + dt * self.v_eq_prev)
         else:
             sigma0 = qd - self.qd_eq
         if ns == "simplified" or self.stack.relaxed:

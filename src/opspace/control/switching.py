@@ -3,6 +3,9 @@
 Each object maps the sliding variable ``sigma`` (n,) to the SMC correction
 ``v_smc`` (n,) with the sign that makes ``sigma sigma' < 0``; those with state (the
 super-twisting integral) keep it and are reset with :meth:`reset`.
+
+``f(sigma, dt)``: ``dt`` [s] is the measured time since the previous call (None: the
+nominal period ``Ts``); only the super-twisting integral uses it.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ class SwitchingFunction(ABC):
     name = "switching"
 
     @abstractmethod
-    def __call__(self, sigma: np.ndarray) -> np.ndarray:
-        """The SMC correction for this step (n,); advances any internal state."""
+    def __call__(self, sigma: np.ndarray, dt: float | None = None) -> np.ndarray:
+        """The SMC correction for this step (n,); advances any internal state. ``dt``: the
+        measured time since the previous call [s] (None: the nominal period)."""
 
     def reset(self) -> None:  # noqa: B027 - a no-op by default, not abstract
         """Clear the internal state (none for first-order functions)."""
@@ -35,7 +39,7 @@ class Sign(SwitchingFunction):
     def __init__(self, K):
         self.K = np.asarray(K, dtype=float)
 
-    def __call__(self, sigma):
+    def __call__(self, sigma, dt=None):
         return -self.K * np.sign(sigma)
 
 
@@ -48,7 +52,7 @@ class Saturation(SwitchingFunction):
     def __init__(self, K, delta):
         self.K, self.delta = np.asarray(K, dtype=float), np.asarray(delta, dtype=float)
 
-    def __call__(self, sigma):
+    def __call__(self, sigma, dt=None):
         return -self.K * np.clip(sigma / self.delta, -1.0, 1.0)
 
 
@@ -60,17 +64,22 @@ class Sigmoid(SwitchingFunction):
     def __init__(self, K, delta):
         self.K, self.delta = np.asarray(K, dtype=float), np.asarray(delta, dtype=float)
 
-    def __call__(self, sigma):
+    def __call__(self, sigma, dt=None):
         return -self.K * sigma / (self.delta + np.abs(sigma))
 
 
 class SuperTwisting(SwitchingFunction):
     """Super-twisting algorithm (2.13), discretised by forward Euler:
 
-        u = -k1 sqrt(|s|) f(s) + w,     w_{k+1} = w_k - Ts k2 f(s_k)
+        u = -k1 sqrt(|s|) f(s) + w,     w_{k+1} = w_k - dt_{k+1} k2 f(s_k)
 
     with ``f = sgn`` or, for the *smoothed* STA (4.21), the sigmoid ``s / (delta + |s|)``.
     Gains from the thesis's parametrisation: ``k1 = u_g sqrt(W)``, ``k2 = v_g sqrt(W)``.
+
+    ``dt_{k+1}`` is the measured interval to the next call, known only then: each call
+    advances ``w`` by the nominal ``Ts`` (so :attr:`w` is the integral predicted for the
+    next call) and the next call, given its measured ``dt``, corrects the step by
+    ``-(dt - Ts) k2 f(s_k)``; with ``dt`` None or equal to ``Ts`` nothing changes.
     """
 
     name = "sta"
@@ -79,6 +88,7 @@ class SuperTwisting(SwitchingFunction):
         self.k1, self.k2 = np.asarray(k1, dtype=float), np.asarray(k2, dtype=float)
         self.Ts, self.smooth, self.delta = float(Ts), smooth, float(delta)
         self.w = np.zeros(np.broadcast(self.k1, self.k2).shape)
+        self._f_prev: np.ndarray | None = None  # f(s) of the last call
         if smooth:
             self.name = "smooth_sta"
 
@@ -89,14 +99,18 @@ class SuperTwisting(SwitchingFunction):
 
     def reset(self):
         self.w = np.zeros_like(self.w)
+        self._f_prev = None
 
     def _f(self, s):
         return s / (self.delta + np.abs(s)) if self.smooth else np.sign(s)
 
-    def __call__(self, sigma):
+    def __call__(self, sigma, dt=None):
+        if dt is not None and self._f_prev is not None and dt != self.Ts:
+            self.w = self.w - (dt - self.Ts) * self.k2 * self._f_prev
         f = self._f(sigma)
         u = -self.k1 * np.sqrt(np.abs(sigma)) * f + self.w
         self.w = self.w - self.Ts * self.k2 * f
+        self._f_prev = f
         return u
 
 
@@ -108,7 +122,7 @@ class NoSwitching(SwitchingFunction):
     def __init__(self, n: int):
         self.zero = np.zeros(n)
 
-    def __call__(self, sigma):
+    def __call__(self, sigma, dt=None):
         return self.zero.copy()
 
 

@@ -1,0 +1,589 @@
+"""Controller configurations: typed, validated, immutable objects, one class per controller
+type, the single source of every controller parameter's name, default, bounds and doc.
+
+The scenario schema (the ``[controller]`` section's :class:`~opspace.schema.Field` tuples in
+:data:`opspace.control.registry.CONTROLLERS`) is derived from these classes
+(:meth:`ControllerConfig.schema`), so a TOML file and Python code accept exactly the same
+keywords with the same checks. From Python::
+
+    from opspace.control.config import OpSpaceSMPCConfig
+    cfg = OpSpaceSMPCConfig(K=[200.0] * 3, D=40.0, W=20.0, switching="sta")
+    ctrl = cfg.build(model, Ts=0.001, q0=q0)          # model: the controller's own belief
+
+Every keyword is checked when the object is made: an unknown (misspelt) keyword, a value of
+the wrong type or out of its bounds is a one-line :class:`~opspace.errors.ConfigError`
+naming it (``formulation="hirarchical"`` fails). What depends on the robot (vector lengths,
+joint numbers, reachability of the target, the impedance's poles against ``Ts``) is checked
+by :meth:`ControllerConfig.build`, with the scenario's messages.
+
+Values are held canonically, so equal settings compare equal: a number field is a float (an
+int for integer fields), a vector field one float (the same value for every joint or task
+coordinate) or a tuple of floats (one per element); a one-element list is its one float. A
+scenario's section, whose scalars the schema broadcasts to every joint, gives the one float
+back for a per-joint vector whose values are all equal, so the configuration of a scenario
+equals the one written in Python with the file's values (``smc_K = 20.0`` in the file,
+``smc_K=20.0`` in Python). ``dataclasses.replace(cfg, W=50.0)`` makes a validated variant;
+:meth:`ControllerConfig.to_dict` gives the scenario section.
+
+The parts shared between controller types are mixins: :class:`JointTargetParams` (the
+joint-space reference), :class:`SwitchingParams` (SMC switching function and ISMC),
+:class:`PredictionParams` (delay estimate and predictor), :class:`LimitsParams` (joint limits
+as QP bounds, the QP solver), :class:`FrictionCompensationParams`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import functools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ConfigError, ScenarioError, UnknownNameError
+from ..impedance import ImpedanceModel
+from ..model import RobotModel, task_indices
+from ..schema import MAX_DELAY_STEPS, Field, N, _check_value, validate_section
+from .base import Controller
+from .inverse_dynamics import InverseDynamicsController
+from .joint_limits import JointLimits
+from .joint_smc import JointSMC
+from .opspace_smpc import NULL_SPACE_SURFACES, OpSpaceSMPC
+from .qp import SOLVERS, get_solver
+from .reference import JointReference
+from .switching import SWITCHING_NAMES, make_switching
+
+DEFAULT_SOLVER = "daqp"  # chosen by benchmarks/bench_qp.py, see the README
+
+#: a vector parameter: one float for every element, or one per element
+Vector = float | tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """What a builder may know besides its own model: the run's initial state."""
+
+    q0: np.ndarray
+    Ts: float
+    path: str  # dotted path of the controller section (or the config class), for errors
+    plant_delay: int = 0  # the true delay, the default for a controller's delay estimate
+    task_idx: np.ndarray | None = None  # selected task coordinates (robot.task)
+    wrench: Callable | None = None  # t -> (6,) external wrench, for the ideal model only
+
+
+def param(kind: str, default: Any, doc: str = "", **bounds) -> Any:
+    """A configuration field declared by its schema: ``kind``, the scenario ``default``, the
+    ``doc`` (unit in ``[...]``) and the bounds of :class:`~opspace.schema.Field`."""
+    spec = Field("?", kind, default, doc, **bounds)
+    return dataclasses.field(default=_canonical(spec, _validated("?", spec, default)),
+                             metadata={"schema": spec})
+
+
+def _plain(v):
+    """NumPy arrays and scalars, tuples -> the plain Python values the schema checks."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, list):
+        return [x.item() if isinstance(x, np.generic) else x for x in v]
+    return v
+
+
+def _validated(path: str, spec: Field, v):
+    return _check_value(path, spec, _plain(v), None)
+
+
+def _canonical(spec: Field, v):
+    """The held form of a validated value (see the module docstring): a vector as a tuple,
+    a one-element vector of a broadcasting field as its one value."""
+    if spec.kind != "vector" or v is None:
+        return v
+    if spec.broadcast and len(v) == 1:
+        return v[0]
+    return tuple(v)
+
+
+def _toml(v):
+    return list(v) if isinstance(v, tuple) else v
+
+
+def keyword_config(cls):
+    """Make ``cls`` a frozen keyword-only dataclass whose constructor refuses positional
+    arguments and unknown keywords with a :class:`ConfigError` (naming the keyword and the
+    closest known one)."""
+    cls = dataclass(frozen=True, kw_only=True)(cls)
+    init = cls.__init__
+    names = tuple(f.name for f in dataclasses.fields(cls))
+
+    @functools.wraps(init)
+    def __init__(self, *args, **kwargs):
+        if args:
+            raise ConfigError(cls.__name__, list(args),
+                              f"takes keyword arguments only: {', '.join(names)}")
+        for key in kwargs:
+            if key not in names:
+                close = difflib.get_close_matches(key, names, 1)
+                hint = f"did you mean {close[0]!r}? " if close else ""
+                raise ConfigError(f"{cls.__name__}.{key}", kwargs[key],
+                                  f"unknown keyword; {hint}known: "
+                                  f"{', '.join(names) or 'none'}")
+        init(self, **kwargs)
+
+    cls.__init__ = __init__
+    return cls
+
+
+@keyword_config
+class ControllerConfig:
+    """Base of the controller configurations (see the module docstring)."""
+
+    #: the scenario's ``controller.type``
+    type: ClassVar[str] = ""
+    #: one line for ``opspace list`` and the docs
+    doc: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for f in dataclasses.fields(self):
+            spec = f.metadata["schema"]
+            try:
+                v = _validated(f"{name}.{f.name}", spec, getattr(self, f.name))
+            except ScenarioError as exc:  # the schema's message, as a ConfigError
+                raise ConfigError(exc.field, exc.value, exc.allowed) from None
+            object.__setattr__(self, f.name, _canonical(spec, v))
+        object.__setattr__(self, "_section", None)  # the scenario's own values, if any
+
+    # -- schema and conversions -----------------------------------------------------------
+    @classmethod
+    def schema(cls) -> tuple[Field, ...]:
+        """The scenario fields of this controller type, in declaration order."""
+        return tuple(dataclasses.replace(f.metadata["schema"], name=f.name)
+                     for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_section(cls, data: dict | None, path: str = "controller",
+                     n: int | None = None) -> ControllerConfig:
+        """From a scenario's controller section (without ``type``), validated like the file
+        (one-line :class:`ScenarioError` naming ``path.key``; ``n``: the robot's joints)."""
+        fields = cls.schema()
+        p = validate_section(path, data, fields, n)
+        held = dict(p)
+        for f in fields:  # per-joint vectors the schema broadcast from one value: that value
+            v = p[f.name]
+            if f.kind == "vector" and f.length == N and f.broadcast and v and n is not None \
+                    and len(v) == n and all(x == v[0] for x in v):
+                held[f.name] = v[0]
+        cfg = cls(**held)
+        if n is not None:  # keep the scenario's values for the builder's messages
+            object.__setattr__(cfg, "_section", (n, p))
+        return cfg
+
+    def to_dict(self) -> dict:
+        """The scenario section (without ``type``): TOML-ready values."""
+        return {f.name: _toml(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    # -- building -------------------------------------------------------------------------
+    def build(self, model: RobotModel, *, Ts: float, q0, task: Sequence[str] = ("x", "y", "z"),
+              plant_delay: int = 0, wrench: Callable | None = None) -> Controller:
+        """The controller on ``model`` (its own belief of the robot) at the control period
+        ``Ts`` [s], for a run starting at the joint angles ``q0`` [rad] (which resolves the
+        target and checks reachability); ``task``: the task coordinates of an op-space
+        controller; ``plant_delay``: what ``delay_estimate = -1`` stands for; ``wrench``: the
+        external wrench ``t -> (6,)``, for the ideal impedance model only. The controller
+        keeps this configuration as ``controller.config``."""
+        return self.build_with_impedance(model, Ts=Ts, q0=q0, task=task,
+                                         plant_delay=plant_delay, wrench=wrench)[0]
+
+    def build_with_impedance(self, model: RobotModel, *, Ts: float, q0,
+                             task: Sequence[str] = ("x", "y", "z"), plant_delay: int = 0,
+                             wrench: Callable | None = None
+                             ) -> tuple[Controller, ImpedanceModel | None]:
+        """:meth:`build`, and the ideal impedance model the controller imposes (the
+        yardstick of the tracking metrics, :func:`opspace.impedance.ideal_response`)."""
+        name = type(self).__name__
+        try:
+            Ts = float(Ts)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{name}.build: Ts", Ts, "must be a number [s]") from None
+        if not (np.isfinite(Ts) and Ts > 0):
+            raise ConfigError(f"{name}.build: Ts", Ts, "must be a finite number > 0 [s]")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (model.n,):
+            raise ConfigError(f"{name}.build: q0", q0.tolist(),
+                              f"expected {model.n} joint angles [rad] for {model.name}")
+        if isinstance(plant_delay, bool) or not isinstance(plant_delay, int | np.integer) \
+                or not 0 <= plant_delay <= MAX_DELAY_STEPS:
+            raise ConfigError(f"{name}.build: plant_delay", plant_delay,
+                              f"an integer between 0 and {MAX_DELAY_STEPS} [control steps]")
+        try:
+            idx = task_indices(task)
+        except Exception as exc:  # noqa: BLE001 - a ModelError, or not a list of names
+            raise ConfigError(f"{name}.build: task", task, str(exc)) from None
+        ctx = BuildContext(q0=q0, Ts=Ts, path=name, plant_delay=int(plant_delay),
+                           task_idx=idx, wrench=wrench)
+        try:
+            return self.build_in(model, ctx)
+        except ConfigError:
+            raise
+        except ScenarioError as exc:  # the builders' checks, named after this class
+            raise ConfigError(exc.field, exc.value, exc.allowed) from None
+
+    def build_in(self, model: RobotModel, ctx: BuildContext
+                 ) -> tuple[Controller, ImpedanceModel | None]:
+        """Build in a scenario's context (what the registry's builders call); errors name
+        ``ctx.path.key``."""
+        sec = self._section
+        if sec is not None and sec[0] == model.n:
+            p = sec[1]
+        else:
+            p = validate_section(ctx.path, self.to_dict(), self.schema(), model.n)
+        ctrl, imp = self._build(p, model, ctx)
+        ctrl.config = self
+        return ctrl, imp
+
+    def _build(self, p: dict, model: RobotModel, ctx: BuildContext
+               ) -> tuple[Controller, ImpedanceModel | None]:
+        """From the section ``p`` validated for ``model.n`` joints."""
+        raise NotImplementedError
+
+
+# -- the shared parts ------------------------------------------------------------------------
+@keyword_config
+class FrictionCompensationParams(ControllerConfig):
+    friction_compensation: bool = param("bool", False, "add the model's friction torque")
+
+
+@keyword_config
+class JointTargetParams(ControllerConfig):
+    """The joint-space target: exactly one of ``q_final`` or ``x_final`` (by IK from q0),
+    reached by a step or a quintic reference."""
+
+    q_final: Vector | None = param("vector", None, "final joint angles [rad]", length=N,
+                                   optional=True)
+    x_final: tuple[float, float, float] | None = param(
+        "vector", None, "final end-effector position [m] (solved by IK)", length=3,
+        broadcast=False, optional=True)
+    reference: str = param("str", "step", "reference shape", choices=("step", "quintic"))
+    reference_duration: float = param(
+        "float", 2.0, "quintic duration [s]", check="positive",
+        maximum=1e6)  # the longest run (MAX_STEPS at Ts = 1 s); its T^5 overflows >1e61
+
+
+@keyword_config
+class SwitchingParams(ControllerConfig):
+    """The SMC correction ``v_smc(sigma)`` and integral SMC."""
+
+    switching: str = param("str", "saturation", "switching function",
+                           choices=SWITCHING_NAMES)
+    smc_K: Vector = param("vector", 50.0, "first-order SMC gain [rad/s^2]", check="positive",
+                          length=N)
+    delta: float = param("float", 0.2, "boundary layer of saturation/sigmoid/smoothed STA",
+                         check="positive")
+    u_g: float = param("float", 1.1, "STA: k1 = u_g sqrt(W)", check="positive")
+    v_g: float = param("float", 1.5, "STA: k2 = v_g sqrt(W)", check="positive")
+    W: Vector = param("vector", 100.0, "STA gain per joint/axis", check="positive", length=N)
+    ismc: bool = param("bool", True, "integral SMC: sigma(0) = 0")
+
+
+@keyword_config
+class PredictionParams(ControllerConfig):
+    """The torque delay the controller knows and how it predicts the delayed state."""
+
+    prediction: str = param("str", "none", "predict the delayed state",
+                            choices=("none", "euler", "zoh"))
+    delay_estimate: int = param(
+        "int", -1, "delay the controller assumes [control steps]; -1: the plant's",
+        minimum=0, maximum=MAX_DELAY_STEPS, also=((-1, "the plant's delay"),))
+
+
+@keyword_config
+class LimitsParams(ControllerConfig):
+    """Joint limits as bounds of the QP, and its solver."""
+
+    joint_limits: bool = param("bool", True, "joint limits as QP bounds")
+    qdd_max: Vector = param("vector", 20.0, "acceleration limit [rad/s^2]", check="positive",
+                            length=N)
+    limit_margin: float = param("float", 0.02, "position-limit margin [rad]",
+                                check="nonnegative")
+    solver: str = param("str", DEFAULT_SOLVER, "QP solver backend",
+                        choices=tuple(sorted(SOLVERS)))
+
+
+@keyword_config
+class SMCParams(FrictionCompensationParams, LimitsParams, PredictionParams, SwitchingParams):
+    """Everything the sliding-mode controllers share (field order: switching, prediction,
+    limits, friction compensation)."""
+
+    def _smc_parts(self, p, model, ctx):
+        """Switching function, joint limits and the delay estimate."""
+        n = model.n
+        sw = make_switching(p["switching"], n, ctx.Ts, K=p["smc_K"], delta=p["delta"],
+                            u_g=p["u_g"], v_g=p["v_g"], W=p["W"])
+        limits = None
+        if p["joint_limits"]:
+            limits = JointLimits(model.q_min, model.q_max, model.qd_max, p["qdd_max"], ctx.Ts,
+                                 margin=p["limit_margin"])
+        delay = ctx.plant_delay if p["delay_estimate"] == -1 else p["delay_estimate"]
+        try:
+            get_solver(p["solver"])
+        except UnknownNameError:
+            raise ScenarioError(f"{ctx.path}.solver", p["solver"],
+                                f"one of {', '.join(sorted(SOLVERS))}") from None
+        return sw, limits, delay
+
+
+# -- helpers of the builders ---------------------------------------------------------------
+def joint_target(p: dict, model: RobotModel, ctx: BuildContext) -> np.ndarray:
+    """Resolve ``q_final`` or ``x_final`` (position, by IK from q0) to joint angles,
+    checking joint limits and reachability."""
+    if (p.get("q_final") is None) == (p.get("x_final") is None):
+        raise ScenarioError(f"{ctx.path}.q_final", p.get("q_final"),
+                            "give exactly one of q_final (joint angles) or x_final (position)")
+    if p.get("q_final") is not None:
+        q = np.asarray(p["q_final"])
+        if np.any(q < model.q_min) or np.any(q > model.q_max):
+            raise ScenarioError(f"{ctx.path}.q_final", p["q_final"],
+                                f"outside the joint limits [{model.q_min.round(3).tolist()}, "
+                                f"{model.q_max.round(3).tolist()}]")
+        return q
+    x = np.asarray(p["x_final"])
+    q, resid = model.inverse_kinematics(x, ctx.q0)
+    if resid > 1e-3:
+        raise ScenarioError(f"{ctx.path}.x_final", p["x_final"],
+                            f"unreachable by {model.name} within its joint limits "
+                            f"(closest point found is {resid:.3f} m away)")
+    return q
+
+
+def check_impedance(ctx: BuildContext, names: tuple[str, str, str], M, D, K,
+                    values: dict) -> None:
+    """Refuse an impedance ``M e'' + D e' + K e`` faster than the control rate: its fastest
+    pole (per coordinate) must be at most ``1 / Ts`` [rad/s]. A discrete controller cannot
+    realise a faster one, and the ideal response (an explicit ODE solve) would take a time
+    proportional to it. ``names``: the fields of M, D, K (M None: unit inertia)."""
+    with np.errstate(all="ignore"):
+        M, D, K = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (M, D, K)))
+        disc = D * D - 4.0 * M * K
+        over = disc > 0
+        fast = np.where(over, (D + np.sqrt(np.abs(disc))) / (2.0 * M), np.sqrt(K / M))
+    limit = 1.0 / ctx.Ts
+    bad = ~(np.isfinite(fast) & (fast <= limit))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        name = names[1] if over[i] else names[2]
+        ratio = f"{names[1]}/{names[0]}" if over[i] else f"{names[2]}/{names[0]}"
+        if names[0] == "1":
+            ratio = names[1] if over[i] else names[2]
+        raise ScenarioError(f"{ctx.path}.{name}", values[name],
+                            f"the impedance's fastest pole is {fast[i]:.3g} rad/s, above "
+                            f"1/Ts = {limit:g} rad/s, which a controller at Ts cannot realise; "
+                            f"lower {ratio} (or Ts)")
+
+
+def _task_vector(p, key, m, ctx, positive=True):
+    v = p[key]
+    if v is None:
+        return None
+    v = np.asarray(v, dtype=float)
+    if v.shape == (1,):
+        v = np.full(m, v[0])
+    if v.shape != (m,):
+        raise ScenarioError(f"{ctx.path}.{key}", p[key],
+                            f"expected {'1 value' if m == 1 else f'1 or {m} values'} (one per "
+                            "task coordinate of robot.task)")
+    if positive and not np.all(v > 0):
+        raise ScenarioError(f"{ctx.path}.{key}", p[key],
+                            "must be > 0 (a positive-definite diagonal impedance)")
+    return v
+
+
+# -- the controller types ------------------------------------------------------------------
+# (a dataclass lists the fields of its bases first, the base-most first, so each type's own
+# fields are a mixin listed last: the order of the fields is the scenario schema's)
+@keyword_config
+class JointPDParams(ControllerConfig):
+    """The joint impedance of inverse dynamics, ``v = qdd_d + Kv e' + Kp e``."""
+
+    kp: Vector = param("vector", 25.0, "joint stiffness Kp [1/s^2]", check="positive",
+                       length=N)
+    kv: Vector = param("vector", 10.0, "joint damping Kv [1/s]", check="positive", length=N)
+
+
+@keyword_config
+class InverseDynamicsConfig(FrictionCompensationParams, JointTargetParams, JointPDParams):
+    """Inverse dynamics + joint impedance (:class:`InverseDynamicsController`)."""
+
+    type: ClassVar[str] = "inverse_dynamics"
+    doc: ClassVar[str] = "inverse dynamics + joint impedance (SPEC 4.1, thesis fig. 2.4)"
+
+    def _build(self, p, model, ctx):
+        qf = joint_target(p, model, ctx)
+        check_impedance(ctx, ("1", "kv", "kp"), 1.0, p["kv"], p["kp"], p)
+        ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
+        ctrl = InverseDynamicsController(model, ctx.Ts, p["kp"], p["kv"], ref,
+                                         friction_compensation=p["friction_compensation"])
+        n = model.n
+
+        def forcing(t):
+            q_d, qd_d, qdd_d = ref(t)
+            return qdd_d + ctrl.kv * qd_d + ctrl.kp * q_d
+
+        imp = ImpedanceModel(M=np.ones(n), D=ctrl.kv, K=ctrl.kp, forcing=forcing,
+                             coordinate="joint", idx=np.arange(n))
+        return ctrl, imp
+
+
+@keyword_config
+class JointImpedanceParams(ControllerConfig):
+    """The desired joint impedance ``Bb e'' + Cb e' + Gb e = 0`` (diagonal)."""
+
+    Bb: Vector = param("vector", 1.0, "desired joint inertia (diagonal)", check="positive",
+                       length=N)
+    Cb: Vector = param("vector", 10.0, "desired joint damping", check="positive", length=N)
+    Gb: Vector = param("vector", 25.0, "desired joint stiffness", check="positive", length=N)
+
+
+@keyword_config
+class JointSMCConfig(SMCParams, JointTargetParams, JointImpedanceParams):
+    """Joint-space SMC / ISMC / predictive SMC (:class:`JointSMC`)."""
+
+    type: ClassVar[str] = "joint_smc"
+    doc: ClassVar[str] = ("decentralized SMC / ISMC / predictive SMC in joint space "
+                          "(SPEC 4.3-4.4, thesis ch. 3)")
+
+    def _build(self, p, model, ctx):
+        qf = joint_target(p, model, ctx)
+        ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
+        n = model.n
+        check_impedance(ctx, ("Bb", "Cb", "Gb"), p["Bb"], p["Cb"], p["Gb"], p)
+        sw, limits, delay = self._smc_parts(p, model, ctx)
+        ctrl = JointSMC(model, ctx.Ts, p["Bb"], p["Cb"], p["Gb"], ref, sw, ismc=p["ismc"],
+                        delay=delay, prediction=p["prediction"], limits=limits,
+                        solver=p["solver"], friction_compensation=p["friction_compensation"])
+
+        def forcing(t):
+            q_d, qd_d, qdd_d = ref(t)
+            return ctrl.Bb * qdd_d + ctrl.Cb * qd_d + ctrl.Gb * q_d
+
+        imp = ImpedanceModel(M=ctrl.Bb, D=ctrl.Cb, K=ctrl.Gb, forcing=forcing,
+                             coordinate="joint", idx=np.arange(n))
+        return ctrl, imp
+
+
+@keyword_config
+class OpSpaceParams(ControllerConfig):
+    """The task impedance, the null-space surface and the QP of the op-space SMPC."""
+
+    M: Vector = param("vector", 1.0, "task inertia, diagonal (one per task coordinate) [kg]",
+                      check="positive", length=None)
+    D: Vector = param("vector", 10.0, "task damping [N s/m]", check="positive", length=None)
+    K: Vector = param("vector", 8.0, "task stiffness [N/m]", check="positive", length=None)
+    x_d: Vector | None = param("vector", None, "target (task coordinates; default: the "
+                               "initial pose)", length=None, optional=True)
+    null_space: str = param("str", "velocity", "null-space sliding surface",
+                            choices=NULL_SPACE_SURFACES)
+    Q1: float = param("float", 1e10, "weight of the impedance task", check="positive")
+    Q2: float = param("float", 1.0, "weight of the joint-velocity task", check="positive")
+    hold_orientation: bool = param("bool", True, "hold the Euler angles not in the task")
+    l1: float = param("float", 3.0, "constraint pole lambda_1 [1/s]", check="positive")
+    l2: float = param("float", 2.0, "constraint pole lambda_2 [1/s]", check="positive")
+    locked_joints: tuple[int, ...] = param(
+        "vector", [], "joint numbers (1-based) held at their start", length=None,
+        broadcast=False, integer=True, minimum=1, maximum=N)
+    formulation: str = param("str", "hierarchical", "QP formulation (see OpSpaceSMPC)",
+                             choices=("hierarchical", "factored", "normal"))
+    use_wrench: bool = param("bool", True, "use the measured wrench h")
+
+
+@keyword_config
+class OpSpaceSMPCConfig(SMCParams, OpSpaceParams):
+    """Operational-space sliding-mode MPC (:class:`OpSpaceSMPC`)."""
+
+    type: ClassVar[str] = "opspace_smpc"
+    doc: ClassVar[str] = ("operational-space sliding-mode MPC: task impedance, QP equivalent "
+                          "control, null-space surfaces, constraints, prediction (SPEC "
+                          "4.5-4.6, thesis ch. 4)")
+
+    def _build(self, p, model, ctx):
+        idx = np.asarray(ctx.task_idx, dtype=int)
+        m, n = len(idx), model.n
+        M, D, K = (_task_vector(p, k, m, ctx) for k in ("M", "D", "K"))
+        check_impedance(ctx, ("M", "D", "K"), M, D, K, p)
+        x0 = model.pose(ctx.q0)[idx]
+        kin0 = model.kinematics(ctx.q0)
+        still = np.linalg.norm(kin0.J_task(idx), axis=1) < 1e-9
+        if still.any():
+            from ..model import TASK_COORDINATES
+            names = [TASK_COORDINATES[i] for i in idx[still]]
+            raise ScenarioError("robot.task", [TASK_COORDINATES[i] for i in idx],
+                                f"{', '.join(names)} cannot move on {model.name} (a zero "
+                                "Jacobian row); drop it from the task")
+        x_d = _task_vector(p, "x_d", m, ctx, positive=False)
+        if x_d is None:
+            x_d = x0
+        pos = [i for i in range(m) if idx[i] < 3]
+        if pos:  # reachability of the position part of the target
+            p_target = model.position(ctx.q0)
+            p_target[idx[pos]] = x_d[pos]
+            _, resid = model.inverse_kinematics(p_target, ctx.q0)
+            if resid > 1e-3:
+                raise ScenarioError(f"{ctx.path}.x_d", p["x_d"],
+                                    f"unreachable by {model.name} within its joint limits "
+                                    f"(closest point found is {resid:.3f} m away)")
+        locked = [int(j) for j in p["locked_joints"]]  # integers in 1..n (the schema)
+        if len(set(locked)) != len(locked):
+            raise ScenarioError(f"{ctx.path}.locked_joints", p["locked_joints"],
+                                f"distinct joint numbers between 1 and {n}")
+        sw, limits, delay = self._smc_parts(p, model, ctx)
+        ctrl = OpSpaceSMPC(model, ctx.Ts, idx, M, D, K, x_d, sw, null_space=p["null_space"],
+                           Q1=p["Q1"], Q2=p["Q2"], hold_orientation=p["hold_orientation"],
+                           l1=p["l1"], l2=p["l2"], locked=[j - 1 for j in locked],
+                           limits=limits, delay=delay, prediction=p["prediction"],
+                           solver=p["solver"], formulation=p["formulation"],
+                           friction_compensation=p["friction_compensation"],
+                           use_wrench=p["use_wrench"], ismc=p["ismc"])
+        wrench = ctx.wrench
+
+        def forcing(t):
+            f = K * x_d
+            if wrench is not None:
+                w = np.asarray(wrench(t))
+                h = np.concatenate([w[:3], np.zeros(3)])[idx]  # forces on the position axes
+                f = f + h
+            return f
+
+        imp = ImpedanceModel(M=M, D=D, K=K, forcing=forcing, coordinate="task", idx=idx)
+        return ctrl, imp
+
+
+@keyword_config
+class GravityCompensationConfig(ControllerConfig):
+    """``tau = N_hat(q, qd)``: no parameters."""
+
+    type: ClassVar[str] = "gravity_compensation"
+    doc: ClassVar[str] = "tau = N_hat(q, qd): the arm floats where it is"
+
+    def _build(self, p, model, ctx):
+        return InverseDynamicsController.gravity_compensation(model, ctx.Ts), None
+
+
+#: every configuration class by controller type
+CONFIGS: dict[str, type[ControllerConfig]] = {
+    c.type: c for c in (InverseDynamicsConfig, JointSMCConfig, OpSpaceSMPCConfig,
+                        GravityCompensationConfig)}
+
+
+def config_from_section(section: dict, path: str = "controller",
+                        n: int | None = None) -> ControllerConfig:
+    """The configuration of a scenario's controller section (with its ``type``, default
+    ``inverse_dynamics`` as in a scenario)."""
+    data = dict(section or {})
+    ctype = data.pop("type", "inverse_dynamics")
+    if not isinstance(ctype, str) or ctype not in CONFIGS:
+        raise ScenarioError(f"{path}.type", ctype, f"one of {', '.join(sorted(CONFIGS))}")
+    return CONFIGS[ctype].from_section(data, path, n)

@@ -1,0 +1,159 @@
+"""The public API (issue 8, item 6): ``import opspace`` gives the names a user needs, in
+``opspace.__all__``, imported on first use so that ``import opspace`` (which the CLI does)
+stays fast; and the README's end-to-end example, :data:`EXAMPLE`, runs as written."""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import opspace
+
+#: every public name and the module it comes from (the test's own list, so that a name
+#: dropped from or added to opspace.__all__ is a decision, not an accident)
+PUBLIC = {
+    "load_robot": "opspace.robots", "ROBOTS": "opspace.robots",
+    "RobotModel": "opspace.model",
+    "Plant": "opspace.plant", "Wrench": "opspace.plant", "TorqueFilter": "opspace.plant",
+    "MeasurementOptions": "opspace.plant", "Measurement": "opspace.plant",
+    "InverseDynamicsController": "opspace.control.inverse_dynamics",
+    "JointSMC": "opspace.control.joint_smc", "OpSpaceSMPC": "opspace.control.opspace_smpc",
+    "CONTROLLERS": "opspace.control.registry", "JointReference": "opspace.control.reference",
+    "ImpedanceTask": "opspace.control.tasks", "JointVelocityTask": "opspace.control.tasks",
+    "PostureTask": "opspace.control.tasks", "JointAccelerationTask": "opspace.control.tasks",
+    "OrientationHold": "opspace.control.constraints",
+    "LockedJoints": "opspace.control.constraints",
+    "JointLimitBounds": "opspace.control.constraints",
+    "TaskStack": "opspace.control.stack", "JointLimits": "opspace.control.joint_limits",
+    "make_switching": "opspace.control.switching",
+    "ImpedanceModel": "opspace.impedance",
+    "simulate": "opspace.simulate", "run_scenario": "opspace.simulate",
+    "Result": "opspace.result",
+    "load_scenario": "opspace.scenario", "Scenario": "opspace.scenario",
+    "compute_metrics": "opspace.metrics",
+    "assess": "opspace.verdict", "EXIT_CODES": "opspace.verdict",
+}
+
+
+def test_all_is_the_public_list():
+    assert len(set(opspace.__all__)) == len(opspace.__all__)
+    config = {n for n in opspace.__all__
+              if getattr(getattr(opspace, n), "__module__", "") == "opspace.control.config"}
+    assert set(opspace.__all__) == {*PUBLIC, "__version__", *config}
+    assert set(opspace.__all__) <= set(dir(opspace))
+
+
+@pytest.mark.parametrize("name", sorted(PUBLIC))
+def test_each_name_is_the_object_of_its_module(name):
+    module = importlib.import_module(PUBLIC[name])
+    assert getattr(opspace, name) is getattr(module, name)
+
+
+def test_config_classes_are_exported_when_there_are_any():
+    """The controller configurations of :mod:`opspace.control.config` (when that module
+    exists): every class it defines whose name ends in ``Config`` is public."""
+    try:
+        config = importlib.import_module("opspace.control.config")
+    except ModuleNotFoundError:
+        pytest.skip("opspace.control.config does not exist (yet)")
+    names = [n for n, v in vars(config).items() if isinstance(v, type) and n.endswith("Config")
+             and v.__module__ == config.__name__]
+    assert names
+    for n in names:
+        assert n in opspace.__all__ and getattr(opspace, n) is getattr(config, n), n
+
+
+def test_version_and_unknown_names():
+    from importlib.metadata import version
+
+    assert opspace.__version__ == version("opspace")
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        opspace.simulat  # noqa: B018 - the attribute access is the test
+    ns: dict = {}
+    exec("from opspace import *", ns)  # noqa: S102 - star import of the public names
+    assert {k for k in ns if not k.startswith("__")} | {"__version__"} == set(opspace.__all__)
+
+
+def test_simulate_stays_the_function_after_its_module_is_imported():
+    """``opspace.simulate`` is both a function and a submodule; importing the submodule
+    (``from opspace.simulate import run_scenario``, as the CLI does) must not replace the
+    function with the module."""
+    code = textwrap.dedent("""
+        import opspace, sys
+        from opspace.simulate import run_scenario
+        import opspace.cli
+        assert callable(opspace.simulate), opspace.simulate
+        assert opspace.simulate is sys.modules["opspace.simulate"].simulate
+        from opspace import simulate
+        assert simulate is opspace.simulate
+    """)
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_import_is_lazy_and_fast():
+    """``import opspace`` imports none of the heavy dependencies (Pinocchio, SciPy, NumPy
+    take > 1 s together on the reference machine) and takes well under the ~1 s budget of
+    the issue; the bound is 0.5 s, some 100x what it measures (~5 ms), so a loaded CI
+    machine does not fail it while an eager import (> 1 s) does."""
+    code = ("import sys, opspace; heavy = [m for m in ('numpy', 'scipy', 'pinocchio', "
+            "'opspace.model') if m in sys.modules]; print(','.join(heavy))")
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", code],
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+    cumulative = [int(line.split("|")[1]) for line in out.stderr.splitlines()
+                  if line.rstrip().endswith("| opspace")]
+    assert len(cumulative) == 1 and cumulative[0] < 500_000, out.stderr[-2000:]  # us
+
+
+#: the README's example (section "The public API"); the test runs exactly this text
+EXAMPLE = """\
+import numpy as np
+import opspace
+
+Ts, q0 = 0.001, np.zeros(7)
+robot = opspace.load_robot("yumi_left")              # ABB YuMi left arm, with joint friction
+robot = robot.replace(R_ref=robot.kinematics(q0).R)  # Euler angles relative to the start
+belief = robot.perturbed(n_scale=0.9, friction_scale=0.95)  # the controller's own model
+plant = opspace.Plant(robot, Ts, delay=2, q0=q0)     # the truth, with a 2-step torque delay
+
+task = [0, 1, 2]                                     # x, y, z of the end-effector
+M, D, K = np.ones(3), np.full(3, 10.0), np.full(3, 8.0)
+x_d = np.array([0.4, 0.1, 0.5])                      # target [m]
+controller = opspace.OpSpaceSMPC(
+    belief, Ts, task, M, D, K, x_d,
+    switching=opspace.make_switching("sta", belief.n, Ts, u_g=3.5, v_g=2.5, W=2.0),
+    limits=opspace.JointLimits(belief.q_min, belief.q_max, belief.qd_max, 20.0, Ts,
+                               margin=0.02),
+    delay=2, prediction="euler", friction_compensation=True)
+ideal = opspace.ImpedanceModel(M=M, D=D, K=K, forcing=lambda t: K * x_d,
+                               coordinate="task", idx=task)
+
+res = opspace.simulate(plant, controller, 0.5, impedance=ideal)
+metrics = opspace.compute_metrics(res)
+verdict = opspace.assess(res, metrics)
+print(verdict["verdict"], f"max error {max(metrics['tracking']['max_abs']):.2g} m")  # ok ...
+"""
+
+
+def test_the_readme_example_runs_and_is_the_default_scenario(capsys):
+    ns: dict = {}
+    exec(EXAMPLE, ns)  # noqa: S102 - the README text, verbatim
+    res, metrics, verdict = ns["res"], ns["metrics"], ns["verdict"]
+    assert verdict["verdict"] == "ok", verdict["reasons"]
+    assert verdict == metrics["verdict"]
+    assert capsys.readouterr().out.startswith("ok max error ")
+    assert res.t.shape == (500,) and res.meta["success"]
+    # it is the default scenario built by hand (with the plant's default integrator
+    # sub-steps): the same run, bit for bit (the same operations on the same numbers; the
+    # ideal response is an ODE solve with the same inputs, so it is identical too)
+    ref, built = opspace.run_scenario(
+        "default", ["duration=0.5", f"substeps={ns['plant'].substeps}"])
+    for key in ("q", "qd", "tau_cmd", "tau_m", "pose"):
+        np.testing.assert_array_equal(getattr(res, key), getattr(ref, key), key)
+    np.testing.assert_array_equal(res.reference["x_ref"], ref.reference["x_ref"])
+    assert ns["plant"].model is not ns["controller"].model
