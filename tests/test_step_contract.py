@@ -273,40 +273,48 @@ def test_joint_smc_holds_the_impedance_with_jittered_periods():
 # -- the README's example -------------------------------------------------------------------
 README_EXAMPLE = '''\
 import numpy as np
-from opspace.control.config import OpSpaceSMPCConfig
-from opspace.plant import Plant, Wrench
-from opspace.robots import load_robot
+import pinocchio as pin
+
+import opspace
 
 q0 = np.array([0.0, -0.8, 0.0, 0.9, 0.0, 0.0, 0.0])
-robot = load_robot("yumi_left")        # the truth, for the simulated robot below
-robot.R_ref = robot.kinematics(q0).R   # Euler angles relative to the start pose
-belief = robot.perturbed(n_scale=0.9)  # the controller's own model: N_hat = 0.9 N
+arm = opspace.load_robot("yumi_left")                # stands in for your arm (its URDF)
+arm = arm.replace(R_ref=arm.kinematics(q0).R)        # Euler angles relative to the start
+belief = arm.perturbed(n_scale=0.9)                  # the controller's model: N_hat = 0.9 N
+cfg = opspace.OpSpaceSMPCConfig(M=1.0, D=40.0, K=200.0, switching="saturation", smc_K=50.0)
+ctrl = cfg.build(belief, Ts=0.001, q0=q0)            # task x, y, z; target: the start
 
-cfg = OpSpaceSMPCConfig(M=1.0, D=40.0, K=200.0, switching="saturation", smc_K=50.0)
-ctrl = cfg.build(belief, Ts=0.001, q0=q0)  # task x, y, z; target: the start position
-
-plant = Plant(robot, 0.001, q0=q0, friction=False,
-              wrench=Wrench([4.0, -2.0, 3.0, 0.0, 0.0, 0.0], t_on=0.5))
-ctrl.reset(plant.measure())
-for _ in range(3000):
-    meas = plant.measure()  # on a robot: opspace.measurement.Measurement(t, q, qd, h=...)
-    plant.advance(ctrl.step(meas))
-print(robot.position(plant.q) - robot.position(q0))  # K^-1 h = (0.02, -0.01, 0.015) m
+# "the robot": Pinocchio's forward dynamics in 0.1 ms semi-implicit Euler ticks, a control
+# period that jitters between 0.8 and 1.2 ms, a constant push h on the flange from t = 0.5 s
+rng = np.random.default_rng(0)
+h = np.array([4.0, -2.0, 3.0, 0.0, 0.0, 0.0])        # [N, N m], world-aligned
+t, q, qd, dt = 0.0, q0.copy(), np.zeros(7), 1e-4
+ctrl.reset(opspace.Measurement(t, q.copy(), qd.copy(), h=np.zeros(6)))
+while t < 3.0:
+    w = h if t >= 0.5 else np.zeros(6)
+    tau = ctrl.step(opspace.Measurement(t, q.copy(), qd.copy(), h=w))
+    for _ in range(rng.integers(8, 13)):             # this period: 8 to 12 ticks
+        J = arm.kinematics(q).J                      # (6, 7), world-aligned
+        qd = qd + dt * pin.aba(arm.model, arm.data, q, qd, tau + J.T @ w)
+        q = q + dt * qd
+        t += dt
+print(arm.position(q) - arm.position(q0))            # K^-1 h = (0.02, -0.01, 0.015) m
 '''
 
 
 def test_the_readme_example_runs_and_shapes_the_impedance(capsys):
-    """The example given for the README (building a controller in Python and driving it
-    from a plain loop) runs as written and displaces the flange by ``K^-1 h``. Once the
-    README shows it, it must show exactly this code."""
+    """The README's example (a controller built in Python, driven by a plain loop with no
+    opspace plant and no opspace.simulate: Pinocchio's forward dynamics, jittered control
+    periods of 0.8-1.2 ms) runs as written and displaces the flange by ``K^-1 h`` (rtol 1e-4:
+    at rest the integral terms make ``K (x - x_d) = h`` exact; the rest is the decayed
+    transient). The README must show exactly this code."""
     from pathlib import Path
 
     ns: dict = {}
     exec(compile(README_EXAMPLE, "README example", "exec"), ns)  # noqa: S102
     out = capsys.readouterr().out
     assert out.startswith("[")
-    disp = ns["robot"].position(ns["plant"].q) - ns["robot"].position(ns["q0"])
-    np.testing.assert_allclose(disp, [0.02, -0.01, 0.015], rtol=1e-4)
+    disp = ns["arm"].position(ns["q"]) - ns["arm"].position(ns["q0"])
+    np.testing.assert_allclose(disp, [0.02, -0.01, 0.015], rtol=1e-4)  # K^-1 h, at rest
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    if "cfg.build(belief" in readme:
-        assert README_EXAMPLE in readme
+    assert README_EXAMPLE in readme

@@ -69,9 +69,12 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
     wall = time.perf_counter() - wall0
     sl = slice(0, k)
     events.extend(plant.events)
-    events.extend(getattr(controller, "events", []))
+    ctrl_events = getattr(controller, "events", [])
+    events.extend(ctrl_events)
     events.sort(key=lambda ev: ev["t"] if isinstance(ev.get("t"), int | float) else np.inf)
     info = dict(meta or {})
+    # the controller keeps its newest events in a ring buffer; how many there were in all
+    info["controller_events_total"] = int(getattr(ctrl_events, "total", len(ctrl_events)))
     info.update(Ts=Ts, n=n, success=success, message=message, events=events,
                 wall_time_s=wall, controller=controller.name, robot=plant.model.name,
                 joint_names=plant.model.joint_names, steps=k,
