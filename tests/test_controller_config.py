@@ -91,6 +91,7 @@ WRONG_TYPES = {
     "bool": [1, 0, "true", None, [True]],
     "str": [1, True, None, ["step"], b"step"],
     "vector": ["1.0", True, [1.0, "a"], [True], {"a": 1}, [[1.0]], math.nan, [math.inf]],
+    "tables": ["posture", 1.0, True, None, {"type": "posture"}, [1.0], ["posture"]],
 }
 
 

@@ -45,7 +45,10 @@ class Field:
     kind: "float", "int", "bool", "str", "vector" (numbers; ``length`` fixed int or ``N``;
     a scalar broadcasts when ``broadcast``; ``integer`` makes its elements integers;
     ``min_length``, ``max_length`` bound a free length), "strlist", "table" (free-form
-    sub-table handled by the caller), "any" (a string or a table).
+    sub-table handled by the caller), "any" (a string or a table), "tables" (a list of tables,
+    each naming its ``type``, one of ``items``: ``(type, fields)`` pairs, each entry validated
+    like a section of those fields, at most ``max_length`` entries; errors name
+    ``path[i].key``).
     Bounds of a number (of every element of a vector): ``check`` "positive" (> 0) or
     "nonnegative" (>= 0), or ``minimum`` (inclusive); ``maximum`` (inclusive; ``N``: the
     number of joints); ``also``: single values allowed besides the range, each a number or
@@ -68,6 +71,7 @@ class Field:
     integer: bool = False
     min_length: int | None = None
     max_length: int | None = None
+    items: tuple[tuple[str, tuple[Field, ...]], ...] = ()
 
     @property
     def numeric(self) -> bool:
@@ -179,6 +183,8 @@ def _check_value(path: str, f: Field, v, n: int | None):
         return v
     if f.kind == "any":
         return v
+    if f.kind == "tables":
+        return _check_tables(path, f, v, n)
     raise AssertionError(f"field {path}: unknown kind {f.kind!r}")  # a declaration bug
 
 
@@ -201,6 +207,28 @@ def _check_vector(path: str, f: Field, v, n: int | None) -> list:
     if not all(f.allows(x, n) for x in v):
         raise ScenarioError(path, v, f"every value must be {f.rule(n)}")
     return [int(x) for x in v] if f.integer else [float(x) for x in v]
+
+
+def _check_tables(path: str, f: Field, v, n: int | None) -> list[dict]:
+    """A list of typed tables (kind "tables"): each entry's ``type`` one of ``f.items``, its
+    other keys validated like a section; an optional key left at None is omitted."""
+    types = dict(f.items)
+    known = ", ".join(types) or "none"
+    if not isinstance(v, list) or not all(isinstance(e, dict) for e in v):
+        raise ScenarioError(path, v, f"must be a list of tables, each with a type ({known})")
+    if f.max_length is not None and len(v) > f.max_length:
+        raise ScenarioError(path, v, f"at most {f.max_length} entries, got {len(v)}")
+    out = []
+    for i, e in enumerate(v):
+        where = f"{path}[{i}]"
+        t = e.get("type")
+        if not isinstance(t, str) or t not in types:
+            raise ScenarioError(f"{where}.type", t, f"one of {known}")
+        fields = (Field("type", "str", t, "the entry's type", choices=tuple(types)),
+                  *types[t])
+        entry = validate_section(where, e, fields, n)
+        out.append({k: x for k, x in entry.items() if x is not None})
+    return out
 
 
 def validate_section(path: str, data: Any, fields: Sequence[Field],

@@ -54,6 +54,8 @@ from .opspace_smpc import NULL_SPACE_SURFACES, OpSpaceSMPC
 from .qp import SOLVERS, get_solver
 from .reference import JointReference
 from .switching import SWITCHING_NAMES, make_switching
+from .tasks import TASKS, build_tasks
+from .tasks.registry import MAX_EXTRA_TASKS
 
 DEFAULT_SOLVER = "daqp"  # chosen by benchmarks/bench_qp.py, see the README
 
@@ -90,7 +92,10 @@ def _plain(v):
     if isinstance(v, tuple):
         return [_plain(x) for x in v]
     if isinstance(v, list):
-        return [x.item() if isinstance(x, np.generic) else x for x in v]
+        return [_plain(x) if isinstance(x, dict) else x.item() if isinstance(x, np.generic)
+                else x for x in v]
+    if isinstance(v, dict):  # an entry of a "tables" field
+        return {k: _plain(x) for k, x in v.items()}
     return v
 
 
@@ -98,9 +103,34 @@ def _validated(path: str, spec: Field, v):
     return _check_value(path, spec, _plain(v), None)
 
 
+class Entry(dict):
+    """An entry of a "tables" field (e.g. one of ``controller.tasks``) as held by a
+    configuration: a read-only, hashable dict of canonical values."""
+
+    def __hash__(self):
+        return hash(tuple(self.items()))
+
+    def _read_only(self, *args, **kwargs):
+        raise TypeError("a configuration's entry is read-only; use dataclasses.replace")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _read_only
+
+
+def _entry_fields(spec: Field, e: dict) -> dict[str, Field]:
+    return {f.name: f for f in dict(spec.items)[e["type"]]}
+
+
 def _canonical(spec: Field, v):
     """The held form of a validated value (see the module docstring): a vector as a tuple,
-    a one-element vector of a broadcasting field as its one value."""
+    a one-element vector of a broadcasting field as its one value; a "tables" field as a
+    tuple of :class:`Entry`, their values held alike."""
+    if spec.kind == "tables" and v is not None:
+        out = []
+        for e in v:
+            fs = _entry_fields(spec, e)
+            out.append(Entry({k: x if k == "type" else _canonical(fs[k], x)
+                              for k, x in e.items()}))
+        return tuple(out)
     if spec.kind != "vector" or v is None:
         return v
     if spec.broadcast and len(v) == 1:
@@ -109,7 +139,25 @@ def _canonical(spec: Field, v):
 
 
 def _toml(v):
-    return list(v) if isinstance(v, tuple) else v
+    if isinstance(v, dict):
+        return {k: _toml(x) for k, x in v.items()}
+    return [_toml(x) for x in v] if isinstance(v, tuple) else v
+
+
+def _one_for_all(f: Field, v, n: int | None):
+    """A per-joint vector the schema broadcast from one value (all ``n`` equal): that
+    value; entries of a "tables" field alike; anything else as it is."""
+    if f.kind == "vector" and f.length == N and f.broadcast and v and n is not None \
+            and len(v) == n and all(x == v[0] for x in v):
+        return v[0]
+    if f.kind == "tables" and v:
+        out = []
+        for e in v:
+            fs = _entry_fields(f, e)
+            out.append({k: x if k == "type" else _one_for_all(fs[k], x, n)
+                        for k, x in e.items()})
+        return out
+    return v
 
 
 def keyword_config(cls):
@@ -174,10 +222,7 @@ class ControllerConfig:
         p = validate_section(path, data, fields, n)
         held = dict(p)
         for f in fields:  # per-joint vectors the schema broadcast from one value: that value
-            v = p[f.name]
-            if f.kind == "vector" and f.length == N and f.broadcast and v and n is not None \
-                    and len(v) == n and all(x == v[0] for x in v):
-                held[f.name] = v[0]
+            held[f.name] = _one_for_all(f, p[f.name], n)
         cfg = cls(**held)
         if n is not None:  # keep the scenario's values for the builder's messages
             object.__setattr__(cfg, "_section", (n, p))
@@ -498,6 +543,11 @@ class OpSpaceParams(ControllerConfig):
     formulation: str = param("str", "hierarchical", "QP formulation (see OpSpaceSMPC)",
                              choices=("hierarchical", "factored", "normal"))
     use_wrench: bool = param("bool", True, "use the measured wrench h")
+    tasks: tuple[Entry, ...] = param(
+        "tables", [], "extra tasks of the QP, each a table naming its type (see "
+        "opspace.control.tasks.registry), e.g. {type = \"posture\", q_p = [...]}; "
+        "priority >= 2", items=tuple((k, t.fields) for k, t in TASKS.items()),
+        max_length=MAX_EXTRA_TASKS)
 
 
 @keyword_config
@@ -546,7 +596,9 @@ class OpSpaceSMPCConfig(SMCParams, OpSpaceParams):
                            limits=limits, delay=delay, prediction=p["prediction"],
                            solver=p["solver"], formulation=p["formulation"],
                            friction_compensation=p["friction_compensation"],
-                           use_wrench=p["use_wrench"], ismc=p["ismc"])
+                           use_wrench=p["use_wrench"], ismc=p["ismc"],
+                           extra_tasks=build_tasks(p["tasks"], model, ctx.Ts,
+                                                   f"{ctx.path}.tasks"))
         wrench = ctx.wrench
 
         def forcing(t):
