@@ -47,7 +47,8 @@ import pinocchio as pin
 from ..errors import ScenarioError
 from .delay import DelayLine
 from .end_stops import EndStops
-from .measurement import Measurement, MeasurementOptions, Sensor
+from .measurement import MeasurementOptions, Sensor
+from .outputs import PlantOutputs
 from .plant import Wrench
 from .torque_filter import TorqueFilter
 
@@ -151,7 +152,7 @@ def mujoco_model(urdf: str | Path, frozen: dict[str, float] | None = None,
     return m
 
 
-class MujocoPlant:
+class MujocoPlant(PlantOutputs):
     """The simulated robot on MuJoCo (see the module docstring); the parameters are
     :class:`~opspace.plant.Plant`'s, plus:
 
@@ -262,19 +263,6 @@ class MujocoPlant:
         if self.end_stops is not None:
             self.end_stops.reset()
 
-    @property
-    def events(self) -> list[dict]:
-        return self.end_stops.events if self.end_stops is not None else []
-
-    @property
-    def end_stop_hits(self) -> int:
-        return self.end_stops.hits if self.end_stops is not None else 0
-
-    def wrench_now(self) -> np.ndarray:
-        return self.wrench(self.t)
-
-    def measure(self) -> Measurement:
-        return self.sensor.read(self.t, self.q, self.qd, self.wrench(self.t))
 
     def _sat(self, tau: np.ndarray) -> np.ndarray:
         if not self.saturate:

@@ -45,7 +45,8 @@ from scipy.linalg import expm
 from .delay import DelayLine
 from .end_stops import EndStops
 from .integrators import RK4_NODES, ROS2, ROS34PW2, RosenbrockW
-from .measurement import Measurement, MeasurementOptions, Sensor
+from .measurement import MeasurementOptions, Sensor
+from .outputs import PlantOutputs
 from .torque_filter import TorqueFilter
 
 if TYPE_CHECKING:
@@ -110,7 +111,7 @@ class _FilterNodes:
         return x @ cA + gB * u
 
 
-class Plant:
+class Plant(PlantOutputs):
     """The simulated robot. Only the simulation loop talks to it.
 
     Parameters
@@ -197,20 +198,6 @@ class Plant:
             self.end_stops.reset()
         self.kink_steps = 0  # ROS34PW2 steps redone with ROS2 (friction band edge crossed)
 
-    @property
-    def events(self) -> list[dict]:
-        """End-stop contact episodes so far (see the class docstring)."""
-        return self.end_stops.events if self.end_stops is not None else []
-
-    @property
-    def end_stop_hits(self) -> int:
-        return self.end_stops.hits if self.end_stops is not None else 0
-
-    def wrench_now(self) -> np.ndarray:
-        return self.wrench(self.t)
-
-    def measure(self) -> Measurement:
-        return self.sensor.read(self.t, self.q, self.qd, self.wrench(self.t))
 
     def _motor_torque(self, u: np.ndarray, s: float | None = None) -> np.ndarray:
         """Motor torque for the held input ``u``: filtered (None: the filter's present
