@@ -147,10 +147,16 @@ class TaskStack:
         if not rows:
             qp.add_regularisation(1.0)
             return
-        scale = max(float(np.max(t.weight)) * float(np.max(np.abs(A))) ** 2
-                    for t, A, _ in rows)
-        for t, A, b in rows:
-            qp.add_task(A, b, np.asarray(t.weight) / scale)
+        H = np.zeros((self.n, self.n))
+        g = np.zeros(self.n)
+        for t, A, b in rows:  # sum of w A^T A, -w A^T b (no cost factors: step 1 is "normal")
+            wA = (np.asarray(t.weight)[:, None] * A) if np.ndim(t.weight) else t.weight * A
+            H += A.T @ wA
+            g -= wA.T @ b
+        scale = float(np.max(np.diag(H)))
+        if not (scale > 0.0 and np.isfinite(scale)):
+            scale = 1.0
+        qp.add_cost(H / scale, g / scale)
 
     def _done(self, t, x, names: tuple[str, ...], fallback: bool, reason: str = ""):
         if names and names != self.relaxed:  # an episode of relaxation starts
