@@ -1,4 +1,4 @@
-"""Command line: ``opspace run | list | show``.
+"""Command line: ``opspace run | list | show | sweep``.
 
 Exit codes of ``opspace run`` (the verdict of the run, see :mod:`opspace.verdict`; every
 file is written first, also for a run that did not end well):
@@ -55,6 +55,8 @@ examples:
   opspace run my.toml --set plant.delay=2 --set model.n_scale=0.9
   opspace list                              the scenario catalogue
   opspace show default                      the full TOML, defaults filled in
+  opspace sweep fig2_4b_id_uncertain --draws 20 --duration 1
+                                            a Monte-Carlo study of the truth (Dask)
 
 """ + EXIT_CODES_HELP
 
@@ -114,7 +116,48 @@ def _parser() -> argparse.ArgumentParser:
                    metavar="KEY=VALUE")
     s.add_argument("--debug", action="store_true",
                    help="let any unexpected exception propagate")
+    _add_sweep(sub)
     return p
+
+
+def _add_sweep(sub) -> None:
+    from .sweep import MAX_DRAWS, MAX_STUDY_SEED, MAX_WORKERS, distributions_help
+
+    w = sub.add_parser(
+        "sweep", help="a Monte-Carlo robustness study: run many draws of the plant's truth",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run a scenario N times, each draw with the plant's truth drawn from the "
+                    "distributions below (seeded: reproducible), on Dask (a local cluster "
+                    "of all cores, or --scheduler); print and save the percentiles "
+                    "(5/50/95/max) of every scalar metric, the verdict counts and the worst "
+                    "draw with its `opspace run` command. Each draw is stored as it "
+                    "finishes (OUT/draws/), so the same command again resumes a study.",
+        epilog=distributions_help() + "\n\nwrites OUT/sweep.json, OUT/draws.csv, "
+               "OUT/draws/draw_NNNNNN.json, OUT/plots/METRIC.png\n"
+               "exit codes: 0 the study completed (whatever its verdicts), 1 the engine "
+               "failed, 2 bad input, 130 interrupted (run again to resume)")
+    w.add_argument("scenario", metavar="NAME|FILE")
+    # the values are checked by opspace.sweep.cmd_sweep (integers, bounds; one line, exit 2)
+    w.add_argument("--draws", required=True, metavar="N",
+                   help=f"number of draws, 1..{MAX_DRAWS}")
+    w.add_argument("--seed", default="0", metavar="S",
+                   help=f"study seed 0..{MAX_STUDY_SEED}: draw i uses default_rng(S + i) "
+                        "(default 0)")
+    w.add_argument("--workers", default=None, metavar="W",
+                   help=f"local worker processes, 1..{MAX_WORKERS} (default: all cores)")
+    w.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (its workers "
+                        "need opspace installed)")
+    w.add_argument("--out", metavar="DIR",
+                   help="study folder (default: runs/sweep-NAME-sSEED); reused to resume")
+    w.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE",
+                   help="override a scenario field for every draw (a drawn key: pinned)")
+    w.add_argument("--duration", metavar="S", help="override duration [s] (> 0)")
+    w.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument("--debug", action="store_true",
+                   help="let any unexpected exception propagate")
 
 
 def _summary(metrics: dict) -> str:
@@ -219,7 +262,13 @@ def cmd_show(a) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show}
+def cmd_sweep(a) -> int:
+    from .sweep import cmd_sweep as sweep
+
+    return sweep(a)
+
+
+COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show, "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:
