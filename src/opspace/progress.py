@@ -20,24 +20,29 @@ class Progress:
         self._last_draw, self._last_quarter, self.shown = 0.0, 0, False
 
     def update(self, k: int, sim_t: float, sim_T: float) -> None:
+        """Step ``k`` of a simulation at simulated time ``sim_t`` of ``sim_T`` [s]."""
+        self.show(k, f"t={sim_t:.2f}/{sim_T:.2f} s")
+
+    def show(self, k: int, detail: str) -> None:
+        """``k`` of ``total`` done; ``detail`` says what (e.g. ``"3/8 draws"``)."""
         now = time.perf_counter()
         el = now - self.t0
         if el < self.after:
             return
         frac = k / self.total
         if self.tty:
-            if now - self._last_draw < 0.1:
+            if now - self._last_draw < 0.1 and k < self.total:
                 return
             self._last_draw = now
             eta = el / max(frac, 1e-9) - el
             bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
             self.stream.write(f"\r{self.label} [{bar}] {100 * frac:3.0f}%  "
-                              f"t={sim_t:.2f}/{sim_T:.2f} s  eta {eta:.0f} s ")
+                              f"{detail}  eta {eta:.0f} s ")
             self.stream.flush()
             self.shown = True
         elif int(4 * frac) > self._last_quarter:
             self._last_quarter = int(4 * frac)
-            self.stream.write(f"{self.label} {100 * frac:.0f}% (t={sim_t:.2f}/{sim_T:.2f} s, "
+            self.stream.write(f"{self.label} {100 * frac:.0f}% ({detail}, "
                               f"{el:.0f} s elapsed)\n")
             self.shown = True
 

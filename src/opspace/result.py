@@ -43,11 +43,6 @@ class Result:
         return bool(self.meta.get("success", True))
 
     @property
-    def verdict(self) -> str | None:
-        """The run's verdict (:mod:`opspace.verdict`), once its metrics are computed."""
-        return (self.meta.get("metrics") or {}).get("verdict", {}).get("verdict")
-
-    @property
     def Ts(self) -> float:
         return float(self.meta["Ts"])
 

@@ -288,32 +288,6 @@ def _load_draw(out: Path, spec: dict) -> dict | None:
     return d
 
 
-class _DrawProgress(Progress):
-    """:class:`~opspace.progress.Progress` counting draws instead of simulated seconds."""
-
-    def draws(self, k: int) -> None:
-        now = time.perf_counter()
-        el = now - self.t0
-        if el < self.after:
-            return
-        frac = k / self.total
-        if self.tty:
-            if now - self._last_draw < 0.1 and k < self.total:
-                return
-            self._last_draw = now
-            eta = el / max(frac, 1e-9) - el
-            bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-            self.stream.write(f"\r{self.label} [{bar}] {100 * frac:3.0f}%  "
-                              f"{k}/{self.total} draws  eta {eta:.0f} s ")
-            self.stream.flush()
-            self.shown = True
-        elif int(4 * frac) > self._last_quarter:
-            self._last_quarter = int(4 * frac)
-            self.stream.write(f"{self.label} {100 * frac:.0f}% ({k}/{self.total} draws, "
-                              f"{el:.0f} s elapsed)\n")
-            self.shown = True
-
-
 class EngineError(RuntimeError):
     """The engine (cluster, scheduler, worker processes) failed."""
 
@@ -425,7 +399,7 @@ def run_study(st: Study, out: Path, workers: int | None = None, scheduler: str |
     engine_info: dict = {"kind": None, "workers": workers, "start_s": 0.0}
     run_s = 0.0
     if todo:
-        bar = _DrawProgress(st.draws, label="draws", after=0.5) if progress else None
+        bar = Progress(st.draws, label="draws", after=0.5) if progress else None
         with _Engine(workers, scheduler, log=log) as eng:
             engine_info = {"kind": eng.kind, "workers": eng.workers, "start_s": eng.start_s}
             if scheduler:
@@ -437,7 +411,7 @@ def run_study(st: Study, out: Path, workers: int | None = None, scheduler: str |
                     _write_json(_draw_path(out, s["index"]), d)
                     results[s["index"]] = d
                     if bar is not None:
-                        bar.draws(len(results))
+                        bar.show(len(results), f"{len(results)}/{st.draws} draws")
             except KeyboardInterrupt:
                 raise
             except (UsageError, ScenarioError):
