@@ -410,6 +410,46 @@ class RobotModel:
         """This model's friction torque [N m] (n,); zeros if it has none."""
         return self._zero.copy() if self.friction is None else self.friction.torque(q, qd)
 
+    def dynamics_rate(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """``d/dt [B(q) qdd + n_scale N(q, qd)]`` at constant ``qdd`` [N m/s] (n,).
+
+        That is ``Bd qdd + n_scale Nd`` along the motion ``q' = qd``, ``qd' = qdd``, from
+        Pinocchio's analytic RNEA derivatives (no finite differences)::
+
+            d RNEA/dq (q, qd, qdd) qd + d RNEA/dqd (q, qd, qdd) qdd
+              - (1 - n_scale) [d RNEA/dq (q, qd, 0) qd + d RNEA/dqd (q, qd, 0) qdd]
+
+        the bracket being ``Nd`` (RNEA at ``qdd = 0`` is ``N``). The mass scale of a belief
+        (:meth:`perturbed`) is in the Pinocchio model, so it is honoured too. Friction is
+        not included (see :meth:`friction_rate`). q [rad or m], qd [/s], qdd [/s^2], (n,).
+        """
+        m, d = self.model, self.data
+        dq, dv, _ = pin.computeRNEADerivatives(m, d, q, qd, qdd)
+        rate = dq @ qd + dv @ qdd  # product now: the arrays are views of Pinocchio's data
+        if self.n_scale != 1.0:
+            dq0, dv0, _ = pin.computeRNEADerivatives(m, d, q, qd, self._zero)
+            rate = rate - (1.0 - self.n_scale) * (dq0 @ qd + dv0 @ qdd)
+        return rate
+
+    def friction_rate(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """``d/dt tau_f(q, qd) = eta qd + (d tau_f/d qd) qdd`` of this model's friction
+        [N m/s] (n,); zeros if it has none. The friction model is piecewise smooth: at the
+        edges of its linear band ``|qd| = qd_th`` this is the derivative of the side the
+        state is on."""
+        if self.friction is None:
+            return self._zero.copy()
+        return self.friction.p.eta * qd + self.friction.dtorque_dqd(q, qd) * qdd
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """This model's acceleration ``B^-1 (tau - n_scale N)`` [rad/s^2 or m/s^2] (n,) under
+        the joint torque ``tau`` [N m] (n,), without friction (subtract it from ``tau``
+        first), the inverse of :meth:`inverse_dynamics`. Pinocchio's ABA, with
+        ``(1 - n_scale) N`` added to the torque when ``n_scale != 1``."""
+        m, d = self.model, self.data
+        if self.n_scale != 1.0:
+            tau = tau + (1.0 - self.n_scale) * pin.nonLinearEffects(m, d, q, qd)
+        return np.array(pin.aba(m, d, q, qd, tau))
+
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """``0.5 qd^T B qd`` [J]."""
         return float(pin.computeKineticEnergy(self.model, self.data, q, qd))
