@@ -99,7 +99,8 @@ def test_joint_rows_closed_forms(yumi, rng):
     A, b = post.rows(s)
     np.testing.assert_allclose(A @ v - b, v + 10.0 * qd + 25.0 * (q - q0), atol=1e-12)
     with pytest.raises(NotImplementedError, match="order 3"):
-        JointVelocityTask(7, 1e-3).rows(StepState(0.0, q, qd, 1e-3, order=3))
+        ImpedanceTask(np.ones(3), np.ones(3), np.ones(3)).rows(
+            StepState(0.0, q, qd, 1e-3, order=3))
     with pytest.raises(ValueError, match="priority"):
         PostureTask(7, priority=0)
 

@@ -31,3 +31,14 @@ class JointReference:
         pd = (30 * s**2 - 60 * s**3 + 30 * s**4) / T if 0 < s < 1 else 0.0
         pdd = (60 * s - 180 * s**2 + 120 * s**3) / T**2 if 0 < s < 1 else 0.0
         return self.q_start + p * dq, pd * dq, pdd * dq
+
+    def jerk(self, t: float) -> np.ndarray:
+        """``qddd_d`` [rad/s^3] (n,) at time t (zero for a step)."""
+        dq = self.q_final - self.q_start
+        if self.kind == "step":
+            return np.zeros_like(dq)
+        T = self.duration
+        s = t / T
+        if not 0 < s < 1:
+            return np.zeros_like(dq)
+        return (60 - 360 * s + 360 * s**2) / T**3 * dq

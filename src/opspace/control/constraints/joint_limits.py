@@ -1,18 +1,23 @@
 """Joint position, velocity and acceleration limits as bounds on ``v`` (the closed forms are
-in :class:`opspace.control.joint_limits.JointLimits`)."""
+in :class:`opspace.control.joint_limits.JointLimits`): acceleration bounds at order 2
+(``v = qdd``), jerk bounds at order 3 (``v = qddd``, needs ``StepState.qdd``)."""
 
 from __future__ import annotations
 
 from ..joint_limits import JointLimits
-from ..tasks.base import BoundConstraint, StepState, _check_order
+from ..tasks.base import BoundConstraint, StepState, _check_order, _need
 
 
 class JointLimitBounds(BoundConstraint):
     name = "joint_limits"
+    orders = (2, 3)
 
     def __init__(self, limits: JointLimits):
         self.limits = limits
 
     def bounds(self, s: StepState):
         _check_order(self, s)
-        return self.limits.bounds(s.q, s.qd)
+        if s.order == 2:
+            return self.limits.bounds(s.q, s.qd)
+        _need(s, self, "qdd")
+        return self.limits.jerk_bounds(s.q, s.qd, s.qdd)

@@ -5,12 +5,13 @@
 type, see :mod:`opspace.control.tasks.registry`)."""
 
 from .base import BoundConstraint, EqualityConstraint, StepState, Task
-from .impedance import ImpedanceTask
+from .impedance import ImpedanceTask, ImpedanceTask3
 from .joint_acceleration import JointAccelerationTask
 from .joint_velocity import JointVelocityTask
 from .posture import PostureTask
 from .registry import TASKS, TaskType, build_tasks, task_type
 
 __all__ = ["Task", "EqualityConstraint", "BoundConstraint", "StepState", "ImpedanceTask",
-           "JointVelocityTask", "JointAccelerationTask", "PostureTask", "TASKS", "TaskType",
+           "ImpedanceTask3", "JointVelocityTask", "JointAccelerationTask", "PostureTask",
+           "TASKS", "TaskType",
            "build_tasks", "task_type"]

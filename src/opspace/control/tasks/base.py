@@ -1,7 +1,10 @@
 """What tasks and constraints are: objects that return their QP rows for the current state.
 
-The equivalent control ``v`` (joint accelerations [rad/s^2], (n,), at controller order 2) is
-the solution of a QP composed from
+The equivalent control ``v`` (n,) is the solution of a QP; what ``v`` is depends on the
+controller order (:attr:`StepState.order`): the joint accelerations ``qdd`` [rad/s^2] at
+order 2, the joint jerks ``qddd`` [rad/s^3] at order 3 (the robot plus a first-order torque
+filter, feedback-linearised, thesis chapter 5). Each object lists the orders it has rows for
+in ``orders`` and refuses the others (``NotImplementedError``). The QP is composed from
 
 - **tasks** (:class:`Task`): soft objectives ``||A v - b||^2``, each with a ``priority``
   (1 = highest; lower levels are optimised in the null space of higher ones, solved
@@ -23,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...model import Kinematics
+from ..jerk_kinematics import TaskJerk
 
 
 @dataclass
@@ -30,10 +34,18 @@ class StepState:
     """The state tasks and constraints see at one control step (the predicted state when
     the controller predicts a delay).
 
-    t [s]; q [rad], qd [rad/s] (n,); Ts [s]; order: controller order (2: ``v = qdd``);
-    kin: end-effector kinematics at (q, qd) or None; task-space quantities of the selected
-    coordinates (m,) when the controller has a task: x, xd, J (m, n), Jd_qd, h (the known
-    wrench's dual), dx = x - x_d (angles wrapped).
+    t [s]; q [rad], qd [rad/s] (n,); Ts [s]; order: controller order (2: ``v = qdd``,
+    3: ``v = qddd``); kin: end-effector kinematics at (q, qd) or None; task-space quantities
+    of the selected coordinates (m,) when the controller has a task: x, xd (``J qd``),
+    J (m, n), Jd_qd, h (the known wrench's dual), dx = x - x_d (angles wrapped).
+
+    Order 3 adds (None at order 2): qdd [rad/s^2] (n,) the joint acceleration; xdd (m,) the
+    task acceleration ``J qdd + Jd qd`` of the selected coordinates; jerk_bias (m,) their
+    jerk at ``v = 0``, ``2 Jd qdd + Jdd qd``; jerk: the full 6-vectors (x, y, z, roll,
+    pitch, yaw) of both (:class:`opspace.control.jerk_kinematics.TaskJerk`, from
+    :func:`~opspace.control.jerk_kinematics.task_jerk`), for the constraints on Euler
+    angles. With ``idx`` the selected coordinates, ``xdd = jerk.acc[idx]`` and
+    ``jerk_bias = jerk.bias[idx]``.
     """
 
     t: float
@@ -49,12 +61,24 @@ class StepState:
     h: np.ndarray | None = None
     dx: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    qdd: np.ndarray | None = None
+    xdd: np.ndarray | None = None
+    jerk_bias: np.ndarray | None = None
+    jerk: TaskJerk | None = None
 
 
 def _check_order(obj, s: StepState) -> None:
     if s.order not in obj.orders:
         raise NotImplementedError(f"{type(obj).__name__} has no rows at controller order "
                                   f"{s.order} (has {obj.orders})")
+
+
+def _need(s: StepState, obj, *names: str) -> None:
+    """Refuse a state that lacks the fields ``names`` (the order-3 ones are optional)."""
+    missing = [k for k in names if getattr(s, k) is None]
+    if missing:
+        raise ValueError(f"{type(obj).__name__} at controller order {s.order} needs "
+                         f"StepState.{', StepState.'.join(missing)}")
 
 
 class Task:

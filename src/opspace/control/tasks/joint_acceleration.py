@@ -12,6 +12,7 @@ class JointAccelerationTask(Task):
     """``v_des`` [rad/s^2] (n,) is set by the controller in ``s.extra["v_des"]``."""
 
     name = "joint_acceleration"
+    orders = (2, 3)  # at order 3 the same rows ask for a joint jerk [rad/s^3]
 
     def __init__(self, n: int, priority: int = 1, weight: float = 1.0):
         super().__init__(priority, weight)
