@@ -79,8 +79,8 @@ def _scenario_with(section: str, f: Field, ctype: str | None, x) -> tuple[dict, 
     field: broadcast, or every element x)."""
     data = copy.deepcopy(load_scenario(_base_for(ctype)).data)
     n = len(data["robot"]["q0"])
-    if section == "plant.filter":
-        data["plant"]["filter"] = {"num": [1.0], "den": [0.01, 1.0]}
+    if section in ("plant.filter", "model.filter"):  # a filter given as a table
+        data[section.split(".")[0]]["filter"] = {"num": [1.0], "den": [0.01, 1.0]}
     node = data
     for k in section.split(".") if section else []:
         node = node[k]
@@ -107,7 +107,7 @@ def test_the_enumeration_covers_every_section_and_controller():
             assert f.kind in ("float", "int", "bool", "str", "vector", "strlist", "table",
                               "any"), path
             if f.kind in ("table", "any") and path != "controller":
-                assert path in SECTIONS or path == "plant.filter", path
+                assert path in SECTIONS or path in ("plant.filter", "model.filter"), path
     fields = [f for _, f, _ in CASES]
     assert all(f.upper(7) is not None for f in fields if f.kind == "int")
     for ctype, ct in CONTROLLERS.items():

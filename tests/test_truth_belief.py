@@ -42,6 +42,9 @@ SCENARIOS: dict[str, tuple] = {
     "joint_smc": ("fig3_4_predictive_smc",
                   [*FRICTION, "controller.friction_compensation=true"]),
     "opspace_smpc": ("fig4_14_smpc_friction", ["model.mass_scale=1.1"]),
+    "joint_smc3": ("fig5_5_smc3", ["model.mass_scale=1.1", 'plant.filter="F2"',
+                                   'model.filter="F1"']),
+    "opspace_smpc3": ("fig5_15_smpc3_friction", ["model.mass_scale=1.1"]),
     "gravity_compensation": ({"name": "float", "robot": {"name": "yumi_left"},
                               "plant": {"friction": True, "delay": 1},
                               "model": {"n_scale": 0.9, "friction": "scaled"},
@@ -51,6 +54,7 @@ SCENARIOS: dict[str, tuple] = {
 EXTRA = {
     "opspace_smpc/panda_frozen_fingers": ("panda_smpc", ["model.mass_scale=1.1"]),
     "opspace_smpc/locked_joints": ("fig4_5_smpc_delay_locked", []),
+    "opspace_smpc/filter_fl": ("fig5_7_smpc_fl", ["model.mass_scale=1.1"]),
 }
 STEPS = 40  # control steps of the fixed sequences: past the delay line and the predictor's
 #             start-up, with the reference moving

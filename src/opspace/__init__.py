@@ -6,12 +6,18 @@ The public API is the names in ``__all__``, all available as ``opspace.NAME``:
 * the plant (the simulated robot): :class:`Plant`, :class:`Wrench`, :class:`TorqueFilter`,
   :class:`MeasurementOptions`; what a controller sees: :class:`Measurement`;
 * controllers: :class:`InverseDynamicsController`, :class:`JointSMC`,
-  :class:`OpSpaceSMPC`, :data:`CONTROLLERS` (by scenario name), :class:`JointReference`
+  :class:`OpSpaceSMPC`, the 3rd-order (filter-aware, chapter 5) :class:`JointSMC3` and
+  :class:`OpSpaceSMPC3`, :data:`CONTROLLERS` (by scenario name), :class:`JointReference`
   (the joint-space controllers' reference), :func:`make_switching` (switching functions);
   their typed configurations (:class:`ControllerConfig` and one class per controller type:
   :class:`InverseDynamicsConfig`, :class:`JointSMCConfig`, :class:`OpSpaceSMPCConfig`,
+  :class:`JointSMC3Config`, :class:`OpSpaceSMPC3Config`,
   :class:`GravityCompensationConfig`, from :mod:`opspace.control.config`);
+* the filtered torque channel (chapter 5): :class:`FeedbackLinearization` (robot + filter
+  to a triple integrator), :class:`LinearOuterLoop` (its CARE or pole-placement gains),
+  :class:`FilteredTorqueChannel` (both, on the controller's own filter model);
 * tasks and constraints of the equivalent-control QP: :class:`ImpedanceTask`,
+  :class:`ImpedanceTask3`,
   :class:`JointVelocityTask`, :class:`PostureTask`, :class:`JointAccelerationTask`,
   :class:`OrientationHold`, :class:`LockedJoints`, :class:`JointLimitBounds`,
   :class:`TaskStack`, :class:`JointLimits`;
@@ -45,13 +51,19 @@ _EXPORTS: dict[str, str] = {
     "InverseDynamicsController": ".control.inverse_dynamics",
     "JointSMC": ".control.joint_smc",
     "OpSpaceSMPC": ".control.opspace_smpc",
+    "JointSMC3": ".control.joint_smc3", "OpSpaceSMPC3": ".control.opspace_smpc3",
+    "FeedbackLinearization": ".control.feedback_linearization",
+    "LinearOuterLoop": ".control.outer_loop",
+    "FilteredTorqueChannel": ".control.filtered_channel",
     "CONTROLLERS": ".control.registry",
     "JointReference": ".control.reference",
     "make_switching": ".control.switching",
     "ControllerConfig": ".control.config", "InverseDynamicsConfig": ".control.config",
     "JointSMCConfig": ".control.config", "OpSpaceSMPCConfig": ".control.config",
     "GravityCompensationConfig": ".control.config",
-    "ImpedanceTask": ".control.tasks", "JointVelocityTask": ".control.tasks",
+    "JointSMC3Config": ".control.config", "OpSpaceSMPC3Config": ".control.config",
+    "ImpedanceTask": ".control.tasks", "ImpedanceTask3": ".control.tasks",
+    "JointVelocityTask": ".control.tasks",
     "PostureTask": ".control.tasks", "JointAccelerationTask": ".control.tasks",
     "OrientationHold": ".control.constraints", "LockedJoints": ".control.constraints",
     "JointLimitBounds": ".control.constraints",
@@ -70,10 +82,11 @@ __all__ = [
     "load_robot", "ROBOTS", "RobotModel",
     "Plant", "Wrench", "TorqueFilter", "MeasurementOptions", "Measurement",
     "InverseDynamicsController", "JointSMC", "OpSpaceSMPC", "CONTROLLERS", "JointReference",
-    "make_switching",
+    "make_switching", "JointSMC3", "OpSpaceSMPC3",
+    "FeedbackLinearization", "LinearOuterLoop", "FilteredTorqueChannel",
     "ControllerConfig", "InverseDynamicsConfig", "JointSMCConfig", "OpSpaceSMPCConfig",
-    "GravityCompensationConfig",
-    "ImpedanceTask", "JointVelocityTask", "PostureTask", "JointAccelerationTask",
+    "GravityCompensationConfig", "JointSMC3Config", "OpSpaceSMPC3Config",
+    "ImpedanceTask", "ImpedanceTask3", "JointVelocityTask", "PostureTask", "JointAccelerationTask",
     "OrientationHold", "LockedJoints", "JointLimitBounds", "TaskStack", "JointLimits",
     "ImpedanceModel", "simulate", "run_scenario", "Result", "load_scenario", "Scenario",
     "compute_metrics", "assess", "EXIT_CODES",
@@ -112,20 +125,28 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time the names load l
         ControllerConfig,
         GravityCompensationConfig,
         InverseDynamicsConfig,
+        JointSMC3Config,
         JointSMCConfig,
+        OpSpaceSMPC3Config,
         OpSpaceSMPCConfig,
     )
     from .control.constraints import JointLimitBounds, LockedJoints, OrientationHold
+    from .control.feedback_linearization import FeedbackLinearization
+    from .control.filtered_channel import FilteredTorqueChannel
     from .control.inverse_dynamics import InverseDynamicsController
     from .control.joint_limits import JointLimits
     from .control.joint_smc import JointSMC
+    from .control.joint_smc3 import JointSMC3
     from .control.opspace_smpc import OpSpaceSMPC
+    from .control.opspace_smpc3 import OpSpaceSMPC3
+    from .control.outer_loop import LinearOuterLoop
     from .control.reference import JointReference
     from .control.registry import CONTROLLERS
     from .control.stack import TaskStack
     from .control.switching import make_switching
     from .control.tasks import (
         ImpedanceTask,
+        ImpedanceTask3,
         JointAccelerationTask,
         JointVelocityTask,
         PostureTask,

@@ -102,11 +102,15 @@ BELIEF = (
           choices=("none", "scaled")),
     Field("friction_scale", "float", 1.0, "friction model / true friction",
           check="positive"),
+    Field("filter", "any", "plant", "the controller's torque-filter model (what a "
+          "filter-aware controller linearises): plant (the plant's), none, F1, F2 or "
+          "{num, den}"),
 )
 #: every fixed section by dotted path (the controller's fields depend on its type, see
 #: :data:`opspace.control.registry.CONTROLLERS`); "plant.filter" when it is a table
 SECTIONS: dict[str, tuple[Field, ...]] = {
-    "": TOP, "robot": ROBOT, "plant": PLANT, "plant.filter": FILTER, "plant.wrench": WRENCH,
+    "": TOP, "robot": ROBOT, "plant": PLANT, "plant.filter": FILTER, "model.filter": FILTER,
+    "plant.wrench": WRENCH,
     "plant.measurement": MEASUREMENT, "model": BELIEF,
 }
 
@@ -276,6 +280,8 @@ def validate(raw: dict) -> dict:
                                             MEASUREMENT)
     plant["filter"] = _validate_filter(plant["filter"])
     belief = validate_section("model", top["model"], BELIEF)
+    if belief["filter"] != "plant":
+        belief["filter"] = _validate_filter(belief["filter"], "model.filter")
     craw = dict(top["controller"] or {})
     ctype = craw.pop("type", "inverse_dynamics")
     if not isinstance(ctype, str):
@@ -291,25 +297,35 @@ def validate(raw: dict) -> dict:
     return top
 
 
-def _validate_filter(f):
+def _validate_filter(f, path: str = "plant.filter"):
+    plant = "plant, " if path == "model.filter" else ""
     if isinstance(f, str):
-        require(f in ("none", *NAMED_FILTERS), "plant.filter", f,
-                f"one of none, {', '.join(NAMED_FILTERS)}, or a table {{num, den}}")
+        require(f in ("none", *NAMED_FILTERS), path, f,
+                f"one of {plant}none, {', '.join(NAMED_FILTERS)}, or a table {{num, den}}")
         return f
-    require(isinstance(f, dict), "plant.filter", f,
-            "a name (none, F1, F2) or a table with the keys num, den")
-    f = validate_section("plant.filter", f, FILTER)
+    require(isinstance(f, dict), path, f,
+            f"a name ({plant}none, F1, F2) or a table with the keys num, den")
+    f = validate_section(path, f, FILTER)
     num, den = f["num"], f["den"]
-    require(len(num) <= len(den) and den[0] != 0, "plant.filter", f,
+    require(len(num) <= len(den) and den[0] != 0, path, f,
             "must be proper: deg num <= deg den, leading den coefficient non-zero "
             f"(order <= {MAX_FILTER_ORDER})")
     with np.errstate(all="ignore"):
         poles = np.roots(np.asarray(den, dtype=float)) if len(den) > 1 else np.zeros(0)
     require(bool(np.all(np.isfinite(poles)) and np.all(poles.real < 0)),
-            "plant.filter.den", den, "must be stable (all poles in the left half-plane)")
-    require(num[-1] != 0, "plant.filter.num", num, "the DC gain num[-1] / den[-1] must be "
+            f"{path}.den", den, "must be stable (all poles in the left half-plane)")
+    require(num[-1] != 0, f"{path}.num", num, "the DC gain num[-1] / den[-1] must be "
             "non-zero (the torque channel starts holding the arm through the filter)")
     return f
+
+
+def _filter_tf(f) -> tuple | None:
+    """A validated filter entry as (num, den), or None for "none"."""
+    if f == "none":
+        return None
+    if isinstance(f, str):
+        return NAMED_FILTERS[f]
+    return tuple(f["num"]), tuple(f["den"])
 
 
 def build(data: dict) -> Built:
@@ -332,11 +348,9 @@ def build(data: dict) -> Built:
                             f"robot {robot.name!r} has no friction model to scale")
     belief = described.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
                                  friction_scale=fr_scale)
-    filt = None
-    if p["filter"] != "none":
-        num, den = NAMED_FILTERS[p["filter"]] if isinstance(p["filter"], str) \
-            else (p["filter"]["num"], p["filter"]["den"])
-        filt = TorqueFilter(num, den, truth.n)
+    plant_filter = _filter_tf(p["filter"])
+    filt = None if plant_filter is None else TorqueFilter(*plant_filter, truth.n)
+    filter_model = plant_filter if b["filter"] == "plant" else _filter_tf(b["filter"])
     w = p["wrench"]
     wrench = Wrench(w["value"], t_on=w["t_on"],
                     t_off=np.inf if w["t_off"] is None else w["t_off"])
@@ -347,7 +361,8 @@ def build(data: dict) -> Built:
     ct = controller_type(c["type"])
     params = {k: v for k, v in c.items() if k != "type"}
     ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"],
-                       task_idx=task_indices(r["task"]), wrench=wrench)
+                       task_idx=task_indices(r["task"]), wrench=wrench,
+                       filter_model=filter_model)
     controller, imp = ct.build(params, belief, ctx)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,
                  belief=belief)

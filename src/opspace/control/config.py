@@ -47,10 +47,14 @@ from ..impedance import ImpedanceModel
 from ..model import RobotModel, task_indices
 from ..schema import MAX_DELAY_STEPS, Field, N, _check_value, validate_section
 from .base import Controller
+from .filtered_channel import ACCELERATION_SOURCES, FL_REFERENCES, FilteredTorqueChannel
 from .inverse_dynamics import InverseDynamicsController
 from .joint_limits import JointLimits
 from .joint_smc import JointSMC
+from .joint_smc3 import JointSMC3
 from .opspace_smpc import NULL_SPACE_SURFACES, OpSpaceSMPC
+from .opspace_smpc3 import OpSpaceSMPC3
+from .outer_loop import K_CARE_THESIS
 from .qp import SOLVERS, get_solver
 from .reference import JointReference
 from .switching import SWITCHING_NAMES, make_switching
@@ -73,6 +77,9 @@ class BuildContext:
     plant_delay: int = 0  # the true delay, the default for a controller's delay estimate
     task_idx: np.ndarray | None = None  # selected task coordinates (robot.task)
     wrench: Callable | None = None  # t -> (6,) external wrench, for the ideal model only
+    #: the controller's model of the torque filter, (num, den), or None (it believes the
+    #: channel has no filter); what a filter-aware controller linearises
+    filter_model: tuple | None = None
 
 
 def param(kind: str, default: Any, doc: str = "", **bounds) -> Any:
@@ -234,19 +241,23 @@ class ControllerConfig:
 
     # -- building -------------------------------------------------------------------------
     def build(self, model: RobotModel, *, Ts: float, q0, task: Sequence[str] = ("x", "y", "z"),
-              plant_delay: int = 0, wrench: Callable | None = None) -> Controller:
+              plant_delay: int = 0, wrench: Callable | None = None,
+              filter_model: tuple | None = None) -> Controller:
         """The controller on ``model`` (its own belief of the robot) at the control period
         ``Ts`` [s], for a run starting at the joint angles ``q0`` [rad] (which resolves the
         target and checks reachability); ``task``: the task coordinates of an op-space
         controller; ``plant_delay``: what ``delay_estimate = -1`` stands for; ``wrench``: the
-        external wrench ``t -> (6,)``, for the ideal impedance model only. The controller
+        external wrench ``t -> (6,)``, for the ideal impedance model only; ``filter_model``:
+        the controller's model ``(num, den)`` of the torque filter (what a filter-aware
+        controller linearises; e.g. ``opspace.plant.torque_filter.F1``). The controller
         keeps this configuration as ``controller.config``."""
         return self.build_with_impedance(model, Ts=Ts, q0=q0, task=task,
-                                         plant_delay=plant_delay, wrench=wrench)[0]
+                                         plant_delay=plant_delay, wrench=wrench,
+                                         filter_model=filter_model)[0]
 
     def build_with_impedance(self, model: RobotModel, *, Ts: float, q0,
                              task: Sequence[str] = ("x", "y", "z"), plant_delay: int = 0,
-                             wrench: Callable | None = None
+                             wrench: Callable | None = None, filter_model: tuple | None = None
                              ) -> tuple[Controller, ImpedanceModel | None]:
         """:meth:`build`, and the ideal impedance model the controller imposes (the
         yardstick of the tracking metrics, :func:`opspace.impedance.ideal_response`)."""
@@ -270,7 +281,7 @@ class ControllerConfig:
         except Exception as exc:  # noqa: BLE001 - a ModelError, or not a list of names
             raise ConfigError(f"{name}.build: task", task, str(exc)) from None
         ctx = BuildContext(q0=q0, Ts=Ts, path=name, plant_delay=int(plant_delay),
-                           task_idx=idx, wrench=wrench)
+                           task_idx=idx, wrench=wrench, filter_model=filter_model)
         try:
             return self.build_in(model, ctx)
         except ConfigError:
@@ -360,6 +371,60 @@ class LimitsParams(ControllerConfig):
 
 
 @keyword_config
+class FLParams(ControllerConfig):
+    """Feedback linearisation of robot + the controller's first-order filter model (5.14)."""
+
+    fl_method: str = param("str", "analytic", "rate terms Bd qdd + Nd: analytic (RNEA "
+                           "derivatives) or numerical (differences, as the thesis)",
+                           choices=("analytic", "numerical"))
+    fl_acceleration: str = param("str", "difference", "qdd: difference (of the measured "
+                                 "qd, plus the model's change over the delay) or model "
+                                 "(B^-1 (x3 - N_hat): carries the model error)",
+                                 choices=ACCELERATION_SOURCES)
+
+    def _channel(self, p, model, ctx, delay: int, friction: bool, gains=K_CARE_THESIS,
+                 reference: str = "acceleration") -> FilteredTorqueChannel:
+        """The filtered channel the torques go through, on the controller's filter model."""
+        if ctx.filter_model is None:
+            raise ScenarioError("model.filter", "none", "a filter-aware controller needs "
+                                "a filter model: give plant.filter (model.filter = "
+                                "\"plant\" takes it) or model.filter")
+        try:
+            return FilteredTorqueChannel(model, ctx.Ts, ctx.filter_model, delay=delay,
+                                         method=p["fl_method"],
+                                         acceleration=p["fl_acceleration"],
+                                         friction=friction, gains=gains, reference=reference)
+        except ValueError:
+            num, den = ctx.filter_model
+            raise ScenarioError("model.filter", {"num": list(num), "den": list(den)},
+                                "a first-order model alpha / (s + beta): feedback "
+                                "linearisation to order 3 needs one") from None
+
+
+@keyword_config
+class FilterTrackingParams(FLParams):
+    """How a 2nd-order controller's torques reach a filtered channel (section 5.3.1)."""
+
+    torque_filter: str = param(
+        "str", "ignore", "ignore: inverse dynamics, as if the channel had no filter "
+        "(chapter 4); fl: the desired acceleration tracked through the filter by feedback "
+        "linearisation and the linear outer loop (chapter 5)", choices=("ignore", "fl"))
+    fl_reference: str = param("str", "acceleration", "outer loop: track the acceleration "
+                              "(k2) or the integrated reference (k0, k1, k2)",
+                              choices=FL_REFERENCES)
+    k_fl: tuple[float, float, float] = param(
+        "vector", list(K_CARE_THESIS), "outer-loop gains k0, k1, k2 [1/s^3, 1/s^2, 1/s] of "
+        "s^3 + k2 s^2 + k1 s + k0 (table 6.1's k_CARE)", check="positive", length=3,
+        broadcast=False)
+
+    def _maybe_channel(self, p, model, ctx, delay: int) -> FilteredTorqueChannel | None:
+        if p["torque_filter"] == "ignore":
+            return None
+        return self._channel(p, model, ctx, delay, p["friction_compensation"],
+                             gains=tuple(p["k_fl"]), reference=p["fl_reference"])
+
+
+@keyword_config
 class SMCParams(FrictionCompensationParams, LimitsParams, PredictionParams, SwitchingParams):
     """Everything the sliding-mode controllers share (field order: switching, prediction,
     limits, friction compensation)."""
@@ -430,6 +495,27 @@ def check_impedance(ctx: BuildContext, names: tuple[str, str, str], M, D, K,
                             f"lower {ratio} (or Ts)")
 
 
+def check_impedance3(ctx: BuildContext, names: tuple[str, str, str, str], P, Q, R, T,
+                     values: dict) -> None:
+    """Refuse a 3rd-order impedance ``P e^(3) + Q e'' + R e' + T e`` that is unstable (its
+    diagonal coefficients positive, Hurwitz needs ``Q R > P T``) or has a pole faster than
+    ``1 / Ts`` [rad/s] (see :func:`check_impedance`)."""
+    P, Q, R, T = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (P, Q, R, T)))
+    for i in range(P.shape[0]):
+        roots = np.roots([P[i], Q[i], R[i], T[i]])
+        if not np.all(roots.real < 0):
+            raise ScenarioError(f"{ctx.path}.{names[1]}", values[names[1]],
+                                f"the impedance {names[0]} s^3 + {names[1]} s^2 + {names[2]} "
+                                f"s + {names[3]} must be stable (Hurwitz: {names[1]} "
+                                f"{names[2]} > {names[0]} {names[3]}); coordinate {i} has "
+                                f"poles {np.round(roots, 3).tolist()}")
+        fast = float(np.max(np.abs(roots)))
+        if fast > 1.0 / ctx.Ts:
+            raise ScenarioError(f"{ctx.path}.{names[1]}", values[names[1]],
+                                f"the impedance's fastest pole is {fast:.3g} rad/s, above "
+                                f"1/Ts = {1.0 / ctx.Ts:g} rad/s; lower {names[1]}/{names[0]}")
+
+
 def _task_vector(p, key, m, ctx, positive=True):
     v = p[key]
     if v is None:
@@ -494,7 +580,7 @@ class JointImpedanceParams(ControllerConfig):
 
 
 @keyword_config
-class JointSMCConfig(SMCParams, JointTargetParams, JointImpedanceParams):
+class JointSMCConfig(SMCParams, FilterTrackingParams, JointTargetParams, JointImpedanceParams):
     """Joint-space SMC / ISMC / predictive SMC (:class:`JointSMC`)."""
 
     type: ClassVar[str] = "joint_smc"
@@ -509,7 +595,8 @@ class JointSMCConfig(SMCParams, JointTargetParams, JointImpedanceParams):
         sw, limits, delay = self._smc_parts(p, model, ctx)
         ctrl = JointSMC(model, ctx.Ts, p["Bb"], p["Cb"], p["Gb"], ref, sw, ismc=p["ismc"],
                         delay=delay, prediction=p["prediction"], limits=limits,
-                        solver=p["solver"], friction_compensation=p["friction_compensation"])
+                        solver=p["solver"], friction_compensation=p["friction_compensation"],
+                        channel=self._maybe_channel(p, model, ctx, delay))
 
         def forcing(t):
             q_d, qd_d, qdd_d = ref(t)
@@ -521,13 +608,73 @@ class JointSMCConfig(SMCParams, JointTargetParams, JointImpedanceParams):
 
 
 @keyword_config
-class OpSpaceParams(ControllerConfig):
-    """The task impedance, the null-space surface and the QP of the op-space SMPC."""
+class JointImpedance3Params(ControllerConfig):
+    """The desired 3rd-order joint dynamics ``P e^(3) + Q e'' + R e' + T e = 0`` (diagonal;
+    default poles -3, -4, -5 rad/s: ``(s + 3)(s + 4)(s + 5)``, the thesis gives none)."""
+
+    P: Vector = param("vector", 1.0, "leading coefficient (diagonal)", check="positive",
+                      length=N)
+    Q: Vector = param("vector", 12.0, "coefficient of e''", check="positive", length=N)
+    R: Vector = param("vector", 47.0, "coefficient of e'", check="positive", length=N)
+    T: Vector = param("vector", 60.0, "coefficient of e (stiffness)", check="positive",
+                      length=N)
+
+
+@keyword_config
+class JointSMC3Config(SMCParams, FLParams, JointTargetParams, JointImpedance3Params):
+    """3rd-order joint-space SMC through the filtered channel (:class:`JointSMC3`)."""
+
+    type: ClassVar[str] = "joint_smc3"
+    doc: ClassVar[str] = ("3rd-order decentralized SMC on the feedback-linearised robot + "
+                          "filter (SPEC 4.7, thesis 5.7-5.10)")
+
+    def _build(self, p, model, ctx):
+        qf = joint_target(p, model, ctx)
+        ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
+        n = model.n
+        check_impedance3(ctx, ("P", "Q", "R", "T"), p["P"], p["Q"], p["R"], p["T"], p)
+        sw, limits, delay = self._smc_parts(p, model, ctx)
+        channel = self._channel(p, model, ctx, delay, p["friction_compensation"])
+        ctrl = JointSMC3(model, ctx.Ts, p["P"], p["Q"], p["R"], p["T"], ref, sw, channel,
+                         ismc=p["ismc"], delay=delay, prediction=p["prediction"],
+                         limits=limits, solver=p["solver"])
+
+        def forcing(t):
+            q_d, qd_d, qdd_d = ref(t)
+            return ctrl.P * ref.jerk(t) + ctrl.Q * qdd_d + ctrl.R * qd_d + ctrl.T * q_d
+
+        imp = ImpedanceModel(M=ctrl.Q, D=ctrl.R, K=ctrl.T, forcing=forcing,
+                             coordinate="joint", idx=np.arange(n), P=ctrl.P)
+        return ctrl, imp
+
+
+@keyword_config
+class TaskImpedanceParams(ControllerConfig):
+    """The 2nd-order task impedance ``M x'' + D x' + K (x - x_d) = h`` (diagonal)."""
 
     M: Vector = param("vector", 1.0, "task inertia, diagonal (one per task coordinate) [kg]",
                       check="positive", length=None)
     D: Vector = param("vector", 10.0, "task damping [N s/m]", check="positive", length=None)
     K: Vector = param("vector", 8.0, "task stiffness [N/m]", check="positive", length=None)
+
+
+@keyword_config
+class TaskImpedance3Params(ControllerConfig):
+    """The 3rd-order task impedance ``P x^(3) + Q x'' + R x' + T (x - x_d) = h`` (diagonal;
+    thesis 5.4.3: P = 1, Q = 4, R = 5, T = 2, over-damped)."""
+
+    P: Vector = param("vector", 1.0, "coefficient of x^(3) [kg s]", check="positive",
+                      length=None)
+    Q: Vector = param("vector", 4.0, "coefficient of x'' [kg]", check="positive",
+                      length=None)
+    R: Vector = param("vector", 5.0, "damping [N s/m]", check="positive", length=None)
+    T: Vector = param("vector", 2.0, "stiffness [N/m]", check="positive", length=None)
+
+
+@keyword_config
+class OpSpaceCommonParams(ControllerConfig):
+    """The target, the null-space surface and the QP of the op-space SMPCs."""
+
     x_d: Vector | None = param("vector", None, "target (task coordinates; default: the "
                                "initial pose)", length=None, optional=True)
     null_space: str = param("str", "velocity", "null-space sliding surface",
@@ -543,27 +690,12 @@ class OpSpaceParams(ControllerConfig):
     formulation: str = param("str", "hierarchical", "QP formulation (see OpSpaceSMPC)",
                              choices=("hierarchical", "factored", "normal"))
     use_wrench: bool = param("bool", True, "use the measured wrench h")
-    tasks: tuple[Entry, ...] = param(
-        "tables", [], "extra tasks of the QP, each a table naming its type (see "
-        "opspace.control.tasks.registry), e.g. {type = \"posture\", q_p = [...]}; "
-        "priority >= 2", items=tuple((k, t.fields) for k, t in TASKS.items()),
-        max_length=MAX_EXTRA_TASKS)
 
-
-@keyword_config
-class OpSpaceSMPCConfig(SMCParams, OpSpaceParams):
-    """Operational-space sliding-mode MPC (:class:`OpSpaceSMPC`)."""
-
-    type: ClassVar[str] = "opspace_smpc"
-    doc: ClassVar[str] = ("operational-space sliding-mode MPC: task impedance, QP equivalent "
-                          "control, null-space surfaces, constraints, prediction (SPEC "
-                          "4.5-4.6, thesis ch. 4)")
-
-    def _build(self, p, model, ctx):
+    def _target(self, p, model, ctx):
+        """``(idx, x_d, locked)``: the task coordinates, the target (default: the initial
+        pose; reachability checked) and the 0-based locked joints."""
         idx = np.asarray(ctx.task_idx, dtype=int)
         m, n = len(idx), model.n
-        M, D, K = (_task_vector(p, k, m, ctx) for k in ("M", "D", "K"))
-        check_impedance(ctx, ("M", "D", "K"), M, D, K, p)
         x0 = model.pose(ctx.q0)[idx]
         kin0 = model.kinematics(ctx.q0)
         still = np.linalg.norm(kin0.J_task(idx), axis=1) < 1e-9
@@ -589,27 +721,95 @@ class OpSpaceSMPCConfig(SMCParams, OpSpaceParams):
         if len(set(locked)) != len(locked):
             raise ScenarioError(f"{ctx.path}.locked_joints", p["locked_joints"],
                                 f"distinct joint numbers between 1 and {n}")
+        return idx, x_d, [j - 1 for j in locked]
+
+    @staticmethod
+    def _forcing(stiffness, x_d, idx, wrench):
+        """``t -> T x_d + h(t)``: the ideal model's forcing (forces on the position axes)."""
+
+        def forcing(t):
+            f = stiffness * x_d
+            if wrench is not None:
+                w = np.asarray(wrench(t))
+                f = f + np.concatenate([w[:3], np.zeros(3)])[idx]
+            return f
+
+        return forcing
+
+
+@keyword_config
+class OpSpaceParams(OpSpaceCommonParams, TaskImpedanceParams):
+    """The 2nd-order task impedance, the null-space surface and the QP of the op-space
+    SMPC, and its extra tasks."""
+
+    tasks: tuple[Entry, ...] = param(
+        "tables", [], "extra tasks of the QP, each a table naming its type (see "
+        "opspace.control.tasks.registry), e.g. {type = \"posture\", q_p = [...]}; "
+        "priority >= 2", items=tuple((k, t.fields) for k, t in TASKS.items()),
+        max_length=MAX_EXTRA_TASKS)
+
+
+@keyword_config
+class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
+    """Operational-space sliding-mode MPC (:class:`OpSpaceSMPC`)."""
+
+    type: ClassVar[str] = "opspace_smpc"
+    doc: ClassVar[str] = ("operational-space sliding-mode MPC: task impedance, QP equivalent "
+                          "control, null-space surfaces, constraints, prediction (SPEC "
+                          "4.5-4.6, thesis ch. 4)")
+
+    def _build(self, p, model, ctx):
+        idx, x_d, locked = self._target(p, model, ctx)
+        M, D, K = (_task_vector(p, k, len(idx), ctx) for k in ("M", "D", "K"))
+        check_impedance(ctx, ("M", "D", "K"), M, D, K, p)
         sw, limits, delay = self._smc_parts(p, model, ctx)
         ctrl = OpSpaceSMPC(model, ctx.Ts, idx, M, D, K, x_d, sw, null_space=p["null_space"],
                            Q1=p["Q1"], Q2=p["Q2"], hold_orientation=p["hold_orientation"],
-                           l1=p["l1"], l2=p["l2"], locked=[j - 1 for j in locked],
+                           l1=p["l1"], l2=p["l2"], locked=locked,
                            limits=limits, delay=delay, prediction=p["prediction"],
                            solver=p["solver"], formulation=p["formulation"],
                            friction_compensation=p["friction_compensation"],
                            use_wrench=p["use_wrench"], ismc=p["ismc"],
                            extra_tasks=build_tasks(p["tasks"], model, ctx.Ts,
-                                                   f"{ctx.path}.tasks"))
-        wrench = ctx.wrench
+                                                   f"{ctx.path}.tasks"),
+                           channel=self._maybe_channel(p, model, ctx, delay))
+        imp = ImpedanceModel(M=M, D=D, K=K, forcing=self._forcing(K, x_d, idx, ctx.wrench),
+                             coordinate="task", idx=idx)
+        return ctrl, imp
 
-        def forcing(t):
-            f = K * x_d
-            if wrench is not None:
-                w = np.asarray(wrench(t))
-                h = np.concatenate([w[:3], np.zeros(3)])[idx]  # forces on the position axes
-                f = f + h
-            return f
 
-        imp = ImpedanceModel(M=M, D=D, K=K, forcing=forcing, coordinate="task", idx=idx)
+@keyword_config
+class OpSpaceSMPC3Config(SMCParams, FLParams, OpSpaceCommonParams, TaskImpedance3Params):
+    """3rd-order operational-space SMPC through the filtered channel
+    (:class:`OpSpaceSMPC3`)."""
+
+    type: ClassVar[str] = "opspace_smpc3"
+    doc: ClassVar[str] = ("3rd-order operational-space SMPC on the feedback-linearised robot "
+                          "+ filter: QP at jerk level (SPEC 4.7, thesis 5.19-5.36)")
+
+    l3: float = param("float", 1.1, "third constraint pole lambda_3 [1/s] (thesis 5.4.3: "
+                      "3.5, 2.5, 1.1)", check="positive")
+    qddd_max: Vector | None = param("vector", None, "jerk limit [rad/s^3] (default: qdd_max "
+                                    "/ 0.02 s)", check="positive", length=N, optional=True)
+
+    def _build(self, p, model, ctx):
+        idx, x_d, locked = self._target(p, model, ctx)
+        P, Q, R, T = (_task_vector(p, k, len(idx), ctx) for k in ("P", "Q", "R", "T"))
+        check_impedance3(ctx, ("P", "Q", "R", "T"), P, Q, R, T, p)
+        sw, limits, delay = self._smc_parts(p, model, ctx)
+        if limits is not None and p["qddd_max"] is not None:
+            limits = JointLimits(model.q_min, model.q_max, model.qd_max, p["qdd_max"],
+                                 ctx.Ts, margin=p["limit_margin"], qddd_max=p["qddd_max"])
+        channel = self._channel(p, model, ctx, delay, p["friction_compensation"])
+        ctrl = OpSpaceSMPC3(model, ctx.Ts, idx, P, Q, R, T, x_d, sw, channel,
+                            null_space=p["null_space"], Q1=p["Q1"], Q2=p["Q2"],
+                            hold_orientation=p["hold_orientation"], l1=p["l1"], l2=p["l2"],
+                            l3=p["l3"], locked=locked, limits=limits, delay=delay,
+                            prediction=p["prediction"], solver=p["solver"],
+                            formulation=p["formulation"], use_wrench=p["use_wrench"],
+                            ismc=p["ismc"])
+        imp = ImpedanceModel(M=Q, D=R, K=T, forcing=self._forcing(T, x_d, idx, ctx.wrench),
+                             coordinate="task", idx=idx, P=P)
         return ctrl, imp
 
 
@@ -626,8 +826,8 @@ class GravityCompensationConfig(ControllerConfig):
 
 #: every configuration class by controller type
 CONFIGS: dict[str, type[ControllerConfig]] = {
-    c.type: c for c in (InverseDynamicsConfig, JointSMCConfig, OpSpaceSMPCConfig,
-                        GravityCompensationConfig)}
+    c.type: c for c in (InverseDynamicsConfig, JointSMCConfig, JointSMC3Config,
+                        OpSpaceSMPCConfig, OpSpaceSMPC3Config, GravityCompensationConfig)}
 
 
 def config_from_section(section: dict, path: str = "controller",

@@ -22,6 +22,8 @@ periods ``Ts``. See :mod:`opspace.control.base` for the step contract.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..measurement import Measurement
@@ -34,6 +36,9 @@ from .reference import JointReference
 from .stack import TaskStack
 from .switching import SwitchingFunction
 from .tasks import JointAccelerationTask, StepState
+
+if TYPE_CHECKING:
+    from .filtered_channel import FilteredTorqueChannel
 
 
 class JointSMC(Controller):
@@ -50,8 +55,13 @@ class JointSMC(Controller):
     def __init__(self, model: RobotModel, Ts: float, Bb, Cb, Gb, reference: JointReference,
                  switching: SwitchingFunction, ismc: bool = True, delay: int = 0,
                  prediction: str = "none", limits: JointLimits | None = None,
-                 solver: str = "daqp", friction_compensation: bool = False):
+                 solver: str = "daqp", friction_compensation: bool = False,
+                 channel: FilteredTorqueChannel | None = None):
         super().__init__(model, Ts)
+        #: torques through the controller's model of a filtered channel (section 5.3.1):
+        #: the desired acceleration ``v`` is tracked by feedback linearisation; None: by
+        #: inverse dynamics
+        self.channel = channel
         n = self.n
         self.Bb, self.Cb, self.Gb = (np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
                                      for a in (Bb, Cb, Gb))
@@ -86,6 +96,8 @@ class JointSMC(Controller):
         self.switching.reset()
         self.predictor.reset()
         self.stack.reset(meas.q, None)
+        if self.channel is not None:
+            self.channel.reset(meas.q, meas.qd)
         self.reset_state()
 
     def _sliding(self, meas: Measurement):
@@ -116,7 +128,7 @@ class JointSMC(Controller):
                 self.c = -sigma  # integral SMC: sigma(0) = 0
         sigma = sigma + self.c
         if self.limits is not None:
-            v_qp = self.stack.solve(StepState(meas.t, q, qd, self.Ts, extra={"v_des": v_eq}))
+            v_qp = self.stack.solve(self._step_state(meas, q, qd, v_eq))
             # anti-windup: where a limit cuts v_eq, move the surface with it, so that sigma'
             # measures the deviation from the *constrained* nominal motion and the SMC
             # rejects only the disturbance instead of pushing through the limit (c moves by
@@ -125,12 +137,27 @@ class JointSMC(Controller):
             v_eq = v_qp
         v_smc = self.switching(sigma, dt)
         v = v_eq + v_smc
-        tau = self.model.inverse_dynamics(q, qd, v)
-        if self.friction_compensation:
-            tau = tau + self.model.friction_torque(q, qd)
+        tau = self._torque(meas, q, qd, v, dt)
         self.predictor.push(v)
         self._q_prev = meas.q.copy()
         self._qr_prev = self._qr_now
         s = self.signals
         s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
+        return tau
+
+    def _step_state(self, meas: Measurement, q, qd, v_eq) -> StepState:
+        """What the joint-limit QP sees (at the predicted state)."""
+        return StepState(meas.t, q, qd, self.Ts, extra={"v_des": v_eq})
+
+    def _torque(self, meas: Measurement, q, qd, v, dt: float) -> np.ndarray:
+        """The torque that realises the acceleration ``v`` at the (predicted) state."""
+        ch = self.channel
+        if ch is None:
+            tau = self.model.inverse_dynamics(q, qd, v)
+            if self.friction_compensation:
+                tau = tau + self.model.friction_torque(q, qd)
+            return tau
+        qdd, x3 = ch.state(q, qd, meas.q, meas.qd, dt)
+        tau = ch.torque_for_jerk(q, qd, qdd, x3, ch.jerk_for_acceleration(q, qd, qdd, v, dt))
+        ch.push(tau)
         return tau

@@ -31,6 +31,8 @@ See :mod:`opspace.control.base` for the step contract.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..measurement import Measurement
@@ -43,6 +45,9 @@ from .qp import get_solver
 from .stack import TaskStack
 from .switching import SwitchingFunction
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
+
+if TYPE_CHECKING:
+    from .filtered_channel import FilteredTorqueChannel
 
 NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
 
@@ -83,8 +88,13 @@ class OpSpaceSMPC(Controller):
                  formulation: str = "hierarchical", friction_compensation: bool = False,
                  use_wrench: bool = True, ismc: bool = True,
                  extra_tasks: tuple[Task, ...] = (),
-                 extra_constraints: tuple[EqualityConstraint, ...] = ()):
+                 extra_constraints: tuple[EqualityConstraint, ...] = (),
+                 channel: FilteredTorqueChannel | None = None):
         super().__init__(model, Ts)
+        #: torques through the controller's model of a filtered channel (section 5.3.1):
+        #: the desired acceleration ``v`` is tracked by feedback linearisation; None: by
+        #: inverse dynamics
+        self.channel = channel
         self.idx = np.asarray(task_idx, dtype=int)
         m = len(self.idx)
         self.m = m
@@ -167,6 +177,8 @@ class OpSpaceSMPC(Controller):
         self.predictor.reset()
         self._reset_state()
         self.stack.reset(meas.q, self.model.kinematics(meas.q))
+        if self.channel is not None:
+            self.channel.reset(meas.q, meas.qd)
 
     def _h(self, meas: Measurement) -> np.ndarray:
         """The known/measured wrench on the task coordinates (m,): forces on positions,
@@ -186,9 +198,8 @@ class OpSpaceSMPC(Controller):
             self.Ix += dt * self._dx_prev
             self.Ih += dt * self._h_prev
             self.qd_eq = self.qd_eq + dt * self.v_eq_prev
-        self._z[0], self._z[1] = meas.q, meas.qd
-        traj = self.predictor.predict(self._z, trajectory=True)
-        q, qd = traj[-1]
+        traj = self._predict(meas, dt)
+        q, qd = traj[-1][0], traj[-1][1]
         kin = self.model.kinematics(q, qd)
         self._E = kin.E
         if self._position_only:
@@ -203,34 +214,62 @@ class OpSpaceSMPC(Controller):
         for j in range(d):
             Ix += Ts * self._dx(self._x_of(traj[j][0]) if j else x_meas)
         # equivalent control by QP
-        state = StepState(meas.t, q, qd, Ts, kin=kin, x=x, xd=xd, J=J, Jd_qd=Jd_qd, h=h,
-                          dx=self._dx(x))
+        state = self._step_state(StepState(meas.t, q, qd, Ts, kin=kin, x=x, xd=xd, J=J,
+                                           Jd_qd=Jd_qd, h=h, dx=self._dx(x)), traj[-1])
         v_eq = self.stack.solve(state)
         self._fallback = self.stack.fallback
-        # sliding variable
-        S = self.M * xd + self.D * self._dx(x) + self.K * Ix - Ih
+        # sliding variable; w: the joint rate the null-space surface compares
+        S, w = self._surface(state, Ix, Ih), traj[-1][-1]
         if self._first:
-            self.qd_eq = qd.copy()
-            self.qd_prev, self.v_eq_prev = qd.copy(), np.zeros(self.n)
+            self.qd_eq = w.copy()
+            self.qd_prev, self.v_eq_prev = w.copy(), np.zeros(self.n)
             if self.ismc:
                 self.c = -S
         S = S + self.c
-        sigma = self._sigma(J, S, qd, dt)
+        sigma = self._sigma(J, S, w, dt)
         self._first = False
         v_smc = self.switching(sigma, dt)
         v = v_eq + v_smc
-        tau = self.model.inverse_dynamics(q, qd, v)
-        if self.friction_compensation:
-            tau = tau + self.model.friction_torque(q, qd)
-        if self.use_wrench and meas.h is not None:
-            tau = tau - kin.J.T @ meas.h
+        tau = self._torque(meas, state, kin, v, dt)
         # state updates
         self.predictor.push(v)
         self._dx_prev, self._h_prev = self._dx(x_meas), h
-        self.qd_prev, self.v_eq_prev = qd.copy(), v_eq
+        self.qd_prev, self.v_eq_prev = w.copy(), v_eq
         s = self.signals
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
         s["qp_fallback"] = np.array([float(self._fallback)])
+        return tau
+
+    # -- the parts that depend on the controller's order ----------------------------------
+    def _predict(self, meas: Measurement, dt: float) -> np.ndarray:
+        """The chain's states k .. k + d (d + 1, L, n); the last one's rows are the state
+        the command acts on, lowest derivative first (here ``q, qd``)."""
+        self._z[0], self._z[1] = meas.q, meas.qd
+        return self.predictor.predict(self._z, trajectory=True)
+
+    def _step_state(self, state: StepState, z: np.ndarray) -> StepState:
+        """The QP's view of the (predicted) state ``z``; order 2 needs nothing more."""
+        return state
+
+    def _surface(self, s: StepState, Ix: np.ndarray, Ih: np.ndarray) -> np.ndarray:
+        """``S = M x' + D (x - x_d) + K int(x - x_d) - int(h)`` (4.3), before the offset."""
+        return self.M * s.xd + self.D * s.dx + self.K * Ix - Ih
+
+    def _torque(self, meas: Measurement, s: StepState, kin, v: np.ndarray,
+                dt: float) -> np.ndarray:
+        """The torque that realises ``v`` at the (predicted) state: inverse dynamics, or
+        the filtered channel's feedback linearisation (section 5.3.1)."""
+        q, qd = s.q, s.qd
+        ext = kin.J.T @ meas.h if self.use_wrench and meas.h is not None else None
+        ch = self.channel
+        if ch is None:
+            tau = self.model.inverse_dynamics(q, qd, v)
+            if self.friction_compensation:
+                tau = tau + self.model.friction_torque(q, qd)
+            return tau if ext is None else tau - ext
+        qdd, x3 = ch.state(q, qd, meas.q, meas.qd, dt, ext=ext)
+        tau = ch.torque_for_jerk(q, qd, qdd, x3, ch.jerk_for_acceleration(q, qd, qdd, v, dt))
+        ch.push(tau)
         return tau
 
     def _dx(self, x: np.ndarray) -> np.ndarray:
@@ -245,12 +284,14 @@ class OpSpaceSMPC(Controller):
             return self.model.position(q)[self.idx]
         return self.model.pose(q)[self.idx]
 
-    def _sigma(self, J, S, qd, dt: float) -> np.ndarray:
+    def _sigma(self, J, S, w, dt: float) -> np.ndarray:
+        """``sigma`` (n,) from ``S`` and the joint rate ``w`` of the null-space surface (qd
+        at order 2, whose ``qd_eq`` integrates v_eq)."""
         ns = self.null_space
         if ns == "one_step":  # dt: the measured interval since the last step
-            sigma0 = qd - (self.qd_prev + dt * self.v_eq_prev)
+            sigma0 = w - (self.qd_prev + dt * self.v_eq_prev)
         else:
-            sigma0 = qd - self.qd_eq
+            sigma0 = w - self.qd_eq
         if ns == "simplified" or self.stack.relaxed:
             # the simplified surface, and while the impedance gives way to the constraints:
             # then J^T S would drive the SMC through the constraints toward an impedance

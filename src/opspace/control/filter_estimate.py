@@ -1,0 +1,101 @@
+"""The filtered torque ``x3`` as the controller knows it (SPEC 4.7; thesis 5.2c, 5.11).
+
+The robot's torque channel delays each command by ``d`` control steps and passes it through
+a filter ``F(s)`` before it reaches the motors (:mod:`opspace.plant.plant`). No sensor gives
+the filtered torque, so a filter-aware controller runs *its own* model of the channel (its
+delay estimate and its filter model, which may differ from the plant's: a design on F1 for
+a plant with F2, or scaled coefficients) on *its own* past commands:
+
+- ``x3_now``: the filtered torque at the present step;
+- ``predict()``: the filtered torque ``d`` steps ahead, when the command computed now
+  reaches the filter; it depends only on commands already sent (the ``d`` in the delay
+  line), so it is known exactly for the model.
+
+Timing (the plant's): the command of step k enters the filter during ``[k + d, k + d + 1)``
+Ts, held constant; the filter is advanced exactly (zero-order hold, matrix exponential).
+
+At the start the channel is taken to be in steady state holding ``tau_hold`` (the robot's
+own controller held the arm before the run, as the plant assumes): the filter's output is
+``tau_hold`` and every command in the delay line is ``tau_hold / dc_gain``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..plant.torque_filter import TorqueFilter
+
+
+class FilterEstimate:
+    """The controller's model of delay + filter, per joint.
+
+    num, den : the filter model's polynomial coefficients in s, highest power first.
+    n : joints; Ts : control period [s]; delay : the controller's delay estimate [steps].
+    """
+
+    def __init__(self, num, den, n: int, Ts: float, delay: int = 0):
+        if delay < 0:
+            raise ValueError(f"delay = {delay}: must be >= 0")
+        self.filter = TorqueFilter(num, den, n)
+        self.n, self.Ts, self.d = n, float(Ts), int(delay)
+        self._line = np.zeros((max(self.d, 1), n))  # commands in the delay line, oldest first
+        self._u_now = np.zeros(n)  # the input the filter holds during the present period
+        self.filter._discretise(self.Ts)
+
+    # -- the first-order form the feedback linearisation needs ------------------------------
+    @property
+    def first_order(self) -> tuple[float, float] | None:
+        """``(alpha, beta)`` of ``alpha / (s + beta)``, or None if the model is not of that
+        form (then ``x3' = alpha tau - beta x3``, thesis 5.2c)."""
+        num, den = self.filter.num, self.filter.den
+        num = np.trim_zeros(num, "f")
+        if len(den) != 2 or len(num) != 1:
+            return None
+        return float(num[0] / den[0]), float(den[1] / den[0])
+
+    @property
+    def dc_gain(self) -> float:
+        return self.filter.dc_gain
+
+    def reset(self, tau_hold: np.ndarray) -> None:
+        """Steady state holding ``tau_hold`` (n,) [N m] at the filter's output."""
+        u = np.asarray(tau_hold, dtype=float) / self.filter.dc_gain
+        self.filter.reset(u)
+        self._line[:] = u
+        self._u_last = u.copy()
+
+    @property
+    def x3_now(self) -> np.ndarray:
+        """The filtered torque at the present step [N m] (n,) (for a filter with a direct
+        feed-through, with the input of the last period)."""
+        u = self._line[0] if self.d else self._u_last
+        return self.filter.output(u)
+
+    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        f = self.filter
+        return x @ f._Ad.T + np.outer(u, f._Bd)
+
+    def predict(self) -> np.ndarray:
+        """The filtered torque ``d`` steps ahead [N m] (n,): the present state advanced over
+        the ``d`` periods whose inputs (``tau(k-d) ... tau(k-1)``) are in the delay line.
+        At ``k + d`` the input is this step's command, not known yet: for a filter with a
+        direct feed-through the last known input stands in for it."""
+        f = self.filter
+        x = f.x
+        for j in range(self.d):
+            x = self._advance(x, self._line[j])
+        u = self._line[self.d - 1] if self.d else self._u_last
+        return x @ f.C + f.D * u
+
+    def push(self, tau_cmd: np.ndarray) -> None:
+        """Record this step's command ``tau(k)`` and advance the model over ``[k, k+1)``,
+        whose input is ``tau(k - d)``."""
+        f = self.filter
+        tau_cmd = np.asarray(tau_cmd, dtype=float)
+        if self.d == 0:
+            f.x = self._advance(f.x, tau_cmd)
+            self._u_last = tau_cmd.copy()
+            return
+        f.x = self._advance(f.x, self._line[0])
+        self._line[:-1] = self._line[1:]
+        self._line[-1] = tau_cmd
