@@ -36,7 +36,10 @@ def assert_required(c: claims.Claim) -> None:
 PARTLY = {"C2": {"sigmoid / saturation steady TV",
                  "near the limit: sigmoid / saturation TV (40% less)"},
           "C8": {"1 ms, no prediction: max error"},
-          "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"}}
+          "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"},
+          "C11": {"rms error FL / no FL (evidently)"},
+          "C12": {"torque TV 4-step / 2-step"},
+          "C13": {"3rd-order rms / 2nd-order through FL"}}
 # (C10's "smoothed / plain < 1" is within 1% of its bound here: marginal, not pinned)
 
 
@@ -126,6 +129,35 @@ def test_c10():
     f = claim("C10").figures
     assert f["tv_fr"] > 20 * f["tv_nofr"] and f["err_w20"] < 0.75 * f["err_w2"]
     assert f["tv4_w20"] > f["tv4_w2"]
+
+
+
+def test_c11():
+    """With the filter, FL + SMC tracks better than the same SMC without FL, at no more than
+    twice the torque variation (the thesis's "evidently" factor 2 is short: PARTLY)."""
+    f = claim("C11").figures
+    assert f["ratio"] < 1.0 and f["max_fl"] < 1e-2 and f["tv_fl"] < 2 * f["tv_no"]
+
+
+def test_c12():
+    """4-step prediction of a 4-step delay: closer to the manifold, constraints better kept
+    (its torque varies more: PARTLY)."""
+    f = claim("C12").figures
+    assert f["sig4"] < 0.5 * f["sig2"] and f["held4"] < f["held2"] and f["max4"] < 5e-3
+
+
+def test_c13():
+    """3rd order: tracks (1 cm), beats the filter-unaware 2nd order, a smoother torque than
+    2nd order through FL, but not its tracking (PARTLY); friction degrades it."""
+    f = claim("C13").figures
+    assert f["max3"] < 0.01 and f["rms3"] < f["rms_ignore"] and f["tv3"] < f["tv2"]
+    assert f["rms_fr"] > f["rms3"]
+
+
+def test_c14():
+    """The F1 design stays stable on the F2 plant, 2nd and 3rd order."""
+    f = claim("C14").figures
+    assert f["ok2"] == 1.0 and f["ok3"] == 1.0 and f["max2"] < 0.01 and f["max3"] < 0.02
 
 
 # -- the README ------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .metrics import total_variation_rate, tracking_error
+from .metrics import tail, total_variation_rate, tracking_error
 
 STATUSES = ("reproduced", "partly reproduced", "not reproduced")
 
@@ -492,16 +492,149 @@ def c10() -> Claim:
                  "gain trade-off", f, checks, text, "test_claims.py::test_c10")
 
 
+# -- chapter 5 -----------------------------------------------------------------------------
+def _axis_rms(res) -> np.ndarray:
+    """rms impedance error of each tracked coordinate (m,)."""
+    return np.sqrt(np.mean(tracking_error(res) ** 2, axis=0))
+
+
+def _sigma_tail(res, frac: float = 0.5) -> float:
+    """max ``|sigma|`` over the last ``frac`` of the run: how close it stays to the
+    sliding manifold once the transient is over."""
+    return float(np.abs(tail(res.signals["sigma"], frac)).max())
+
+
+def _held(m) -> float:
+    """Worst deviation of the held orientation angles [rad]."""
+    return float(max(m["constraints"]["orientation_max_dev"]))
+
+
+def c11() -> Claim:
+    no, _, _ = run("fig5_4_smc_no_fl")
+    fl, _, _ = run("fig5_4_fl_smc")
+    rn, rf = _axis_rms(no), _axis_rms(fl)
+    f = {"rms_no_1": rn[0], "rms_no_2": rn[1], "rms_fl_1": rf[0], "rms_fl_2": rf[1],
+         "max_no": max_err(no), "max_fl": max_err(fl), "tv_no": tv(no), "tv_fl": tv(fl),
+         "ratio": float(np.sqrt(np.mean(rf ** 2)) / np.sqrt(np.mean(rn ** 2)))}
+    checks = [
+        Check("max joint error with FL", f["max_fl"], "<", 1e-2,
+              "the FL + SMC loop tracks the impedance: 10 mrad"),
+        Check("rms error FL / no FL", f["ratio"], "<", 1.0,
+              "FL + SMC better than the same SMC without FL"),
+        Check("torque TV FL / no FL", f["tv_fl"] / f["tv_no"], "<", 2.0,
+              "no price in chattering: within a factor 2"),
+        Check("rms error FL / no FL (evidently)", f["ratio"], "<", 0.5,
+              "the thesis: \"evidently better\" - at least a factor 2", required=False),
+    ]
+    text = (f"2-DOF, F1 on the torque, `0.9 N`, the same STA SMC: rms joint error "
+            f"{_g(rn[0])} / {_g(rn[1])} rad without FL, {_g(rf[0])} / {_g(rf[1])} rad with "
+            f"FL ({_g(100 * (1 - f['ratio']))}% less; max {_g(f['max_no'])} -> "
+            f"{_g(f['max_fl'])} rad); torque variation {_g(f['tv_no'], 3)} -> "
+            f"{_g(f['tv_fl'], 3)} N m/s. Better, not \"evidently\": without FL the SMC "
+            f"already rejects the first-order filter's lag as a disturbance")
+    return Claim("C11", "fig. 5.4: with the torque filter, FL + SMC beats SMC without FL "
+                 "(2-DOF)", f, checks, text, "test_claims.py::test_c11")
+
+
+def c12() -> Claim:
+    r2, m2, _ = run("fig5_10_prediction_2step")
+    r4, m4, _ = run("fig5_10_prediction_4step")
+    f = {"rms2": rms_err(r2), "rms4": rms_err(r4), "max2": max_err(r2), "max4": max_err(r4),
+         "sig2": _sigma_tail(r2), "sig4": _sigma_tail(r4), "held2": _held(m2),
+         "held4": _held(m4), "tv2": tv(r2), "tv4": tv(r4)}
+    checks = [
+        Check("4-step max error", f["max4"], "<", 5e-3, "tracks through delay and filter: 5 mm"),
+        Check("|sigma| tail 4-step / 2-step", f["sig4"] / f["sig2"], "<", 0.5,
+              "closer to the sliding manifold: at least a factor 2"),
+        Check("held angles 4-step / 2-step", f["held4"] / f["held2"], "<", 1.0,
+              "the constraints better kept"),
+        Check("rms error 4-step / 2-step", f["rms4"] / f["rms2"], "<", 1.0,
+              "the thesis: tracking improves", required=False),
+        Check("torque TV 4-step / 2-step", f["tv4"] / f["tv2"], "<", 1.0,
+              "the thesis: a better control signal", required=False),
+    ]
+    text = (f"YuMi, delay 4 (Ts = 1 ms), F1 + FL: predicting 4 steps instead of 2 brings "
+            f"`|sigma|` over the last half from {_g(f['sig2'])} to {_g(f['sig4'])}, the held "
+            f"angles from {_g(f['held2'])} to {_g(f['held4'])} rad; rms error "
+            f"{_g(f['rms2'] * 1e3)} -> {_g(f['rms4'] * 1e3)} mm (max {_g(f['max2'] * 1e3)} -> "
+            f"{_g(f['max4'] * 1e3)}); but the torque variation rises {_g(f['tv2'], 3)} -> "
+            f"{_g(f['tv4'], 3)} N m/s")
+    return Claim("C12", "figs. 5.10-5.11: 4-step prediction beats 2-step (error, control "
+                 "signal, sliding manifold, constraints)", f, checks, text,
+                 "test_claims.py::test_c12")
+
+
+def c13() -> Claim:
+    o3, m3, _ = run("fig5_13_smpc3")
+    o2, m2, _ = run("fig5_7_smpc_fl")
+    ig, mi, _ = run("fig5_7_smpc_fl", 'controller.torque_filter="ignore"')
+    fr, _, _ = run("fig5_15_smpc3_friction")
+    w2, _, _ = run("fig5_13_smpc3", "controller.W=2.0")
+    ex, _, _ = run("fig5_13_smpc3", "model.n_scale=1.0", 'controller.switching="none"')
+    f = {"rms_w2": rms_err(w2), "rms_exact": rms_err(ex), "rms3": rms_err(o3),
+         "rms2": rms_err(o2), "rms_ignore": rms_err(ig),
+         "max3": max_err(o3), "held3": _held(m3), "held2": _held(m2), "held_ignore": _held(mi),
+         "tv3": tv(o3), "tv2": tv(o2), "sig3": _sigma_tail(o3), "rms_fr": rms_err(fr),
+         "tv_fr": tv(fr)}
+    checks = [
+        Check("3rd-order max error", f["max3"], "<", 0.01, "tracks its impedance: 1 cm"),
+        Check("3rd-order rms / filter-unaware 2nd-order", f["rms3"] / f["rms_ignore"], "<",
+              1.0, "better than the chapter-4 controller that ignores the filter"),
+        Check("3rd-order rms / 2nd-order through FL", f["rms3"] / f["rms2"], "<", 1.0,
+              "the thesis: 3rd-order tracking better than 2nd-order through FL",
+              required=False),
+        Check("3rd-order TV / 2nd-order through FL", f["tv3"] / f["tv2"], "<", 1.0,
+              "the thesis: a better control signal", required=False),
+        Check("friction: rms error with / without", f["rms_fr"] / f["rms3"], ">", 1.0,
+              "the thesis (figs. 5.15-5.16): friction degrades it"),
+    ]
+    text = (f"YuMi, F1, delay 2, `0.9 N`: 3rd-order SMPC rms error {_g(f['rms3'] * 1e3)} mm "
+            f"(held angles {_g(f['held3'])} rad), the 2nd-order SMPC through FL "
+            f"{_g(f['rms2'] * 1e3)} mm ({_g(f['held2'])} rad), the filter-unaware 2nd-order "
+            f"{_g(f['rms_ignore'] * 1e3)} mm ({_g(f['held_ignore'])} rad); torque variation "
+            f"{_g(f['tv3'], 3)} vs {_g(f['tv2'], 3)} N m/s. Not better than 2nd order through "
+            f"FL here, where W = 2000 is needed at jerk level (the chapter-4 W = 2: "
+            f"{_g(f['rms_w2'] * 1e3)} mm); with an exact model and no switching: "
+            f"{_g(f['rms_exact'] * 1e3)} mm. With friction (4 joints): "
+            f"{_g(f['rms_fr'] * 1e3)} mm, variation "
+            f"{_g(f['tv_fr'], 3)} N m/s")
+    return Claim("C13", "figs. 5.13-5.16: 3rd-order impedance beats 2nd-order when the "
+                 "filter is present; friction degrades it", f, checks, text,
+                 "test_claims.py::test_c13")
+
+
+def c14() -> Claim:
+    d2, m2, _ = run("fig5_9_f1_design_f2_plant")
+    n2, _, _ = run("fig5_7_smpc_fl")
+    d3, m3, _ = run("fig5_13_smpc3", 'plant.filter="F2"', 'model.filter="F1"')
+    f = {"max2": max_err(d2), "rms2": rms_err(d2), "nominal2": max_err(n2),
+         "max3": max_err(d3), "rms3": rms_err(d3), "ok2": float(d2.success),
+         "ok3": float(d3.success), "held2": _held(m2), "held3": _held(m3)}
+    checks = [
+        Check("2nd order through FL on F2: max error", f["max2"], "<", 0.01,
+              "stays stable and tracks: 1 cm"),
+        Check("3rd order on F2: max error", f["max3"], "<", 0.02,
+              "stays stable and tracks: 2 cm"),
+        Check("runs completed", f["ok2"] * f["ok3"], ">", 0.5, "no divergence"),
+    ]
+    text = (f"FL designed on F1, plant filter F2: the 2nd-order SMPC tracks with max error "
+            f"{_g(f['max2'] * 1e3)} mm (on F1: {_g(f['nominal2'] * 1e3)} mm), held angles "
+            f"{_g(f['held2'])} rad; the 3rd-order {_g(f['max3'] * 1e3)} mm")
+    return Claim("C14", "fig. 5.9: a design on F1 stays stable on a plant with F2", f,
+                 checks, text, "test_claims.py::test_c14")
+
+
 #: every claim, in the README's order
 CLAIMS: dict[str, Callable[[], Claim]] = {
     "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
     "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
+    "C11": c11, "C12": c12, "C13": c13, "C14": c14,
 }
 
 TABLE_HEADER = ("| id | claim | status | what opspace measures | test |\n"
                 "|----|-------|--------|-----------------------|------|")
 #: rows for what is not built yet (no figures)
-PENDING_ROWS = ("| C11-C14 | chapter 5 (torque filter, 3rd order) | not built yet | | |",)
+PENDING_ROWS: tuple[str, ...] = ()
 
 
 def table(claims: list[Claim] | None = None) -> str:

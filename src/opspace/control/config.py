@@ -503,7 +503,10 @@ def check_impedance3(ctx: BuildContext, names: tuple[str, str, str, str], P, Q, 
     P, Q, R, T = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (P, Q, R, T)))
     for i in range(P.shape[0]):
         roots = np.roots([P[i], Q[i], R[i], T[i]])
-        if not np.all(roots.real < 0):
+        # Routh-Hurwitz on the exact coefficients (positive here), not the sign of the
+        # computed roots' real parts: Q R = P T (poles on the imaginary axis) would go either
+        # way by a rounding error; a relative 1e-9 margin refuses it
+        if not Q[i] * R[i] > P[i] * T[i] * (1.0 + 1e-9):
             raise ScenarioError(f"{ctx.path}.{names[1]}", values[names[1]],
                                 f"the impedance {names[0]} s^3 + {names[1]} s^2 + {names[2]} "
                                 f"s + {names[3]} must be stable (Hurwitz: {names[1]} "
