@@ -152,12 +152,24 @@ def test_c13():
     f = claim("C13").figures
     assert f["max3"] < 0.01 and f["rms3"] < f["rms_ignore"] and f["tv3"] < f["tv2"]
     assert f["rms_fr"] > f["rms3"]
+    # why controller.fl_friction_rate is off by default (README): with the friction's rate
+    # in the linearisation the torque varies an order of magnitude more
+    assert f["tv_fr_rate"] > 10 * f["tv_fr"]
 
 
 def test_c14():
     """The F1 design stays stable on the F2 plant, 2nd and 3rd order."""
     f = claim("C14").figures
     assert f["ok2"] == 1.0 and f["ok3"] == 1.0 and f["max2"] < 0.01 and f["max3"] < 0.02
+
+
+
+def test_default_f2():
+    """The default scenario is the filter-aware one because it gives the better run on the
+    F2 plant; the friction's rate in the linearisation loses it (why it is off)."""
+    f = claim("F2").figures
+    assert f["max_fl"] < f["max_ig"] and f["rms_fl"] < f["rms_ig"] and f["ok_fl"] == 1.0
+    assert f["rate_ok"] == 0.0 or f["rate_max"] > f["max_fl"]
 
 
 # -- the README ------------------------------------------------------------------------------

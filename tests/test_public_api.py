@@ -125,7 +125,11 @@ Ts, q0 = 0.001, np.zeros(7)
 robot = opspace.load_robot("yumi_left")              # ABB YuMi left arm, with joint friction
 robot = robot.replace(R_ref=robot.kinematics(q0).R)  # Euler angles relative to the start
 belief = robot.perturbed(n_scale=0.9, friction_scale=0.95)  # the controller's own model
-plant = opspace.Plant(robot, Ts, delay=2, q0=q0)     # the truth, with a 2-step torque delay
+F2 = ((-24.42, 2.486e4), (1.0, 304.3, 2.486e4))      # the YuMi's torque filter (num, den)
+F1 = ((74.93,), (1.0, 72.9))                         # the controller's first-order model of it
+plant = opspace.Plant(robot, Ts, delay=2, q0=q0,     # the truth: 2-step delay, then F2
+                      torque_filter=opspace.TorqueFilter(*F2, robot.n))
+channel = opspace.FilteredTorqueChannel(belief, Ts, F1, delay=2, friction=True)
 
 task = [0, 1, 2]                                     # x, y, z of the end-effector
 M, D, K = np.ones(3), np.full(3, 10.0), np.full(3, 8.0)
@@ -135,7 +139,8 @@ controller = opspace.OpSpaceSMPC(
     switching=opspace.make_switching("sta", belief.n, Ts, u_g=3.5, v_g=2.5, W=2.0),
     limits=opspace.JointLimits(belief.q_min, belief.q_max, belief.qd_max, 20.0, Ts,
                                margin=0.02),
-    delay=2, prediction="euler", friction_compensation=True)
+    delay=2, prediction="euler", friction_compensation=True,
+    channel=channel)                                 # qdd_d tracked through F1 by FL
 ideal = opspace.ImpedanceModel(M=M, D=D, K=K, forcing=lambda t: K * x_d,
                                coordinate="task", idx=task)
 

@@ -569,9 +569,11 @@ def c13() -> Claim:
     o2, m2, _ = run("fig5_7_smpc_fl")
     ig, mi, _ = run("fig5_7_smpc_fl", 'controller.torque_filter="ignore"')
     fr, _, _ = run("fig5_15_smpc3_friction")
+    frr, _, _ = run("fig5_15_smpc3_friction", "controller.fl_friction_rate=true")
     w2, _, _ = run("fig5_13_smpc3", "controller.W=2.0")
     ex, _, _ = run("fig5_13_smpc3", "model.n_scale=1.0", 'controller.switching="none"')
-    f = {"rms_w2": rms_err(w2), "rms_exact": rms_err(ex), "rms3": rms_err(o3),
+    f = {"rms_fr_rate": rms_err(frr), "tv_fr_rate": tv(frr), "rms_w2": rms_err(w2),
+         "rms_exact": rms_err(ex), "rms3": rms_err(o3),
          "rms2": rms_err(o2), "rms_ignore": rms_err(ig),
          "max3": max_err(o3), "held3": _held(m3), "held2": _held(m2), "held_ignore": _held(mi),
          "tv3": tv(o3), "tv2": tv(o2), "sig3": _sigma_tail(o3), "rms_fr": rms_err(fr),
@@ -597,7 +599,8 @@ def c13() -> Claim:
             f"{_g(f['rms_w2'] * 1e3)} mm); with an exact model and no switching: "
             f"{_g(f['rms_exact'] * 1e3)} mm. With friction (4 joints): "
             f"{_g(f['rms_fr'] * 1e3)} mm, variation "
-            f"{_g(f['tv_fr'], 3)} N m/s")
+            f"{_g(f['tv_fr'], 3)} N m/s (with the friction's rate in the linearisation: "
+            f"{_g(f['rms_fr_rate'] * 1e3)} mm, {_g(f['tv_fr_rate'], 3)} N m/s)")
     return Claim("C13", "figs. 5.13-5.16: 3rd-order impedance beats 2nd-order when the "
                  "filter is present; friction degrades it", f, checks, text,
                  "test_claims.py::test_c13")
@@ -624,11 +627,42 @@ def c14() -> Claim:
                  checks, text, "test_claims.py::test_c14")
 
 
+def default_f2() -> Claim:
+    fl, mfl, _ = run("yumi_f2_smpc_fl")
+    ig, mig, _ = run("yumi_f2_smpc_ignore")
+    nf, _, _ = run("fig4_14_smpc_friction")
+    frr, _, _ = run("yumi_f2_smpc_fl", "controller.fl_friction_rate=true")
+    f = {"max_fl": max_err(fl), "rms_fl": rms_err(fl), "max_ig": max_err(ig),
+         "rms_ig": rms_err(ig), "held_fl": _held(mfl), "held_ig": _held(mig),
+         "tv_fl": tv(fl), "tv_ig": tv(ig), "max_nofilter": max_err(nf),
+         "ok_fl": float(mfl["verdict"]["verdict"] == "ok"),
+         "ok_ig": float(mig["verdict"]["verdict"] == "ok"),
+         "rate_ok": float(frr.success), "rate_max": max_err(frr)}
+    checks = [
+        Check("verdict ok, both", f["ok_fl"] * f["ok_ig"], ">", 0.5, "neither run is lost"),
+        Check("max error FL / unaware", f["max_fl"] / f["max_ig"], "<", 1.0,
+              "the filter-aware controller gives the better run (why it is the default)"),
+        Check("rms error FL / unaware", f["rms_fl"] / f["rms_ig"], "<", 1.0,
+              "... over the whole run too"),
+    ]
+    text = (f"F2 plant, F1 design, delay 2, friction (5% error), `0.9 N`: through FL max / "
+            f"rms error {_g(f['max_fl'] * 1e3)} / {_g(f['rms_fl'] * 1e3)} mm, held angles "
+            f"{_g(f['held_fl'])} rad; filter-unaware {_g(f['max_ig'] * 1e3)} / "
+            f"{_g(f['rms_ig'] * 1e3)} mm, {_g(f['held_ig'])} rad (the chapter-4 default on "
+            f"its unfiltered plant: {_g(f['max_nofilter'] * 1e3)} mm); torque variation "
+            f"{_g(f['tv_fl'], 3)} vs {_g(f['tv_ig'], 3)} N m/s. With the friction's rate in "
+            f"the linearisation (`fl_friction_rate = true`) the run "
+            + ("diverges" if not f["rate_ok"] else f"tracks to {_g(f['rate_max'] * 1e3)} mm"))
+    return Claim("F2", "beyond the thesis: the F1 design on an F2 plant with the default's "
+                 "delay, friction and model error (the default scenario)", f, checks, text,
+                 "test_claims.py::test_default_f2")
+
+
 #: every claim, in the README's order
 CLAIMS: dict[str, Callable[[], Claim]] = {
     "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
     "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
-    "C11": c11, "C12": c12, "C13": c13, "C14": c14,
+    "C11": c11, "C12": c12, "C13": c13, "C14": c14, "F2": default_f2,
 }
 
 TABLE_HEADER = ("| id | claim | status | what opspace measures | test |\n"

@@ -36,7 +36,7 @@ from .schema import (
 )
 
 CATALOGUE = Path(__file__).resolve().parent / "scenarios"
-DEFAULT_SCENARIO = "fig4_14_smpc_friction"
+DEFAULT_SCENARIO = "yumi_f2_smpc_fl"
 
 TOP = (
     Field("name", "str", "unnamed", "scenario name"),

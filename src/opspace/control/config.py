@@ -381,6 +381,10 @@ class FLParams(ControllerConfig):
                                  "qd, plus the model's change over the delay) or model "
                                  "(B^-1 (x3 - N_hat): carries the model error)",
                                  choices=ACCELERATION_SOURCES)
+    fl_friction_rate: bool = param("bool", False, "with friction_compensation: also the "
+                                   "friction's rate d tau_f_hat/dt in the linearisation "
+                                   "(5.13); off: the outer loop rejects it (the friction "
+                                   "model's steep band near qd = 0 destabilises the loop)")
 
     def _channel(self, p, model, ctx, delay: int, friction: bool, gains=K_CARE_THESIS,
                  reference: str = "acceleration") -> FilteredTorqueChannel:
@@ -393,7 +397,8 @@ class FLParams(ControllerConfig):
             return FilteredTorqueChannel(model, ctx.Ts, ctx.filter_model, delay=delay,
                                          method=p["fl_method"],
                                          acceleration=p["fl_acceleration"],
-                                         friction=friction, gains=gains, reference=reference)
+                                         friction=friction, gains=gains, reference=reference,
+                                         friction_rate=p["fl_friction_rate"])
         except ValueError:
             num, den = ctx.filter_model
             raise ScenarioError("model.filter", {"num": list(num), "den": list(den)},

@@ -73,11 +73,14 @@ class FeedbackLinearization:
     method : ``"analytic"`` (RNEA derivatives) or ``"numerical"`` (central differences).
     friction : include the belief's friction (``tau_f_hat`` in :meth:`acceleration`,
         ``tau_fd`` in :meth:`rate_terms`); refused if the model has none.
+    friction_rate : with ``friction``, keep ``tau_fd`` in :meth:`rate_terms` (the exact law,
+        the default); False leaves the friction's rate to the outer loop (see
+        :class:`~opspace.control.filtered_channel.FilteredTorqueChannel`).
     eps : time step ``h`` [s] of the numerical method's central differences.
     """
 
     def __init__(self, model: RobotModel, alpha, beta, method: str = "analytic",
-                 friction: bool = False, eps: float = 1e-6):
+                 friction: bool = False, eps: float = 1e-6, friction_rate: bool = True):
         if method not in METHODS:
             raise ValueError(f"method {method!r}: choose one of {', '.join(METHODS)}")
         n = model.n
@@ -93,6 +96,7 @@ class FeedbackLinearization:
             raise ValueError(f"eps = {eps!r}: must be a finite step > 0 [s]")
         self.method = method
         self.friction = bool(friction)
+        self._friction_rate = self.friction and bool(friction_rate)
         self.eps = float(eps)
         self._inv_alpha = 1.0 / self.alpha
 
@@ -102,7 +106,7 @@ class FeedbackLinearization:
         m = self.model
         if self.method == "analytic":
             rate = m.dynamics_rate(q, qd, qdd)
-            if self.friction:
+            if self._friction_rate:
                 rate = rate + m.friction_rate(q, qd, qdd)
             return rate
         # numerical: B(q+-) qdd + n_scale N(q+-, qd+-) is the belief's inverse dynamics at
@@ -111,7 +115,7 @@ class FeedbackLinearization:
         qp, qm = q + h * qd, q - h * qd
         vp, vm = qd + h * qdd, qd - h * qdd
         diff = m.inverse_dynamics(qp, vp, qdd) - m.inverse_dynamics(qm, vm, qdd)
-        if self.friction:
+        if self._friction_rate:
             diff = diff + m.friction_torque(qp, vp) - m.friction_torque(qm, vm)
         return diff / (2.0 * h)
 

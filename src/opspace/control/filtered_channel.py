@@ -51,14 +51,22 @@ class FilteredTorqueChannel:
     """model : the controller's belief; Ts [s]; filter_model : (num, den) of the controller's
     filter model, first order ``alpha / (s + beta)``; delay : the controller's delay estimate
     [steps]; method : "analytic" or "numerical" rate terms; acceleration : one of
-    ACCELERATION_SOURCES; friction : the model's friction in the law; gains : (k0, k1, k2)
+    ACCELERATION_SOURCES; friction : the model's friction in the law (in the hold torque
+    of :meth:`reset` and, with ``acceleration="model"``, in the acceleration);
+    friction_rate : also its rate ``d tau_f_hat / dt`` in the linearisation (5.13). Off by
+    default: the friction model's band ``|qd| < qd_th`` is steep (tens of N m s/rad), so the
+    term multiplies the measured acceleration by that slope each time a joint slows through
+    zero; measured, it makes the default scenario on an F2 plant diverge and raises the torque
+    variation of ``fig5_15_smpc3_friction`` 25-fold. Left out, the friction's rate is a
+    disturbance the outer loop, closed on the measured acceleration, rejects; gains : (k0, k1, k2)
     of the outer loop [1/s^3, 1/s^2, 1/s]; reference : one of FL_REFERENCES; discrete : the
     held command realises the mean rate over the period (see :meth:`torque_for_jerk`)."""
 
     def __init__(self, model: RobotModel, Ts: float, filter_model, delay: int = 0,
                  method: str = "analytic", acceleration: str = "difference",
                  friction: bool = False, gains=K_CARE_THESIS,
-                 reference: str = "acceleration", discrete: bool = True):
+                 reference: str = "acceleration", discrete: bool = True,
+                 friction_rate: bool = False):
         n = model.n
         self.model, self.Ts, self.n = model, float(Ts), n
         self.estimate = FilterEstimate(*filter_model, n, Ts, delay=delay)
@@ -79,7 +87,8 @@ class FilteredTorqueChannel:
         self.acceleration_source, self.reference = acceleration, reference
         self.friction = bool(friction)
         self.fl = FeedbackLinearization(model, self.alpha, self.beta, method=method,
-                                        friction=self.friction)
+                                        friction=self.friction,
+                                        friction_rate=friction_rate)
         self.loop = LinearOuterLoop(*gains)
         self.reset(np.zeros(n), np.zeros(n))
 
