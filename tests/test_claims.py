@@ -39,7 +39,8 @@ PARTLY = {"C2": {"sigmoid / saturation steady TV",
           "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"},
           "C11": {"rms error FL / no FL (evidently)"},
           "C12": {"torque TV 4-step / 2-step"},
-          "C13": {"3rd-order rms / 2nd-order through FL"}}
+          "C13": {"3rd-order rms / 2nd-order through FL"},
+          "C15": {"locked joints 5-7, max deviation"}}
 # (C10's "smoothed / plain < 1" is within 1% of its bound here: marginal, not pinned)
 
 
@@ -170,6 +171,18 @@ def test_default_f2():
     f = claim("F2").figures
     assert f["max_fl"] < f["max_ig"] and f["rms_fl"] < f["rms_ig"] and f["ok_fl"] == 1.0
     assert f["rate_ok"] == 0.0 or f["rate_max"] > f["max_fl"]
+
+
+
+def test_c15():
+    """The experiment runs every state to DONE, hands over and back without a torque step
+    beyond the torque-rate limit (an abrupt switch does exceed it), tracks x, y, z; the
+    locked joints drift under friction (PARTLY); slower poles suffer more from friction."""
+    f = claim("C15").figures
+    assert f["all_states"] == 1.0 and f["jump_handover"] < 1.0 and f["jump_return"] < 1.0
+    assert f["jump_abrupt"] > f["jump_handover"]
+    assert f["rms"] < 0.25 * f["move"] and f["degrade_slow"] > f["degrade_fast"]
+    assert f["locked_nofr"] < f["locked"]
 
 
 # -- the README ------------------------------------------------------------------------------

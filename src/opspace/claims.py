@@ -658,11 +658,105 @@ def default_f2() -> Claim:
                  "test_claims.py::test_default_f2")
 
 
+# -- chapter 6 -----------------------------------------------------------------------------
+def _state_times(res) -> dict[str, float]:
+    """When the experiment entered each state [s] (first entry)."""
+    out: dict[str, float] = {}
+    for ev in res.meta["events"]:
+        if ev.get("kind") == "state":
+            out.setdefault(ev["to"], float(ev["t"]))
+    return out
+
+
+def _impedance_window(res) -> slice:
+    """The steps under the external controller alone ... up to the return: from the
+    hand-over (the controller's reset) to the RETURN state."""
+    st = _state_times(res)
+    k0 = int(np.searchsorted(res.t, st.get("HANDOVER", np.inf) - 1e-9))
+    k1 = int(np.searchsorted(res.t, st.get("RETURN", np.inf) - 1e-9))
+    return slice(k0, k1)
+
+
+def _window_rms(res) -> np.ndarray:
+    e = tracking_error(res)[_impedance_window(res)]
+    return np.sqrt(np.mean(e ** 2, axis=0)) if len(e) else np.full(e.shape[1], np.nan)
+
+
+def _torque_jump(res, a: str, b: str, before: float = 0.01, after: float = 0.05) -> float:
+    """Largest step-to-step change of the motor torque [N m] (any joint) from ``before`` s
+    ahead of entering state ``a`` to ``after`` s past entering state ``b``."""
+    st = _state_times(res)
+    k0 = int(np.searchsorted(res.t, st[a] - before))
+    k1 = int(np.searchsorted(res.t, st[b] + after))
+    return float(np.abs(np.diff(res.tau_m[k0:k1], axis=0)).max())
+
+
+NO_FRICTION = ("plant.friction=false", 'model.friction="none"',
+               "controller.friction_compensation=false")
+SLOW_POLES = ("controller.D=4.0", "controller.K=4.0")  # a double pole at -2 instead of -5
+
+
+def c15() -> Claim:
+    ex, mex, built = run("fig6_4_experiment")
+    nf, mnf, _ = run("fig6_4_experiment", *NO_FRICTION)
+    sl, _, _ = run("fig6_4_experiment", *SLOW_POLES)
+    slnf, _, _ = run("fig6_4_experiment", *SLOW_POLES, *NO_FRICTION)
+    ab, _, _ = run("fig6_4_experiment", "experiment.handover_time=0.0")
+    seq = [ev["to"] for ev in ex.meta["events"] if ev.get("kind") == "state"]
+    r, rnf = _window_rms(ex), _window_rms(nf)
+    e = tracking_error(ex)[_impedance_window(ex)]
+    locked = mex["constraints"]["locked_max_dev"]
+    f = {"rms_x": r[0], "rms_y": r[1], "rms_z": r[2], "max": float(np.abs(e).max()),
+         "rms_nofr": float(np.sqrt(np.mean(rnf ** 2))), "rms": float(np.sqrt(np.mean(r ** 2))),
+         "locked": float(max(locked)), "locked_nofr": float(max(mnf["constraints"]
+                                                               ["locked_max_dev"])),
+         "move": float(np.linalg.norm(built.controller.inner.x_d - ex.pose[
+             _impedance_window(ex).start, :3])),
+         "all_states": float(seq == ["MOVE_TO_START", "SETTLE", "HANDOVER", "IMPEDANCE",
+                                     "RETURN", "DONE"]),
+         "jump_handover": _torque_jump(ex, "HANDOVER", "IMPEDANCE"),
+         "jump_return": _torque_jump(ex, "RETURN", "DONE"),
+         "jump_abrupt": _torque_jump(ab, "HANDOVER", "IMPEDANCE"),
+         "rms_slow": float(np.sqrt(np.mean(_window_rms(sl) ** 2))),
+         "rms_slow_nofr": float(np.sqrt(np.mean(_window_rms(slnf) ** 2)))}
+    f["degrade_fast"] = f["rms"] / f["rms_nofr"]
+    f["degrade_slow"] = f["rms_slow"] / f["rms_slow_nofr"]
+    checks = [
+        Check("every state in order, to DONE", f["all_states"], ">", 0.5,
+              "the state machine runs the whole experiment"),
+        Check("hand-over: largest motor-torque step", f["jump_handover"], "<", 1.0,
+              "bumpless: under 1 N m per 1 ms step, the 1000 N m/s torque-rate limit of "
+              "torque-controlled arms"),
+        Check("return: largest motor-torque step", f["jump_return"], "<", 1.0,
+              "bumpless back: the same limit"),
+        Check("impedance rms error / the move", f["rms"] / f["move"], "<", 0.25,
+              "x, y, z impedance tracked: within a quarter of the motion"),
+        Check("locked joints 5-7, max deviation", f["locked"], "<", 0.1,
+              "held: the verdict's 0.1 rad for a locked joint", required=False),
+        Check("friction's degradation, slow / fast poles", f["degrade_slow"] /
+              f["degrade_fast"], ">", 1.0, "the thesis: slower poles + friction degrade "
+              "tracking more"),
+    ]
+    text = (f"left YuMi, F2 plant / F1 model, delay 2, friction, `0.9 N`, joints 5-7 locked: "
+            f"MOVE_TO_START -> ... -> DONE; impedance rms error {_g(r[0] * 1e3)} / "
+            f"{_g(r[1] * 1e3)} / {_g(r[2] * 1e3)} mm on x / y / z (max {_g(f['max'] * 1e3)} mm, "
+            f"a {_g(f['move'] * 1e3)} mm move; without friction {_g(f['rms_nofr'] * 1e3)} mm "
+            f"rms); locked joints within {_g(f['locked'])} rad ({_g(f['locked_nofr'])} "
+            f"without friction); motor-torque step at the hand-over {_g(f['jump_handover'])} "
+            f"N m (an abrupt switch: {_g(f['jump_abrupt'])}), at the return "
+            f"{_g(f['jump_return'])}; friction multiplies the rms error by "
+            f"{_g(f['degrade_fast'])} with poles at -5 and by {_g(f['degrade_slow'])} at -2")
+    return Claim("C15", "figs. 6.4-6.6: the experiment (table 6.1): x, y, z impedance "
+                 "tracked, locked joints held; slow poles + friction degrade tracking", f,
+                 checks, text, "test_claims.py::test_c15")
+
+
 #: every claim, in the README's order
 CLAIMS: dict[str, Callable[[], Claim]] = {
     "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
     "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
     "C11": c11, "C12": c12, "C13": c13, "C14": c14, "F2": default_f2,
+    "C15": c15,
 }
 
 TABLE_HEADER = ("| id | claim | status | what opspace measures | test |\n"

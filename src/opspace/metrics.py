@@ -48,13 +48,16 @@ def constraint_metrics(res: Result, cons: dict) -> dict:
     """Max deviation of held Euler angles from their start [rad] and of locked joints [rad];
     joint-limit violations (samples beyond a position limit, count)."""
     out: dict = {}
+    # held from the controller's start: t = 0, or "t_start" (an experiment's hand-over)
+    k0 = int(np.searchsorted(res.t, cons.get("t_start", res.t[0]) - 1e-9 * res.Ts))
+    k0 = min(k0, len(res.t) - 1)
     a = cons.get("held_angles") or []
     if a:
-        th = res.pose[:, 3:][:, a]
+        th = res.pose[k0:, 3:][:, a]
         out["orientation_max_dev"] = np.abs(th - th[0]).max(axis=0).tolist()
     lj = cons.get("locked_joints") or []
     if lj:
-        out["locked_max_dev"] = np.abs(res.q[:, lj] - res.q[0, lj]).max(axis=0).tolist()
+        out["locked_max_dev"] = np.abs(res.q[k0:, lj] - res.q[k0, lj]).max(axis=0).tolist()
     lim = res.meta.get("joint_limits")
     if lim:
         lo, hi = np.asarray(lim[0]), np.asarray(lim[1])

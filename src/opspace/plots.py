@@ -91,8 +91,11 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
     if "sigma" in res.signals:
         paths.append(plot_phase_plane(res, out / "phase_plane.png"))
 
+    if "state" in res.signals:
+        paths.append(plot_states(res, out / "states.png"))
+
     for name, sig in res.signals.items():
-        if name in ("q_d", "v"):
+        if name in ("q_d", "v", "state"):
             continue
         sig2 = sig.reshape(len(t), -1)
         fig, axes = _grid(sig2.shape[1], f"{title}: {name}")
@@ -101,6 +104,25 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
             ax.set_ylabel(f"{name}[{i}]", fontsize=8)
         paths.append(_finish(fig, axes, out / f"signal_{name}.png"))
     return paths
+
+
+def plot_states(res: Result, path: Path) -> Path:
+    """The experiment's state timeline (thesis fig. 6.3's states against time), with the
+    robot PID's weight and its gravity share below it."""
+    from .runtime.state_machine import State
+
+    names = [s.name for s in State]
+    t = res.t
+    fig, axes = _grid(2, f"{res.meta.get('name', '')}: experiment states")
+    axes[0].step(t, res.signals["state"], where="post")
+    axes[0].set_yticks(range(len(names)), names, fontsize=7)
+    axes[0].set_ylim(-0.5, len(names) - 0.5)
+    for name in ("pid_weight", "gravity_share"):
+        if name in res.signals:
+            axes[1].plot(t, res.signals[name], label=name.replace("_", " "))
+    axes[1].set_ylabel("robot PID", fontsize=8)
+    axes[1].legend(fontsize=7)
+    return _finish(fig, axes, path)
 
 
 def plot_phase_plane(res: Result, path: Path) -> Path:

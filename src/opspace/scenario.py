@@ -47,6 +47,7 @@ TOP = (
           maximum=MAX_SUBSTEPS),
     Field("robot", "table", None), Field("plant", "table", None),
     Field("model", "table", None), Field("controller", "table", None),
+    Field("experiment", "table", None),
 )
 ROBOT = (
     Field("name", "str", "yumi_left", "shipped robot", choices=tuple(sorted(ROBOTS))),
@@ -106,12 +107,48 @@ BELIEF = (
           "filter-aware controller linearises): plant (the plant's), none, F1, F2 or "
           "{num, den}"),
 )
+EXPERIMENT = (  # thesis chapter 6: the state machine around the controller
+    Field("enabled", "bool", False, "run the experiment of fig. 6.3: the robot's own joint "
+          "controller moves the arm to q_start (Ruckig OTG), hands over to the controller, "
+          "takes it back; a fault ends in the safe hold"),
+    Field("q_start", "vector", None, "start pose of the impedance phase [rad] (default: "
+          "robot.q0)", length=N, optional=True),
+    Field("impedance_time", "float", 2.0, "time under the controller [s]", check="positive"),
+    Field("v_max", "float", 0.3, "the move's speed limit, a fraction of each joint's",
+          check="positive", maximum=1.0),
+    Field("a_max", "float", 1.0, "the move's acceleration limit [rad/s^2]", check="positive"),
+    Field("j_max", "float", 10.0, "the move's jerk limit [rad/s^3]", check="positive"),
+    Field("settle_tol", "float", 5e-3, "at q_start: every joint within [rad]",
+          check="positive"),
+    Field("settle_speed", "float", 1e-2, "... and slower than [rad/s]", check="positive"),
+    Field("settle_dwell", "float", 0.2, "at q_start and still for [s] (the arm's weight is "
+          "handed to the torque channel meanwhile)", check="nonnegative"),
+    Field("handover_time", "float", 0.1, "the robot PID's gains ramp to zero over [s]",
+          check="nonnegative"),
+    Field("return_time", "float", 0.1, "... and back up at the end over [s]",
+          check="nonnegative"),
+    Field("pid_bandwidth", "vector", 25.0, "the robot's joint loops [rad/s] (capped for "
+          "the sampled loop's stability)", check="positive", length=N),
+    Field("move_timeout", "float", 30.0, "longest move to q_start [s]", check="positive"),
+    Field("settle_timeout", "float", 5.0, "longest settling [s] (> settle_dwell)",
+          check="positive"),
+    Field("ramp_timeout", "float", 2.0, "longest hand-over or return [s] (> their times)",
+          check="positive"),
+    Field("saturation_time", "float", 0.05, "fault: a torque at its limit for [s]",
+          check="positive"),
+    Field("sigma_max", "float", 100.0, "fault: |sigma| above", check="positive"),
+    Field("link_timeout", "float", 0.02, "fault: no fresh measurement for [s]",
+          check="positive"),
+    Field("deadline", "float", 0.0, "fault: the controller's step longer than [s] (0: not "
+          "monitored; a simulation is not real time)", check="nonnegative"),
+)
+
 #: every fixed section by dotted path (the controller's fields depend on its type, see
 #: :data:`opspace.control.registry.CONTROLLERS`); "plant.filter" when it is a table
 SECTIONS: dict[str, tuple[Field, ...]] = {
     "": TOP, "robot": ROBOT, "plant": PLANT, "plant.filter": FILTER, "model.filter": FILTER,
     "plant.wrench": WRENCH,
-    "plant.measurement": MEASUREMENT, "model": BELIEF,
+    "plant.measurement": MEASUREMENT, "model": BELIEF, "experiment": EXPERIMENT,
 }
 
 
@@ -293,7 +330,23 @@ def validate(raw: dict) -> dict:
         raise ScenarioError("controller.type", ctype,
                             f"one of {', '.join(sorted(CONTROLLERS))}") from None
     ctrl = validate_section("controller", craw, ct.fields, n)
-    top.update(robot=robot, plant=plant, model=belief, controller={"type": ctype, **ctrl})
+    exp = validate_section("experiment", top["experiment"], EXPERIMENT, n)
+    if exp["enabled"]:
+        require(plant["engine"] == "own", "plant.engine", plant["engine"],
+                "own: the experiment's robot controller runs inside the own plant")
+        require(exp["settle_timeout"] > exp["settle_dwell"], "experiment.settle_timeout",
+                exp["settle_timeout"], f"> settle_dwell = {exp['settle_dwell']:g}")
+        longest = max(exp["handover_time"], exp["return_time"])
+        require(exp["ramp_timeout"] > longest, "experiment.ramp_timeout",
+                exp["ramp_timeout"], f"> handover_time and return_time ({longest:g})")
+        if exp["q_start"] is not None:
+            qs = np.asarray(exp["q_start"], dtype=float)
+            require(bool(np.all(qs >= model.q_min) and np.all(qs <= model.q_max)),
+                    "experiment.q_start", exp["q_start"],
+                    f"inside the joint limits [{model.q_min.round(3).tolist()}, "
+                    f"{model.q_max.round(3).tolist()}]")
+    top.update(robot=robot, plant=plant, model=belief, controller={"type": ctype, **ctrl},
+               experiment=exp)
     return top
 
 
@@ -354,18 +407,56 @@ def build(data: dict) -> Built:
     w = p["wrench"]
     wrench = Wrench(w["value"], t_on=w["t_on"],
                     t_off=np.inf if w["t_off"] is None else w["t_off"])
+    e = data.get("experiment") or {"enabled": False}
+    robot_ctrl = _robot_controller(truth, e, q0, data["Ts"]) if e["enabled"] else None
+    extra = {"robot_controller": robot_ctrl, "hold_initial": False} if robot_ctrl else {}
     plant = make_plant(p["engine"], truth, data["Ts"], data["substeps"], delay=p["delay"],
                        torque_filter=filt, saturate=p["saturate"], wrench=wrench,
                        sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0,
-                       urdf=r["urdf"] or ROBOTS[r["name"]].urdf_path())
+                       urdf=r["urdf"] or ROBOTS[r["name"]].urdf_path(), **extra)
     ct = controller_type(c["type"])
     params = {k: v for k, v in c.items() if k != "type"}
     ctx = BuildContext(q0=q0, Ts=data["Ts"], path="controller", plant_delay=p["delay"],
                        task_idx=task_indices(r["task"]), wrench=wrench,
                        filter_model=filter_model)
     controller, imp = ct.build(params, belief, ctx)
+    if robot_ctrl is not None:
+        controller = _experiment(controller, robot_ctrl, e, q0, belief)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,
                  belief=belief)
+
+
+def _q_start(e: dict, q0: np.ndarray) -> np.ndarray:
+    return q0.copy() if e["q_start"] is None else np.asarray(e["q_start"], dtype=float)
+
+
+def _robot_controller(truth: RobotModel, e: dict, q0: np.ndarray, Ts: float):
+    """The robot's own joint controller (chapter 6): PID at ``pid_bandwidth`` designed at
+    q_start, with the robot's own gravity model (the truth's: the manufacturer's model)."""
+    from .plant.robot_controller import RobotSideController, default_gains
+
+    kp, kd, ki = default_gains(truth, _q_start(e, q0), omega=np.asarray(e["pid_bandwidth"]),
+                               Ts=Ts)
+    return RobotSideController(truth.n, kp, kd, ki, gravity=truth.gravity)
+
+
+def _experiment(inner: Controller, robot_ctrl, e: dict, q0: np.ndarray, belief: RobotModel):
+    """The experiment's state machine around the scenario's controller."""
+    from .runtime.experiment import ExperimentController
+    from .runtime.faults import FaultLimits
+    from .runtime.state_machine import MachineConfig
+
+    mc = MachineConfig(settle_pos_tol=e["settle_tol"], settle_speed_tol=e["settle_speed"],
+                       settle_dwell=e["settle_dwell"], handover_time=e["handover_time"],
+                       experiment_duration=e["impedance_time"], return_time=e["return_time"],
+                       move_timeout=e["move_timeout"], settle_timeout=e["settle_timeout"],
+                       ramp_timeout=e["ramp_timeout"])
+    deadline = e["deadline"] if e["deadline"] > 0 else None
+    limits = FaultLimits(saturation_time=e["saturation_time"], sigma_max=e["sigma_max"],
+                         link_timeout=e["link_timeout"], deadline=deadline)
+    otg = (e["v_max"] * belief.qd_max, e["a_max"], e["j_max"])
+    return ExperimentController(inner, robot_ctrl, _q_start(e, q0), mc, limits, otg,
+                                monitor_deadline=deadline is not None)
 
 
 # -- loading ------------------------------------------------------------------------------

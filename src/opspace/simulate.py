@@ -86,23 +86,41 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
                  signals={k_: v[sl] for k_, v in signals.items()}, meta=info, error=error)
     if impedance is not None and k > 1:
         try:
-            attach_reference(res, plant, impedance)
+            attach_reference(res, plant, impedance,
+                             getattr(controller, "t_impedance", 0.0))
         except Exception as exc:  # noqa: BLE001 - keep the run without its reference
             res.meta["events"].append({"t": float(res.t[-1]), "kind": "no_reference",
                                        "detail": f"{type(exc).__name__}: {exc}"})
     return res
 
 
-def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel) -> None:
-    """Store the ideal impedance response from the run's initial state in ``res``."""
+def _coordinates(plant: PlantProtocol, imp: ImpedanceModel, q, qd):
+    """The impedance's coordinates and their rates at the state ``(q, qd)``."""
     idx = np.asarray(imp.idx, dtype=int)
     if imp.coordinate == "joint":
-        x0, xd0 = res.q[0, idx], res.qd[0, idx]
-    else:
-        kin = plant.model.kinematics(res.q[0], res.qd[0])
-        x0 = np.concatenate([kin.p, kin.theta])[idx]
-        xd0 = np.concatenate([kin.J[:3] @ res.qd[0], kin.JA @ res.qd[0]])[idx]
-    x_ref, xd_ref = ideal_response(imp, x0, xd0, res.t)
+        return q[idx], qd[idx]
+    kin = plant.model.kinematics(q, qd)
+    return (np.concatenate([kin.p, kin.theta])[idx],
+            np.concatenate([kin.J[:3] @ qd, kin.JA @ qd])[idx])
+
+
+def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel,
+                     t_start: float | None = 0.0) -> None:
+    """Store the ideal impedance response in ``res``: from the run's state at ``t_start``
+    [s] (the first logged step at or after it; 0: the initial state). Before it, and
+    everywhere when ``t_start`` is None (the impedance never started), the reference is the
+    run itself: no tracking error is counted where no impedance was imposed."""
+    idx = np.asarray(imp.idx, dtype=int)
+    K = len(res.t)
+    k0 = K if t_start is None else int(np.searchsorted(res.t, t_start - 1e-9 * res.Ts))
+    x_ref, xd_ref = np.zeros((K, idx.size)), np.zeros((K, idx.size))
+    for k in range(min(k0, K)):
+        x_ref[k], xd_ref[k] = _coordinates(plant, imp, res.q[k], res.qd[k])
+    if k0 < K - 1:
+        x0, xd0 = _coordinates(plant, imp, res.q[k0], res.qd[k0])
+        x_ref[k0:], xd_ref[k0:] = ideal_response(imp, x0, xd0, res.t[k0:])
+    elif k0 == K - 1:
+        x_ref[k0], xd_ref[k0] = _coordinates(plant, imp, res.q[k0], res.qd[k0])
     res.reference["x_ref"], res.reference["xd_ref"] = x_ref, xd_ref
     if not (np.all(np.isfinite(x_ref)) and np.all(np.isfinite(xd_ref))):
         raise RuntimeError("the ideal impedance response is not finite")

@@ -92,14 +92,26 @@ class FilteredTorqueChannel:
         self.loop = LinearOuterLoop(*gains)
         self.reset(np.zeros(n), np.zeros(n))
 
-    def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """The channel in steady state holding the arm at ``q`` (the model's gravity and
-        friction torque there), the references at the measured state."""
+    def hold_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The filtered torque [N m] (n,) that holds the arm at ``(q, qd)`` in the model
+        (its gravity, Coriolis and friction torque there): what :meth:`reset` assumes."""
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         hold = self.model.inverse_dynamics(q, qd, np.zeros(self.n))
         if self.friction:
             hold = hold + self.model.friction_torque(q, qd)
-        self.estimate.reset(hold)
+        return hold
+
+    def hold_command(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The command [N m] (n,) whose steady state through the filter model is
+        :meth:`hold_torque`: what to send on the channel before a hand-over so that the
+        channel really is in the state :meth:`reset` assumes."""
+        return self.hold_torque(q, qd) / self.estimate.filter.dc_gain
+
+    def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """The channel in steady state holding the arm at ``q`` (the model's gravity and
+        friction torque there), the references at the measured state."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        self.estimate.reset(self.hold_torque(q, qd))
         self._qd_prev = qd.copy()
         self._first = True
         self._a_prev = np.zeros(self.n)

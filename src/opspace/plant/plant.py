@@ -127,6 +127,11 @@ class Plant(PlantOutputs):
         controller held the arm before the run); False: it starts at zero torque.
     end_stops : mechanical end stops past the position limits (True: sized for the model by
         :meth:`EndStops.for_model`; an :class:`EndStops` to choose them; False: none).
+    robot_controller : the robot's own joint controller (chapter 6), or None: anything with
+        ``torque(t, q, qd) -> (n,)`` [N m], evaluated on the true state once per period at
+        its start (the robot's internal loop, no external delay); its torque adds to the
+        motor torque after the delay line and the filter (which are on the ``tau_fw``
+        channel the command goes through), before saturation.
 
     Attributes
     ----------
@@ -144,7 +149,7 @@ class Plant(PlantOutputs):
                  saturate: bool = True, wrench: Wrench | None = None,
                  sensor: MeasurementOptions | None = None, q0=None, qd0=None,
                  friction: bool = True, hold_initial: bool = True,
-                 end_stops: bool | EndStops = True):
+                 end_stops: bool | EndStops = True, robot_controller=None):
         if Ts <= 0 or substeps < 1:
             raise ValueError(f"Ts = {Ts}, substeps = {substeps}: need Ts > 0, substeps >= 1")
         self.model, self.Ts, self.substeps = model, Ts, substeps
@@ -177,6 +182,8 @@ class Plant(PlantOutputs):
         self._no_wrench = True
         self._x0: np.ndarray | None = None
         self._sub: tuple | None = None
+        self.robot_controller = robot_controller
+        self._direct: np.ndarray | None = None  # the robot controller's torque this period
         self.reset()
 
     def reset(self) -> None:
@@ -212,6 +219,8 @@ class Plant(PlantOutputs):
             if fn is None or fn.key != (id(self.filter), self.h):
                 fn = self._nodes = _FilterNodes(self.filter, self.h)
             tau = fn.output(self._x0, u, s)
+        if self._direct is not None:
+            tau = tau + self._direct
         if self.saturate:
             sat = np.abs(tau) > self.effort_max
             self.saturated |= sat
@@ -266,6 +275,9 @@ class Plant(PlantOutputs):
         away.
         """
         u = self.delay.push(np.asarray(tau_cmd, dtype=float))
+        rc = self.robot_controller
+        self._direct = None if rc is None else np.asarray(rc.torque(self.t, self.q, self.qd),
+                                                         dtype=float)
         h = self.h
         self._no_wrench = self.wrench.never_acts
         q, qd = self.q, self.qd
