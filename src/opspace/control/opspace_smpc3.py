@@ -103,7 +103,7 @@ class OpSpaceSMPC3(OpSpaceSMPC):
 
     def _step_state(self, state: StepState, z: np.ndarray) -> StepState:
         qdd = z[2]
-        jerk = task_jerk(self.model, state.q, state.qd, qdd)
+        jerk = task_jerk(self.model, state.q, state.qd, qdd, kin=state.kin)
         return dataclasses.replace(state, order=3, qdd=qdd, jerk=jerk,
                                    xdd=self._task_rows(jerk.acc),
                                    jerk_bias=self._task_rows(jerk.bias))
