@@ -102,6 +102,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="override any scenario field by dotted path (TOML value), "
                         "e.g. --set controller.kp=50; repeatable")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    r.add_argument("--replay", action="store_true",
+                   help="also write replay.html: a 3-D replay of the run in one "
+                        "self-contained HTML file that opens offline in a browser (needs "
+                        "meshcat: pip install 'opspace[replay]')")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--debug", action="store_true",
                    help="re-raise an exception from inside the run (after saving the "
@@ -212,6 +216,10 @@ def cmd_run(a) -> int:
         overrides.insert(0, f"duration={a.duration!r}")
     sc = load_scenario(a.scenario, overrides)
     built = sc.build()
+    if a.replay:  # before the run: a missing package costs nothing
+        from .replay import require_meshcat
+
+        require_meshcat()
     out = Path(a.out) if a.out else Path("runs") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     try:  # before the run, so a bad folder costs nothing
         out.mkdir(parents=True, exist_ok=True)
@@ -242,8 +250,15 @@ def cmd_run(a) -> int:
         from .plots import plot_result  # matplotlib: only when plotting
 
         plots = plot_result(res, out)
+    replay = None
+    if a.replay:
+        from .replay import write_replay
+
+        replay = write_replay(res, out / "replay.html", built=built)
     print(f"wrote {npz}, {js}, {out / 'metrics.json'}, {out / 'scenario.toml'}"
           + (f" and {len(plots)} plots ({', '.join(p.name for p in plots)})" if plots else ""))
+    if replay is not None:
+        print(f"wrote {replay}: the 3-D replay (open it in a browser)")
     if not res.success:
         print(f"run stopped early: {res.meta['message']}", file=sys.stderr)
     if res.error is not None:
