@@ -331,3 +331,41 @@ def test_opspace_run_replay_writes_the_file(tmp_path):
                  "--quiet", "--no-plots", "--replay"]) == 0
     meta, commands = read_replay(tmp_path / "replay.html")
     assert commands and (tmp_path / "result.npz").is_file()
+
+
+def _browser() -> str | None:
+    for name in ("chromium-headless-shell", "chromium", "chromium-browser", "google-chrome"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+@pytest.mark.skipif(_browser() is None, reason="no headless browser installed (.ci/run "
+                    "installs Debian's chromium-headless-shell where it can)")
+def test_a_real_headless_browser_renders_the_replay(tmp_path):
+    """The file in a real browser (software WebGL): every command is handled without an
+    exception (the page marks the body with their count) and the arm is drawn (pixels of the
+    links' orange, which neither the sky, the grid nor the legend has)."""
+    import matplotlib.image as mpimg
+
+    from opspace.cli import main
+
+    assert main(["run", "impedance_wrench", "--duration", "0.1", "--out", str(tmp_path),
+                 "--quiet", "--no-plots", "--replay"]) == 0
+    page = tmp_path / "replay.html"
+    _, commands = read_replay(page)
+    flags = [_browser(), "--no-sandbox", "--use-angle=swiftshader",
+             "--enable-unsafe-swiftshader", "--window-size=800,600",
+             "--virtual-time-budget=3000"]
+    dom = subprocess.run([*flags, "--dump-dom", page.as_uri()], capture_output=True,
+                         text=True, timeout=120)
+    assert f'data-replay-applied="{len(commands)}"' in dom.stdout
+    shot = tmp_path / "shot.png"
+    subprocess.run([*flags, f"--screenshot={shot}", page.as_uri()], capture_output=True,
+                   timeout=120)
+    img = mpimg.imread(shot)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    orange = (r > 0.8) & (g > 0.5) & (g < 0.8) & (b < 0.35)
+    # measured 971 px at 800x600 on this arm; 200 leaves room for another GL rasteriser
+    assert orange.sum() > 200

@@ -512,6 +512,8 @@ for (const text of opspaceCommands) {{
   for (let i = 0; i < raw.length; i++) bytes[i] = raw.charCodeAt(i);
   viewer.handle_command_bytearray(bytes);
 }}
+// every command handled without an exception: a headless browser's DOM dump can tell
+document.body.dataset.replayApplied = String(opspaceCommands.length);
 </script>
 </body>
 </html>
