@@ -100,6 +100,15 @@ def test_show_prints_complete_toml_that_loads_back(capsys):
     assert Scenario(data).data == load_scenario(BASE).data
 
 
+@pytest.mark.parametrize("name", ["fig4_1_smpc_posture", "contact_wall_press"])
+def test_show_round_trips_lists_of_tables(capsys, name):
+    """controller.tasks and plant.obstacles (lists of tables) print as inline tables that
+    load back to the same scenario (they once printed as a bare string)."""
+    assert main(["show", name]) == 0
+    data = tomllib.loads(capsys.readouterr().out)
+    assert Scenario(data).data == load_scenario(name).data
+
+
 def test_show_prints_one_line_per_vector(capsys):
     """A 7-joint scenario's vectors each on one line; the text loads back as the same table."""
     for name in ("default", "fig4_5_smpc_delay_locked", BASE):

@@ -21,6 +21,7 @@ from .errors import ModelError, ScenarioError, UnknownNameError
 from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
+from .plant.contact import MAX_OBSTACLES
 from .plant.protocol import ENGINES, make_plant
 from .robots import ROBOTS, home_position, load_robot, start_configuration
 from .schema import (
@@ -64,6 +65,15 @@ ROBOT = (
     Field("euler_reference", "str", "initial", "Euler angles relative to",
           choices=("world", "initial")),
 )
+BOX = (  # an entry of plant.obstacles, type "box" (opspace.plant.contact.Box)
+    Field("center", "vector", None, "centre [m], world", length=3, broadcast=False),
+    Field("half_size", "vector", None, "half the side lengths along the box's axes [m]",
+          length=3, check="positive", maximum=10.0),
+    Field("euler", "vector", 0.0, "orientation, URDF roll-pitch-yaw [rad]: R = Rz(y) Ry(p) "
+          "Rx(r)", length=3),
+    Field("friction", "float", 0.5, "Coulomb sliding friction coefficient mu",
+          check="nonnegative", maximum=10.0),
+)
 PLANT = (
     Field("delay", "int", 0, "torque delay [control steps]", minimum=0,
           maximum=MAX_DELAY_STEPS),
@@ -73,6 +83,12 @@ PLANT = (
     Field("engine", "str", "own", "simulation engine: own (Pinocchio) or mujoco (the same "
           "URDF)", choices=ENGINES),
     Field("wrench", "table", None), Field("measurement", "table", None),
+    Field("obstacles", "tables", [], "rigid obstacles fixed in the world (engine mujoco), "
+          "each a table naming its type: box", max_length=MAX_OBSTACLES,
+          items=(("box", BOX),)),
+    Field("ee_radius", "float", 0.0, "radius of the end-effector's collision sphere at its "
+          "frame's origin [m] (0: none; engine mujoco, with obstacles)", check="nonnegative",
+          maximum=0.5),
 )
 FILTER = (  # plant.filter given as a table
     Field("num", "vector", None, "numerator coefficients, powers of s, highest first",
@@ -211,6 +227,9 @@ def _toml_key(k: str) -> str:
 
 
 def _toml_value(v) -> str:
+    if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):  # inline tables
+        return "[" + ", ".join("{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}"
+                                               for k, x in d.items()) + "}" for d in v) + "]"
     if isinstance(v, list) and not any(isinstance(x, dict | list) for x in v):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     text = tomli_w.dumps({"v": v})  # scalars (and anything nested) exactly as tomli_w
@@ -325,6 +344,12 @@ def validate(raw: dict) -> dict:
             me["observer_gain"], f"at most 1 / Ts = {1.0 / top['Ts']:g} 1/s (the observer's "
             "discrete lag has its pole at 1 - K_O Ts)")
     plant["filter"] = _validate_filter(plant["filter"])
+    require(not plant["obstacles"] or plant["engine"] == "mujoco", "plant.obstacles",
+            f"{len(plant['obstacles'])} obstacle(s)", "needs plant.engine = mujoco: the own "
+            "plant has no contact")
+    require(plant["ee_radius"] == 0.0 or plant["engine"] == "mujoco", "plant.ee_radius",
+            plant["ee_radius"], "needs plant.engine = mujoco: the own plant has no contact "
+            "(or 0.0)")
     belief = validate_section("model", top["model"], BELIEF)
     if belief["filter"] != "plant":
         belief["filter"] = _validate_filter(belief["filter"], "model.filter")
@@ -419,6 +444,8 @@ def build(data: dict) -> Built:
     e = data.get("experiment") or {"enabled": False}
     robot_ctrl = _robot_controller(truth, e, q0, data["Ts"]) if e["enabled"] else None
     extra = {"robot_controller": robot_ctrl, "hold_initial": False} if robot_ctrl else {}
+    if p["engine"] == "mujoco" and (p["obstacles"] or p["ee_radius"] > 0):
+        extra.update(obstacles=p["obstacles"], ee_radius=p["ee_radius"])
     plant = make_plant(p["engine"], truth, data["Ts"], data["substeps"], delay=p["delay"],
                        torque_filter=filt, saturate=p["saturate"], wrench=wrench,
                        sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0,

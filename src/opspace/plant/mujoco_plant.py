@@ -9,8 +9,10 @@ MuJoCo does itself: the rigid-body dynamics (from the URDF, not from Pinocchio),
 integration and the end stops.
 
 * **Model** (:func:`mujoco_model`): the URDF as MuJoCo's own parser reads it, without
-  visuals, collisions (no contacts: the own plant has none either) and ``mimic`` tags
-  (Pinocchio ignores them too), fixed links kept as bodies, the URDF's inertials as given;
+  visuals, collisions (no contacts: the own plant has none either; obstacles and an
+  end-effector sphere are added only when asked, :mod:`opspace.plant.contact`) and
+  ``mimic`` tags (Pinocchio ignores them too), fixed links kept as bodies, the URDF's
+  inertials as given;
   no joint damping, armature or friction loss. A joint the truth has frozen
   (:attr:`RobotModel.frozen`) is made a ``fixed`` joint whose origin is the joint's pose at
   its frozen value, so MuJoCo's robot is the same reduced robot.
@@ -29,6 +31,11 @@ integration and the end stops.
   stiff band ``|qd| < qd_th``, up to ~90 N m s/rad on a wrist joint of ~1e-4 kg m^2) is put
   into ``dof_damping`` for that step, which MuJoCo's Euler integrator takes implicitly, and
   only the rest is explicit (the own plant's Rosenbrock-W matrix holds the same slope).
+* **Contact** (``obstacles`` and ``ee_radius > 0``): MuJoCo's soft contacts between the
+  end-effector's sphere and the boxes (parameters and reasons in
+  :mod:`opspace.plant.contact`); after every control period (and at reset) one
+  ``mj_forward`` at the present state gives the contact wrench, which :meth:`wrench_now`
+  and the sensor add to the applied wrench (world-aligned, at the frame's origin).
 * **Integrator** (default ``"auto"``): RK4 at ``timestep`` without friction, semi-implicit
   Euler (implicit in the damping) with friction. ``timestep`` default 1e-4 s, made to divide
   ``Ts``.
@@ -45,6 +52,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ScenarioError
+from .contact import EE_GEOM, Box, add_to_spec, contact_wrench
 from .delay import DelayLine
 from .end_stops import EndStops
 from .measurement import MeasurementOptions, Sensor
@@ -135,16 +143,32 @@ def urdf_for_mujoco(urdf: str | Path, frozen: dict[str, float] | None = None) ->
 
 
 def mujoco_model(urdf: str | Path, frozen: dict[str, float] | None = None,
-                 timestep: float = DEFAULT_TIMESTEP, integrator: str = "rk4"):
-    """A ``mujoco.MjModel`` of the URDF (see the module docstring), no contacts, no joint
-    damping, armature, friction loss or limits; ``integrator`` "rk4" or "euler"."""
+                 timestep: float = DEFAULT_TIMESTEP, integrator: str = "rk4", *,
+                 obstacles: list[Box] | None = None, ee_radius: float = 0.0,
+                 ee_body: str | None = None):
+    """A ``mujoco.MjModel`` of the URDF (see the module docstring), no joint damping,
+    armature, friction loss or limits; ``integrator`` "rk4" or "euler". Contacts only with
+    ``obstacles`` and an end-effector sphere (``ee_radius`` [m] > 0 on the body ``ee_body``,
+    :mod:`opspace.plant.contact`); else none."""
     mujoco = _import_mujoco()
     text = re.sub(r"<\?xml[^>]*\?>", "", urdf_for_mujoco(urdf, frozen))
-    m = mujoco.MjModel.from_xml_string(text)
+    obstacles = list(obstacles or ())
+    if obstacles or ee_radius > 0:
+        spec = mujoco.MjSpec.from_string(text)
+        if ee_radius > 0 and (ee_body is None or spec.body(ee_body) is None):
+            raise ScenarioError("robot.ee_frame", ee_body, "the MuJoCo engine needs an "
+                                "end-effector frame that is a link of the URDF")
+        add_to_spec(mujoco, spec, ee_body, obstacles, ee_radius)
+        m = spec.compile()
+    else:
+        m = mujoco.MjModel.from_xml_string(text)
     m.opt.timestep = timestep
     m.opt.integrator = {"rk4": mujoco.mjtIntegrator.mjINT_RK4,
                         "euler": mujoco.mjtIntegrator.mjINT_EULER}[integrator]
-    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    if obstacles and ee_radius > 0:
+        m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    else:
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     m.dof_damping[:] = 0.0
     m.dof_armature[:] = 0.0
     m.dof_frictionloss[:] = 0.0
@@ -161,6 +185,12 @@ class MujocoPlant(PlantOutputs):
     integrator : "auto" (RK4 without friction, Euler with it), "rk4" or "euler".
     substeps : accepted for the same signature; MuJoCo's step is ``timestep``.
     end_stops : True (MuJoCo joint limits 0.03 rad past the limits) or False.
+    obstacles : boxes fixed in the world (:class:`~opspace.plant.contact.Box`, or validated
+        ``plant.obstacles`` entries); ee_radius : the end-effector's collision sphere [m]
+        (0: none). Both needed for contact; then :meth:`wrench_now` (and the sensor) has the
+        contact wrench added, and :attr:`events` the contact episodes
+        (``{"t", "kind": "contact", "obstacle", "state": "start" | "end"}``, checked once per
+        control period).
     """
 
     def __init__(self, model: RobotModel, Ts: float, substeps: int = 2, *,
@@ -168,7 +198,8 @@ class MujocoPlant(PlantOutputs):
                  saturate: bool = True, wrench: Wrench | None = None,
                  sensor: MeasurementOptions | None = None, q0=None, qd0=None,
                  friction: bool = True, hold_initial: bool = True, end_stops: bool = True,
-                 timestep: float = DEFAULT_TIMESTEP, integrator: str = "auto"):
+                 timestep: float = DEFAULT_TIMESTEP, integrator: str = "auto",
+                 obstacles=None, ee_radius: float = 0.0):
         mujoco = _import_mujoco()
         self._mujoco = mujoco
         if Ts <= 0 or timestep <= 0:
@@ -183,8 +214,21 @@ class MujocoPlant(PlantOutputs):
         self.steps = max(1, int(np.ceil(Ts / timestep - 1e-9)))  # MuJoCo steps per period
         self.dt = Ts / self.steps
         self.integrator = integrator
-        m = self.mj = mujoco_model(urdf, model.frozen, self.dt, integrator)
+        if not ee_radius >= 0:
+            raise ValueError(f"ee_radius = {ee_radius}: must be >= 0 [m]")
+        self.obstacles = [b if isinstance(b, Box) else Box.from_entry(b)
+                          for b in obstacles or ()]
+        self.ee_radius = float(ee_radius)
+        m = self.mj = mujoco_model(urdf, model.frozen, self.dt, integrator,
+                                   obstacles=self.obstacles, ee_radius=self.ee_radius,
+                                   ee_body=model.ee_frame)
         self.d = mujoco.MjData(m)
+        self.contact = bool(self.obstacles) and self.ee_radius > 0
+        self._ee_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, EE_GEOM) \
+            if self.contact else -1
+        self._obstacle_geoms = {mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM,
+                                                  f"opspace_obstacle_{i}"): i
+                                for i in range(len(self.obstacles))} if self.contact else {}
         names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, i) for i in range(m.njnt)]
         if sorted(names) != sorted(model.joint_names) or m.nq != n or m.nv != n:
             raise ScenarioError("plant.engine", "mujoco", f"MuJoCo reads the joints {names} "
@@ -262,6 +306,52 @@ class MujocoPlant(PlantOutputs):
         self.saturated = np.zeros(self.n, dtype=bool)
         if self.end_stops is not None:
             self.end_stops.reset()
+        self._contact_events: list[dict] = []
+        self._touching: set[int] = set()
+        self._update_contact()
+
+    # -- contact ------------------------------------------------------------------------
+    def _update_contact(self) -> None:
+        """The contact wrench on the end-effector at the present state (MuJoCo's forward
+        dynamics with the last step's torques), and the contact episodes."""
+        self.h_contact = np.zeros(6)
+        if not self.contact:
+            return
+        mujoco, m, d = self._mujoco, self.mj, self.d
+        mujoco.mj_forward(m, d)
+        origin = d.xpos[self._ee_body]  # the frame's origin (the body's frame is the link's)
+        self.h_contact = contact_wrench(mujoco, m, d, self._ee_geom, origin)
+        now = set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.efc_address >= 0 and self._ee_geom in (c.geom1, c.geom2):
+                other = c.geom2 if c.geom1 == self._ee_geom else c.geom1
+                if other in self._obstacle_geoms:
+                    now.add(self._obstacle_geoms[other])
+        for i in sorted(now - self._touching):
+            self._contact_events.append({"t": self.t, "kind": "contact", "obstacle": i,
+                                         "state": "start"})
+        for i in sorted(self._touching - now):
+            self._contact_events.append({"t": self.t, "kind": "contact", "obstacle": i,
+                                         "state": "end"})
+        self._touching = now
+
+    @property
+    def events(self) -> list[dict]:
+        """End-stop and contact episodes so far, in time order."""
+        ev = self.end_stops.events if self.end_stops is not None else []
+        if not self._contact_events:
+            return ev
+        return sorted([*ev, *self._contact_events], key=lambda e: e["t"])
+
+    def wrench_now(self) -> np.ndarray:
+        """The external wrench on the end-effector now [N, N m] (6,), world-aligned at the
+        frame's origin: the applied wrench plus the contact wrench."""
+        return self.wrench(self.t) + self.h_contact
+
+    def measure(self):
+        """The sensor's reading of the current state (its wrench: :meth:`wrench_now`)."""
+        return self.sensor.read(self.t, self.q, self.qd, self.wrench_now())
 
 
     def _sat(self, tau: np.ndarray) -> np.ndarray:
@@ -326,6 +416,7 @@ class MujocoPlant(PlantOutputs):
         self.k += 1
         self.t = self.k * self.Ts
         self.tau_m = tau_sum / self.steps
+        self._update_contact()
 
     def _state(self) -> tuple[np.ndarray, np.ndarray]:
         d = self.d

@@ -1,0 +1,88 @@
+"""Collision detection on the momentum observer: :class:`CollisionDetector`.
+
+The :class:`~opspace.control.momentum_observer.MomentumObserver` on the controller's own
+model gives the end-effector force it sees (``J^T h = r`` by damped least squares). Its
+bias (the model's error, e.g. gravity with ``N_hat = 0.9 N``) is taken as the mean over a
+contact-free start of ``bias_time`` [s], as
+:class:`~opspace.control.observed_wrench.ObservedWrench` does. A collision is declared when
+the norm of the bias-free force exceeds ``threshold`` [N] for ``dwell`` consecutive samples;
+the event is ``{"t", "kind": "collision", "force": [N] (3,), "norm": [N]}``, then the
+detector stays latched until :meth:`reset`.
+
+The residual follows the external torque through ``K_O / (s + K_O)``: a force step ``F``
+crosses the threshold after ``-ln(1 - threshold / F) / K_O`` (14 ms for ``F = 3 threshold``
+at ``K_O = 50`` 1/s), the detection time to expect on an exact model.
+
+Runs standalone on a logged run (:func:`detect`) or sample by sample (:meth:`update`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import RobotModel
+from .momentum_observer import MomentumObserver
+
+
+class CollisionDetector:
+    """Threshold ``threshold`` [N] on the observer's bias-free end-effector force; ``K_O``
+    [1/s] the observer's gain; ``bias_time`` [s] the contact-free start; ``dwell`` samples
+    above the threshold before the event."""
+
+    def __init__(self, model: RobotModel, K_O: float = 50.0, threshold: float = 5.0,
+                 bias_time: float = 0.1, dwell: int = 2):
+        if not threshold > 0:
+            raise ValueError(f"threshold = {threshold}: must be > 0 [N]")
+        if int(dwell) < 1:
+            raise ValueError(f"dwell = {dwell}: at least 1 sample")
+        self.observer = MomentumObserver(model, K_O)
+        self.threshold, self.bias_time, self.dwell = float(threshold), float(bias_time), \
+            int(dwell)
+        self.events: list[dict] = []
+
+    def reset(self, t: float, q, qd) -> None:
+        """Start at time ``t`` [s], state ``(q, qd)``."""
+        self.observer.reset(q, qd)
+        self._t0 = float(t)
+        self._sum, self._count = np.zeros(3), 0
+        self.bias: np.ndarray | None = None
+        self._above = 0
+        self.force = np.zeros(3)
+        self.detected: float | None = None
+        self.events = []
+
+    def update(self, t: float, q, qd, tau, dt: float) -> bool:
+        """A new sample (``tau`` the mean torque [N m] (n,) over the ``dt`` [s] before it);
+        True once a collision has been detected."""
+        self.observer.update(q, qd, tau, dt)
+        f = self.observer.wrench(q)[:3]
+        if self.bias is None:
+            self._sum += f
+            self._count += 1
+            if t - self._t0 >= self.bias_time - 1e-9:
+                self.bias = self._sum / self._count
+            self.force = np.zeros(3)
+            return False
+        self.force = f - self.bias
+        if self.detected is None:
+            norm = float(np.linalg.norm(self.force))
+            self._above = self._above + 1 if norm > self.threshold else 0
+            if self._above >= self.dwell:
+                self.detected = float(t)
+                self.events.append({"t": float(t), "kind": "collision",
+                                    "force": self.force.tolist(), "norm": norm})
+        return self.detected is not None
+
+
+def detect(model: RobotModel, t, q, qd, tau_m, **kw) -> tuple[CollisionDetector, np.ndarray]:
+    """Run a :class:`CollisionDetector` (keyword arguments ``kw``) over a logged run: ``t``
+    (K,) [s], ``q``, ``qd`` (K, n), ``tau_m`` (K, n) the mean torque over the period after
+    each sample (:class:`~opspace.result.Result`'s). Returns the detector (its ``events``,
+    ``detected``) and the bias-free force estimate (K, 3) [N]."""
+    det = CollisionDetector(model, **kw)
+    det.reset(t[0], q[0], qd[0])
+    force = np.zeros((len(t), 3))
+    for k in range(1, len(t)):
+        det.update(t[k], q[k], qd[k], tau_m[k - 1], t[k] - t[k - 1])
+        force[k] = det.force
+    return det, force
