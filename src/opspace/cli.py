@@ -1,4 +1,4 @@
-"""Command line: ``opspace run | list | show | sweep``.
+"""Command line: ``opspace run | list | show | sweep | tune | identify | serve | rt``.
 
 Exit codes of ``opspace run`` (the verdict of the run, see :mod:`opspace.verdict`; every
 file is written first, also for a run that did not end well):
@@ -56,6 +56,8 @@ examples:
   opspace show default                      the full TOML, defaults filled in
   opspace sweep fig2_4b_id_uncertain --draws 20 --duration 1
                                             a Monte-Carlo study of the truth (Dask)
+  opspace tune fig4_1_smpc_posture --trials 20 --draws 4 --duration 1
+                                            gains searched by Optuna over such draws
 
 """ + EXIT_CODES_HELP
 
@@ -120,6 +122,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--debug", action="store_true",
                    help="let any unexpected exception propagate")
     _add_sweep(sub)
+    from .cli_tune import add_parser as add_tune
+
+    add_tune(sub)
     from .runtime.cli_runtime import add_parsers
 
     add_parsers(sub)
@@ -290,6 +295,12 @@ def cmd_sweep(a) -> int:
     return sweep(a)
 
 
+def cmd_tune(a) -> int:
+    from .cli_tune import cmd_tune as tune
+
+    return tune(a)
+
+
 def cmd_serve(a) -> int:
     from .runtime.cli_runtime import cmd_serve as serve
 
@@ -303,7 +314,7 @@ def cmd_rt(a) -> int:
 
 
 COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show, "sweep": cmd_sweep,
-            "serve": cmd_serve, "rt": cmd_rt}
+            "tune": cmd_tune, "serve": cmd_serve, "rt": cmd_rt}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,225 @@
+"""`opspace tune`: Optuna gain tuning over a common Monte-Carlo set (issue 13, item 3)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from opspace import cli
+from opspace.cli_tune import main as tune_main
+from opspace.control.switching import SWITCHING_NAMES
+from opspace.scenario import load_raw, load_scenario
+from opspace.sweep import draw_overrides, run_draw
+from opspace.tune import (
+    _SWITCHING_SPACE,
+    CAPS,
+    DEFAULT_WEIGHTS,
+    default_space,
+    draw_parts,
+    trial_cost,
+)
+
+pytest.importorskip("optuna")
+
+SCEN = "fig4_1_smpc_posture"  # saturation SMC + held orientation: smc_K, delta, l1, l2
+BASE = [SCEN, "--draws", "2", "--duration", "0.1", "--quiet"]
+
+
+def _tune(out, *extra) -> dict:
+    assert tune_main([*BASE, "--out", str(out), *extra]) == 0
+    return json.loads((out / "tune.json").read_text())
+
+
+def _complete(summary: dict) -> list[dict]:
+    return [t for t in summary["trials"] if t["state"] == "COMPLETE"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    return out, _tune(out, "--trials", "3")
+
+
+def test_best_is_the_minimum_and_recomputes_from_best_toml(tiny):
+    out, s = tiny
+    done = _complete(s)
+    assert len(done) == 3 and s["complete"] == 3
+    costs = [t["cost"] for t in done]
+    assert s["best"]["cost"] == min(costs)
+    # trial 0 is the scenario's own gains (the baseline the best is compared with)
+    own = load_scenario(SCEN).data["controller"]
+    assert done[0]["baseline"] and s["baseline"]["number"] == 0
+    for k, v in done[0]["params"].items():
+        ref = own[k][0] if isinstance(own[k], list) else own[k]
+        assert v == pytest.approx(ref, rel=1e-12)
+    # every trial's cost is the sum of its stated parts
+    for t in done:
+        assert t["cost"] == pytest.approx(math.fsum(t["parts"].values()), rel=1e-12)
+    # best.toml is the full scenario with the best gains ...
+    best = out / "best.toml"
+    sc = load_scenario(str(best))
+    for k, v in s["best"]["params"].items():
+        held = sc.data["controller"][k]
+        assert all(x == v for x in held) if isinstance(held, list) else held == v
+    # ... and a fresh run of it on the same draws gives the best trial's cost. The draws
+    # depend on the plant and model only, so drawn from best.toml they are the stored ones
+    # (common random numbers); the simulation is deterministic and the gains round-trip
+    # exactly through repr/TOML, so only summation order could differ (rel 1e-12).
+    raw, src = load_raw(str(best))
+    parts = []
+    for spec in s["draws"]:
+        assert draw_overrides(sc.data, spec["seed"], set()) == spec["drawn"]
+        parts.append(draw_parts(run_draw(raw, src, spec["drawn"])))
+    cost, weighted = trial_cost(parts, DEFAULT_WEIGHTS)
+    assert cost == pytest.approx(s["best"]["cost"], rel=1e-12, abs=1e-12)
+    assert weighted == pytest.approx(s["best"]["parts"], rel=1e-12, abs=1e-12)
+    # `opspace run OUT/best.toml` takes it
+    assert cli.main(["run", str(best), "--out", str(out / "run"), "--no-plots",
+                     "--quiet"]) == 0
+
+
+def test_plot_written(tiny):
+    out, s = tiny
+    assert (out / "plots" / "tune_cost.png").stat().st_size > 1000
+
+
+def test_resume_continues_the_same_study(tmp_path):
+    a = _tune(tmp_path / "a", "--trials", "2", "--no-plots")
+    b = _tune(tmp_path / "a", "--trials", "4", "--no-plots")
+    first, cont = _complete(a), _complete(b)
+    assert len(first) == 2 and len(cont) == 4
+    assert [t["params"] for t in cont[:2]] == [t["params"] for t in first]
+    assert [t["cost"] for t in cont[:2]] == [t["cost"] for t in first]
+    # nothing more to do: the same command again runs no trial
+    c = _tune(tmp_path / "a", "--trials", "4", "--no-plots")
+    assert c["timing"]["ran"] == 0 and len(_complete(c)) == 4
+    # trial k is sampled with a seed of its own: an uninterrupted study is the same
+    fresh = _complete(_tune(tmp_path / "b", "--trials", "4", "--no-plots"))
+    assert [t["params"] for t in fresh] == [t["params"] for t in cont]
+    # the stored study refuses other settings, in one line
+    assert tune_main([*BASE, "--out", str(tmp_path / "a"), "--trials", "4",
+                      "--seed", "1"]) == 2
+
+
+def test_cost_closed_form():
+    """The cost formula on hand-made draws (COST_HELP), including a failed draw's caps."""
+    ok = {"verdict": "ok", "metrics": {
+        "tracking": {"max_abs": [0.01, 0.02, 0.005]},
+        "chattering": {"hf_share": [0.1, math.inf, 0.3]},
+        "constraints": {"orientation_max_dev": [0.05, 0.01], "locked_max_dev": [0.2]}}}
+    p = draw_parts(ok)
+    assert p == {"tracking": 0.02, "constraint": 0.2, "chattering": 1.0, "verdict": 0.0}
+    failed = draw_parts({"verdict": "error", "metrics": None})
+    assert failed == CAPS
+    w = {"tracking": 100.0, "constraint": 10.0, "chattering": 1.0, "verdict": 100.0}
+    cost, parts = trial_cost([p, failed], w)
+    assert parts["tracking"] == pytest.approx(100 * (0.02 + 1.0) / 2)
+    assert parts["constraint"] == pytest.approx(10 * (0.2 + math.pi) / 2)
+    assert parts["chattering"] == pytest.approx(1.0)
+    assert parts["verdict"] == pytest.approx(50.0)
+    assert cost == pytest.approx(51.0 + 5 * (0.2 + math.pi) + 1.0 + 50.0)
+
+
+def test_default_spaces():
+    assert set(_SWITCHING_SPACE) == set(SWITCHING_NAMES)  # every switching function
+    sta = default_space(load_scenario("fig4_14_smpc_friction").data)
+    assert [p.name for p in sta] == ["W", "u_g", "v_g", "l1", "l2"]
+    joint = default_space(load_scenario("fig2_9_smc_sta").data)
+    assert [p.name for p in joint] == ["W", "u_g", "v_g"]  # no constraint poles
+    assert all(p.low > 0 for p in sta + joint if p.log)
+
+
+def _space(tmp_path, text):
+    f = tmp_path / "space.toml"
+    f.write_text(text)
+    return ["--space", str(f)]
+
+
+@pytest.mark.parametrize("extra, names", [
+    (["--trials", "0"], "--trials"),
+    (["--trials", "x"], "--trials"),
+    (["--trials", "2", "--draws", "0"], "--draws"),
+    (["--trials", "2", "--seed", "-1"], "--seed"),
+    (["--trials", "2", "--workers", "0"], "--workers"),
+    (["--trials", "2", "--duration", "nan"], "--duration"),
+    (["--trials", "2", "--weight", "speed=1"], "--weight.speed"),
+    (["--trials", "2", "--weight", "tracking=-1"], "--weight.tracking"),
+    (["--trials", "2", "--weight", "tracking=abc"], "--weight"),
+    (["--trials", "2", "--set", "controller.smc_K=5.0"], "controller.smc_K"),
+    (["--trials", "2", "--set", "plant.delay=-3"], "plant.delay"),
+    (["--trials", "2", "--storage", "nonsense"], "--storage"),
+    (["--trials", "2", "--bogus"], "--bogus"),
+    (["--trials", "2", "SPACE:[space]\nM = {low = 1.0, high = 2.0}"], "space.M"),
+    (["--trials", "2", "SPACE:[space]\nWW = {low = 1.0, high = 2.0}"], "space.WW"),
+    (["--trials", "2", "SPACE:[space]\nW = {low = 2.0, high = 1.0}"], "space.W.high"),
+    (["--trials", "2", "SPACE:[space]\nW = {low = 0.0, high = 1.0, log = true}"],
+     "space.W.low"),
+    (["--trials", "2", "SPACE:[space]\nW = {low = -1.0, high = 1.0}"], "space.W.low"),
+    (["--trials", "2", "SPACE:[space]\nW = {low = 1.0}"], "space.W.high"),
+    (["--trials", "2", "SPACE:[weights]\ntracking = true"], "weights.tracking"),
+    (["--trials", "2", "SPACE:[spaces]\n"], "spaces"),
+])
+def test_bad_options_one_line(tmp_path, capsys, extra, names):
+    if extra[-1].startswith("SPACE:"):
+        extra = extra[:-1] + _space(tmp_path, extra[-1][6:])
+    out = tmp_path / "out"
+    assert tune_main([*BASE, "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("opspace: error:") and "\n" not in err and names in err, err
+    assert not (out / "tune.json").exists()
+
+
+def test_no_default_space_is_one_line(tmp_path, capsys):
+    # inverse dynamics: its gains kp, kv are the impedance it is judged against
+    assert tune_main(["fig2_4a_id_exact", "--trials", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "controller.type" in err and "--space" in err and "\n" not in err
+
+
+def test_space_file_and_weights(tmp_path):
+    """A --space file's range and weights are what the study uses (and record)."""
+    extra = _space(tmp_path, "[space]\ndelta = {low = 0.05, high = 0.5, log = true}\n"
+                             "[weights]\nchattering = 0.0\n")
+    s = _tune(tmp_path / "o", "--trials", "2", "--no-plots", "--weight", "verdict=7", *extra)
+    assert [p["name"] for p in s["settings"]["space"]] == ["delta"]
+    assert s["settings"]["weights"] == {**DEFAULT_WEIGHTS, "chattering": 0.0,
+                                        "verdict": 7.0}
+    for t in _complete(s):
+        assert 0.05 <= t["params"]["delta"] <= 0.5 and t["parts"]["chattering"] == 0.0
+
+
+@pytest.mark.slow
+def test_engine_gives_the_serial_cost(tmp_path):
+    """The draws of a trial through the sweep's Dask engine give the serial cost."""
+    pytest.importorskip("distributed")
+    a = _complete(_tune(tmp_path / "serial", "--trials", "2", "--no-plots"))
+    b = _complete(_tune(tmp_path / "dask", "--trials", "2", "--no-plots", "--workers", "2"))
+    assert [t["params"] for t in a] == [t["params"] for t in b]
+    assert [t["cost"] for t in a] == pytest.approx([t["cost"] for t in b], rel=1e-12)
+
+
+def test_interrupted_study_continues(tmp_path, monkeypatch, capsys):
+    """Ctrl-C inside a trial: exit 130, the complete trials are kept (the interrupted one
+    is marked failed) and the same command continues the study."""
+    from opspace import sweep
+
+    real, calls = sweep.run_draw, []
+
+    def interrupted_third_draw(*args):
+        calls.append(args)
+        if len(calls) == 3:  # trial 1's first draw (trial 0 ran draws 1 and 2)
+            raise KeyboardInterrupt
+        return real(*args)
+
+    monkeypatch.setattr(sweep, "run_draw", interrupted_third_draw)
+    out = tmp_path / "o"
+    assert tune_main([*BASE, "--out", str(out), "--trials", "3", "--no-plots"]) == 130
+    assert "run the same command again" in capsys.readouterr().err
+    s = json.loads((out / "tune.json").read_text())
+    assert [t["state"] for t in s["trials"]] == ["COMPLETE", "FAIL"] and s["interrupted"]
+    monkeypatch.setattr(sweep, "run_draw", real)
+    s2 = _tune(out, "--trials", "3", "--no-plots")
+    done = _complete(s2)
+    assert len(done) == 3 and done[0]["params"] == _complete(s)[0]["params"]
