@@ -106,7 +106,15 @@ def test_the_enumeration_covers_every_section_and_controller():
         for f in fields:
             path = _dotted(section, f)
             assert f.kind in ("float", "int", "bool", "str", "vector", "strlist", "table",
-                              "any"), path
+                              "any", "tables"), path
+            # a list of typed tables (plant.obstacles): its entries' fields are plain kinds,
+            # their values refused in tests/test_contact.py (and controller.tasks' in
+            # tests/test_scenario_tasks.py)
+            for typ, item_fields in f.items:
+                for g in item_fields:
+                    assert g.kind in ("float", "int", "bool", "str", "vector"), \
+                        f"{path}[{typ}].{g.name}"
+                    assert g.kind != "int" or g.upper(7) is not None, f"{path}.{g.name}"
             if f.kind in ("table", "any") and path != "controller":
                 assert path in SECTIONS or path in ("plant.filter", "model.filter"), path
     fields = [f for _, f, _ in CASES]
