@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from opspace.control.observed_wrench import ObservedWrench
+from opspace.metrics import compute_metrics
 from opspace.scenario import load_scenario
-from opspace.simulate import run_scenario
+from opspace.simulate import run_scenario, simulate
+from opspace.verdict import assess
 
 # the force acts from 0.5 s; the impedance (M 1, D 40, K 200: slowest pole 6.1 1/s) has
 # settled to e^-6 of its step 1 s later
@@ -58,3 +60,20 @@ def test_with_a_small_model_error_the_stiffness_is_still_within_5_percent():
     # left as the arm moves stays small (measured: 1.8 % on z)
     res, _ = run_scenario("impedance_wrench", [*OBSERVER, "model.n_scale=0.99"])
     assert np.abs(stiffness_ratio(res) - 1.0).max() <= 0.05
+
+
+def test_with_the_force_rows_only_the_thesis_model_error_keeps_the_run():
+    # N_hat = 0.9 N: with the whole wrench the run ends in the end stops (README); handing
+    # the controller the force rows only, the moments' phantom no longer reaches the torque
+    sc = load_scenario("impedance_wrench", ["plant.measurement.wrench='observer'",
+                                            "duration=3.0"])
+    b = sc.build()
+    ctrl = ObservedWrench(b.controller.inner, K_O=50.0, bias_time=0.1, rows="force")
+    res = simulate(b.plant, ctrl, 3.0, impedance=b.impedance,
+                   meta={"name": sc.name, "scenario": sc.data})
+    assert assess(res, compute_metrics(res))["verdict"] == "ok"
+    assert np.abs(res.signals["h_est"][:, 3:]).max() == 0.0  # no moment handed over
+    # the hand gives way along the force on every axis (the phantom force's share of the
+    # displacement is not claimed here: see tests/test_observer_study.py)
+    h = np.asarray(sc.data["plant"]["wrench"]["value"][:3])
+    assert np.all((res.pose[-1, :3] - res.pose[0, :3]) * h > 0)

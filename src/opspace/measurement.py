@@ -53,7 +53,8 @@ class MeasurementOptions:
     the measured q over Ts, as on a robot with encoders only); wrench: "none", "exact" or
     "noisy" (the sensor's), or "observer" (none from the sensor: the controller estimates it,
     :mod:`opspace.control.observed_wrench`, with ``observer_gain`` [1/s] and
-    ``observer_bias_time`` [s]); noise_h: std of wrench noise [N]; seed: random seed.
+    ``observer_bias_time`` [s], ``observer_rows``, ``observer_filter_dc``); noise_h: std of
+    wrench noise [N]; seed: random seed.
     """
 
     noise_q: float = 0.0
@@ -65,6 +66,8 @@ class MeasurementOptions:
     seed: int = 0
     observer_gain: float = 50.0  # wrench = "observer": the controller's observer gain [1/s]
     observer_bias_time: float = 0.1  # and its contact-free start [s]
+    observer_rows: str = "all"  # and which of its rows the controller gets (all, force)
+    observer_filter_dc: str = "model"  # and its filter model's DC gain (model, unit)
 
 
 class Sensor:

@@ -115,6 +115,11 @@ MEASUREMENT = (
           "observer)", check="positive"),
     Field("observer_bias_time", "float", 0.1, "contact-free start over which the observer's "
           "bias is taken [s] (wrench = observer)", check="nonnegative"),
+    Field("observer_rows", "str", "all", "which rows of the observer's wrench the controller "
+          "gets: all, or force (its moments zero; wrench = observer)", choices=("all", "force")),
+    Field("observer_filter_dc", "str", "model", "the observer's torque-filter model as the "
+          "controller's (model) or rescaled to unit DC gain (unit; wrench = observer)",
+          choices=("model", "unit")),
     Field("seed", "int", 0, "random seed", minimum=0, maximum=MAX_SEED),
 )
 BELIEF = (
@@ -463,7 +468,9 @@ def build(data: dict) -> Built:
         controller = ObservedWrench(
             controller, K_O=p["measurement"]["observer_gain"],
             delay=p["delay"] if de is None or de == -1 else int(de),
-            filter_model=filter_model, bias_time=p["measurement"]["observer_bias_time"])
+            filter_model=filter_model, bias_time=p["measurement"]["observer_bias_time"],
+            rows=p["measurement"]["observer_rows"],
+            filter_dc=p["measurement"]["observer_filter_dc"])
     if robot_ctrl is not None:
         controller = _experiment(controller, robot_ctrl, e, q0, belief)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,

@@ -14,6 +14,21 @@ Bias handling: the residual of an uncertain model is not zero even without conta
 gravity error, for one). Over the first ``bias_time`` seconds, assumed free of contact, the
 wrench is handed over as zero while its mean is taken; from then on that mean is subtracted
 (a constant offset: right at the start pose, approximate as the arm moves away from it).
+
+Rows (``rows``): "all" hands the controller the whole estimated wrench; "force" only its
+force rows (the moments zero). What is left of the model's error in the residual after the
+bias is a phantom wrench (:func:`opspace.observer_study.phantom_stiffness`); a controller
+that feeds ``J^T h`` forward (op-space SMPC without a filter model) takes its moment rows,
+which a position-only task impedance does not need, as torque. Measured on
+``impedance_wrench`` with ``N_hat = 0.9 N``: "all" ends in the end stops (the wrist's
+joints 5 and 7 leave first, at ~1.1 s), "force" keeps the run (its stiffness still off by
+the phantom force).
+
+Filter gain (``filter_dc``): "model" feeds the observer the torque through the filter model
+as it is; "unit" rescales the model's numerator to a unit DC gain (a torque channel that,
+held, passes its command: the F2 the plant has does; the thesis's F1, ``74.93 / (s +
+72.9)``, passes 1.028 times it, which the observer would read as an external torque of 2.8 %
+of the holding torque).
 """
 
 from __future__ import annotations
@@ -32,14 +47,28 @@ class ObservedWrench(Controller):
     K_O : observer gain [1/s]; delay : the torque delay the controller knows [steps];
     filter_model : ``(num, den)`` of its torque-filter model, or None; bias_time [s];
     hold : ``q -> (n,)``, the channel's torque holding a pose at the start (default: the
-    model's gravity).
+    model's gravity); rows : "all" or "force", the wrench rows handed over (module
+    docstring); filter_dc : "model" or "unit" (module docstring).
     """
+
+    ROWS = ("all", "force")
+    FILTER_DC = ("model", "unit")
 
     name = "observed_wrench"
 
     def __init__(self, inner: Controller, K_O: float = 50.0, delay: int = 0,
-                 filter_model=None, bias_time: float = 0.1, hold=None):
+                 filter_model=None, bias_time: float = 0.1, hold=None, rows: str = "all",
+                 filter_dc: str = "model"):
+        if rows not in self.ROWS:
+            raise ValueError(f"rows = {rows!r}: one of {', '.join(self.ROWS)}")
+        if filter_dc not in self.FILTER_DC:
+            raise ValueError(f"filter_dc = {filter_dc!r}: one of {', '.join(self.FILTER_DC)}")
+        self.filter_model = filter_model  # as given
+        if filter_model is not None and filter_dc == "unit":
+            num, den = (np.atleast_1d(np.asarray(c, dtype=float)) for c in filter_model)
+            filter_model = (num * (den[-1] / num[-1]), den)  # DC gain num(0) / den(0) = 1
         super().__init__(inner.model, inner.Ts)
+        self.rows, self.filter_dc = rows, filter_dc
         self.inner = inner
         self.observer = MomentumObserver(inner.model, K_O)
         self.delay = int(delay)
@@ -97,6 +126,8 @@ class ObservedWrench(Controller):
         q, qd = np.asarray(meas.q, dtype=float), np.asarray(meas.qd, dtype=float)
         self.observer.update(q, qd, self._last, dt)  # the torque over the period just ended
         h = self.observer.wrench(q)
+        if self.rows == "force":
+            h[3:] = 0.0
         if self.bias is None:
             self._bias_sum += h
             self._bias_n += 1
