@@ -139,3 +139,25 @@ def test_a_second_clip_on_the_same_controller_keeps_the_true_target(default_cont
     finally:
         c.x_d = original
         c.__dict__.pop("x_d_target", None)
+
+
+def test_task_error_clip_moves_a_rate_limited_controllers_goal_not_its_x_d():
+    """With a target rate limiter the controller's x_d is the limiter's output: the clip
+    sets the limiter's goal (set_target) and restores the controller's own target."""
+    from opspace.measurement import Measurement
+
+    sc = load_scenario("smooth_target_jump")
+    c = sc.build().controller
+    q = np.asarray(sc.data["robot"]["q0"], dtype=float)
+    c.reset(Measurement(t=0.0, q=q, qd=np.zeros(c.n)))
+    own = np.array(c.x_target, dtype=float)
+    x = c.model.pose(q)[:3]
+    clip = TaskErrorClip(c, 0.05)
+    assert clip.applies and clip.limited
+    np.testing.assert_array_equal(clip.x_d, own)
+    x_d_before = np.array(c.x_d, dtype=float)
+    assert clip.apply(q)  # the jump is 0.3 m: clipped to 5 cm
+    np.testing.assert_allclose(np.linalg.norm(c.x_target[:3] - x), 0.05, rtol=1e-12)
+    np.testing.assert_array_equal(c.x_d, x_d_before)  # the limiter's output is left alone
+    clip.restore()
+    np.testing.assert_array_equal(c.x_target, own)

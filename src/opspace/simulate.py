@@ -86,8 +86,10 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
                  signals={k_: v[sl] for k_, v in signals.items()}, meta=info, error=error)
     if impedance is not None and k > 1:
         try:
+            history = getattr(controller, "impedance_history", None)
             attach_reference(res, plant, impedance,
-                             getattr(controller, "t_impedance", 0.0))
+                             getattr(controller, "t_impedance", 0.0),
+                             history=history() if history is not None else None)
         except Exception as exc:  # noqa: BLE001 - keep the run without its reference
             res.meta["events"].append({"t": float(res.t[-1]), "kind": "no_reference",
                                        "detail": f"{type(exc).__name__}: {exc}"})
@@ -105,11 +107,15 @@ def _coordinates(plant: PlantProtocol, imp: ImpedanceModel, q, qd):
 
 
 def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel,
-                     t_start: float | None = 0.0) -> None:
+                     t_start: float | None = 0.0, history=None) -> None:
     """Store the ideal impedance response in ``res``: from the run's state at ``t_start``
     [s] (the first logged step at or after it; 0: the initial state). Before it, and
     everywhere when ``t_start`` is None (the impedance never started), the reference is the
-    run itself: no tracking error is counted where no impedance was imposed."""
+    run itself: no tracking error is counted where no impedance was imposed. ``history``:
+    the controller's varying gains and target, ``(t, D, K, x_d)``
+    (:meth:`ImpedanceModel.with_history`), or None."""
+    if history is not None:
+        imp = imp.with_history(*history)
     idx = np.asarray(imp.idx, dtype=int)
     K = len(res.t)
     k0 = K if t_start is None else int(np.searchsorted(res.t, t_start - 1e-9 * res.Ts))

@@ -757,6 +757,20 @@ class OpSpaceParams(OpSpaceCommonParams, TaskImpedanceParams):
         max_length=MAX_EXTRA_TASKS)
 
 
+#: one entry of ``controller.schedule`` (type "ramp"): see ImpedanceSchedule
+SCHEDULE_FIELDS = (
+    Field("t", "float", None, "when the change starts [s]", check="nonnegative"),
+    Field("K", "vector", None, "new stiffness (one per task coordinate) [N/m]",
+          check="positive", length=None, optional=True),
+    Field("D", "vector", None, "new damping [N s/m]", check="positive", length=None,
+          optional=True),
+    Field("ramp", "float", 0.5, "duration of the change [s] (0: one step)",
+          check="nonnegative"),
+    Field("budget", "float", 0.0, "energy a stiffness increase may inject beyond what the "
+          "damper dissipates [J]", check="nonnegative"),
+)
+
+
 @keyword_config
 class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
     """Operational-space sliding-mode MPC (:class:`OpSpaceSMPC`)."""
@@ -766,10 +780,45 @@ class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
                           "control, null-space surfaces, constraints, prediction (SPEC "
                           "4.5-4.6, thesis ch. 4)")
 
+    schedule: tuple[Entry, ...] = param(
+        "tables", [], "stiffness/damping changes, each {type = \"ramp\", t = ..., K = [...], "
+        "D = [...], ramp = 0.5, budget = 0.0}: ramped, an increase paid by the damper's "
+        "dissipation (opspace.control.impedance_schedule)", items=(("ramp", SCHEDULE_FIELDS),),
+        max_length=64)
+    target_v_max: Vector | None = param(
+        "vector", None, "rate limit of the target [m/s, rad/s on angles] (default: none, a "
+        "target is taken at once)", check="positive", length=None, optional=True)
+    target_a_max: Vector | None = param(
+        "vector", None, "acceleration limit of the target [m/s^2, rad/s^2]",
+        check="positive", length=None, optional=True)
+
+    def _changes(self, p, ctx, m, M, D, K):
+        """The schedule as ``(t, K, D, ramp, budget)`` tuples (each target impedance's poles
+        checked against ``Ts``) and the limiter's bounds."""
+        changes = []
+        for i, e in enumerate(p["schedule"]):
+            where = f"{ctx.path}.schedule[{i}]"
+            if e.get("K") is None and e.get("D") is None:
+                raise ScenarioError(f"{where}.K", None, "give K and/or D (the new gains)")
+            sub = BuildContext(q0=ctx.q0, Ts=ctx.Ts, path=where)
+            K1, D1 = (_task_vector(e, k, m, sub) if e.get(k) is not None else None
+                      for k in ("K", "D"))
+            check_impedance(sub, ("M", "D", "K"), M, D if D1 is None else D1,
+                            K if K1 is None else K1, {**e, "M": p["M"], "D": e.get("D", p["D"]),
+                                                      "K": e.get("K", p["K"])})
+            changes.append((e["t"], K1, D1, e["ramp"], e["budget"]))
+        if (p["target_v_max"] is None) != (p["target_a_max"] is None):
+            key = "target_a_max" if p["target_a_max"] is None else "target_v_max"
+            raise ScenarioError(f"{ctx.path}.{key}", None, "give target_v_max and "
+                                "target_a_max together (or neither: no limiter)")
+        return (changes, _task_vector(p, "target_v_max", m, ctx),
+                _task_vector(p, "target_a_max", m, ctx))
+
     def _build(self, p, model, ctx):
         idx, x_d, locked = self._target(p, model, ctx)
         M, D, K = (_task_vector(p, k, len(idx), ctx) for k in ("M", "D", "K"))
         check_impedance(ctx, ("M", "D", "K"), M, D, K, p)
+        changes, v_max, a_max = self._changes(p, ctx, len(idx), M, D, K)
         sw, limits, delay = self._smc_parts(p, model, ctx)
         ctrl = OpSpaceSMPC(model, ctx.Ts, idx, M, D, K, x_d, sw, null_space=p["null_space"],
                            Q1=p["Q1"], Q2=p["Q2"], hold_orientation=p["hold_orientation"],
@@ -780,9 +829,10 @@ class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
                            use_wrench=p["use_wrench"], ismc=p["ismc"],
                            extra_tasks=build_tasks(p["tasks"], model, ctx.Ts,
                                                    f"{ctx.path}.tasks"),
-                           channel=self._maybe_channel(p, model, ctx, delay))
+                           channel=self._maybe_channel(p, model, ctx, delay),
+                           schedule=changes, target_v_max=v_max, target_a_max=a_max)
         imp = ImpedanceModel(M=M, D=D, K=K, forcing=self._forcing(K, x_d, idx, ctx.wrench),
-                             coordinate="task", idx=idx)
+                             coordinate="task", idx=idx, x_d=x_d)
         return ctrl, imp
 
 
@@ -817,7 +867,7 @@ class OpSpaceSMPC3Config(SMCParams, FLParams, OpSpaceCommonParams, TaskImpedance
                             formulation=p["formulation"], use_wrench=p["use_wrench"],
                             ismc=p["ismc"])
         imp = ImpedanceModel(M=Q, D=R, K=T, forcing=self._forcing(T, x_d, idx, ctx.wrench),
-                             coordinate="task", idx=idx, P=P)
+                             coordinate="task", idx=idx, P=P, x_d=x_d)
         return ctrl, imp
 
 

@@ -27,6 +27,19 @@ Time: ``int(x - x_d)``, ``int(h)``, ``qd_eq = int(v_eq)`` and the one-step surfa
 Euler: step k's integrand over ``t(k+1) - t(k)``, added at step k + 1); the prediction
 horizon (the intermediate states of the integrals included) is ``d`` nominal periods ``Ts``.
 See :mod:`opspace.control.base` for the step contract.
+
+Online changes (issue 11, item 5): a gain ``schedule`` and :meth:`OpSpaceSMPC.set_impedance`
+move K and D by :class:`~.impedance_schedule.ImpedanceSchedule` (ramped, energy tank);
+``target_v_max``/``target_a_max`` and :meth:`OpSpaceSMPC.set_target` move the target through
+a :class:`~.target_limiter.TargetLimiter`. The impedance then acts about the limited
+``x_d(t)`` without feed-forward of its rate, ``M x'' + D(t) x' + K(t) (x - x_d(t)) = h``, and
+the surface is its integral, continuous through every change::
+
+    S = M x' + int(D(t) x') + int(K(t) (x - x_d(t))) - int(h) + c
+
+(seeded, when the first change comes, with the value of (4.3) then; with constant gains and
+target it equals (4.3) up to a constant). Without a schedule, a limit or a call of the step
+API the controller runs (4.3) exactly as before.
 """
 
 from __future__ import annotations
@@ -35,15 +48,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..measurement import Measurement
 from ..model import RobotModel
 from .base import Controller
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold, wrap
+from .impedance_schedule import ImpedanceSchedule
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .qp import get_solver
 from .stack import TaskStack
 from .switching import SwitchingFunction
+from .target_limiter import TargetLimiter
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
 
 if TYPE_CHECKING:
@@ -68,6 +84,12 @@ class OpSpaceSMPC(Controller):
     predictor ("none", "euler", "zoh"). use_wrench : take the measured wrench into account.
     extra_tasks, extra_constraints : further :class:`Task` / :class:`EqualityConstraint`
     objects composed into the QP (e.g. a posture task at priority 3).
+    schedule : gain changes ``(t [s], K (m,) or None, D (m,) or None, ramp [s], budget [J])``
+    (see :class:`~.impedance_schedule.ImpedanceSchedule`).
+    target_v_max, target_a_max : (m,) or scalar bounds of the target's rate [m/s, m/s^2;
+    rad on angles], or None (no limiter: a new target is taken at once). With a limiter,
+    ``x_d`` is its output at every step (it starts at the initial pose and moves to
+    ``x_target``): give a new target by :meth:`set_target`, not by assigning ``x_d``.
 
     The QP is a :class:`TaskStack` of an :class:`ImpedanceTask` (priority 1, weight Q1), a
     :class:`JointVelocityTask` (priority 2, weight Q2), the :class:`LockedJoints` (priority 0)
@@ -89,7 +111,8 @@ class OpSpaceSMPC(Controller):
                  use_wrench: bool = True, ismc: bool = True,
                  extra_tasks: tuple[Task, ...] = (),
                  extra_constraints: tuple[EqualityConstraint, ...] = (),
-                 channel: FilteredTorqueChannel | None = None):
+                 channel: FilteredTorqueChannel | None = None, schedule=(),
+                 target_v_max=None, target_a_max=None):
         super().__init__(model, Ts)
         #: torques through the controller's model of a filtered channel (section 5.3.1):
         #: the desired acceleration ``v`` is tracked by feedback linearisation; None: by
@@ -142,6 +165,17 @@ class OpSpaceSMPC(Controller):
         self._angle_rows = self.idx >= 3
         self._z = np.zeros((2, self.n))
         self._fallback = False
+        # online changes: gains (in place, shared with the impedance task) and target
+        #: the target the limiter moves x_d to (set_target sets it)
+        self.x_target = self.x_d.copy()
+        self.impedance_schedule = ImpedanceSchedule(self.K, self.D, schedule)
+        self.limiter = None
+        if (target_v_max is None) != (target_a_max is None):
+            raise ValueError("target_v_max and target_a_max: give both or neither")
+        if target_v_max is not None:
+            self.limiter = TargetLimiter(target_v_max, target_a_max, m, self._angle_rows)
+        #: the controller's gains or target change during a run (the generalized surface)
+        self.configured_varying = bool(schedule) or self.limiter is not None
         self._reset_state()
 
     @property
@@ -156,8 +190,59 @@ class OpSpaceSMPC(Controller):
 
     def signal_shapes(self):
         n, m = self.n, self.m
-        return {"sigma": (n,), "S": (m,), "v_eq": (n,), "v_smc": (n,), "x_pred": (m,),
-                "qp_fallback": (1,)}
+        shapes = {"sigma": (n,), "S": (m,), "v_eq": (n,), "v_smc": (n,), "x_pred": (m,),
+                  "qp_fallback": (1,)}
+        if self.configured_varying:  # the gains and target in force at each step
+            shapes.update(imp_K=(m,), imp_D=(m,), x_d=(m,))
+        return shapes
+
+    # -- online changes (the step API) ----------------------------------------------------
+    def set_impedance(self, K=None, D=None, ramp: float = 0.5, budget: float = 0.0) -> None:
+        """Change the stiffness ``K`` and/or damping ``D`` ((m,) or a scalar, > 0; None:
+        keep) from the next step on, over ``ramp`` [s] (>= 0) with the energy tank's
+        ``budget`` [J] (>= 0): see :class:`~.impedance_schedule.ImpedanceSchedule`."""
+        where = f"{self.name}.set_impedance"
+        vals = {}
+        for key, v in (("K", K), ("D", D)):
+            if v is None:
+                continue
+            a = np.asarray(v, dtype=float) if _numeric(v) else None
+            if a is None or a.shape not in ((), (1,), (self.m,)) or not np.all(a > 0) \
+                    or not np.all(np.isfinite(a)):
+                raise ConfigError(f"{where}: {key}", _show(v),
+                                  f"{self.m} (or 1) finite numbers > 0, one per task "
+                                  "coordinate")
+            vals[key] = np.broadcast_to(a.reshape(-1) if a.ndim else a, (self.m,)).copy()
+        for key, v in (("ramp", ramp), ("budget", budget)):
+            if not _numeric(v) or np.ndim(v) or not np.isfinite(v) or v < 0:
+                raise ConfigError(f"{where}: {key}", _show(v), "a finite number >= 0 [s]"
+                                  if key == "ramp" else "a finite number >= 0 [J]")
+        self._go_varying()
+        self.impedance_schedule.start(vals.get("K"), vals.get("D"), float(ramp),
+                                      float(budget))
+
+    def set_target(self, x_d) -> None:
+        """A new target (m,) (task coordinates): through the rate limiter when
+        ``target_v_max``/``target_a_max`` are set, else taken at the next step at once."""
+        a = np.asarray(x_d, dtype=float) if _numeric(x_d) else None
+        if a is None or a.shape != (self.m,) or not np.all(np.isfinite(a)):
+            raise ConfigError(f"{self.name}.set_target: x_d", _show(x_d),
+                              f"{self.m} finite numbers (the task coordinates)")
+        self._go_varying()
+        self._goal = a.copy()
+        self.x_target = a.copy()
+
+    def _go_varying(self) -> None:
+        if not self._varying:
+            self._varying, self._seed = True, True
+
+    def impedance_history(self):
+        """``(t (N,), D (N, m), K (N, m), x_d (N, m))``: the gains and target in force from
+        each step's stamp on, since they first varied; None if they never did."""
+        if not self._hist:
+            return None
+        t, D, K, x = zip(*self._hist, strict=True)
+        return np.array(t), np.array(D), np.array(K), np.array(x)
 
     def _reset_state(self) -> None:
         m, n = self.m, self.n
@@ -168,6 +253,12 @@ class OpSpaceSMPC(Controller):
         self.qd_prev = np.zeros(n)  # for the one-step surface
         self.v_eq_prev = np.zeros(n)
         self._first = True
+        # online changes: Y = int(D x') + int(K (x - x_d)) - int(h) of the measured state
+        self._varying = self._seed = self.configured_varying
+        self.Y = np.zeros(m)
+        self._x_prev = self._D_prev = self._K_prev = None
+        self._goal = None   # a set_target not yet taken
+        self._hist: list = []
         # this step's integrands, integrated over the interval to the next stamp (at the
         # next step, when that interval is measured)
         self._dx_prev = self._h_prev = None
@@ -176,6 +267,10 @@ class OpSpaceSMPC(Controller):
         self.switching.reset()
         self.predictor.reset()
         self._reset_state()
+        self.impedance_schedule.reset()
+        if self.limiter is not None:  # from the initial pose, at rest, toward the target
+            self.limiter.reset(self._x_of(meas.q), self.x_target)
+            self.x_d = self.limiter.p.copy()
         self.stack.reset(meas.q, self.model.kinematics(meas.q))
         if self.channel is not None:
             self.channel.reset(meas.q, meas.qd)
@@ -194,10 +289,17 @@ class OpSpaceSMPC(Controller):
     # -- the control law ------------------------------------------------------------------
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
         Ts, d, idx = self.Ts, self.d, self.idx
+        x_meas = self._x_of(meas.q)
         if not self._first:  # the integrals over the measured interval since the last step
             self.Ix += dt * self._dx_prev
             self.Ih += dt * self._h_prev
             self.qd_eq = self.qd_eq + dt * self.v_eq_prev
+        if self._seed:  # the first change: Y continues (4.3) as it stands
+            self.Y = self.D * self._dx(x_meas) + self.K * self.Ix - self.Ih
+            self._seed = False
+        elif self._varying and not self._first:
+            self.Y += self._D_prev * self._wrapped(x_meas - self._x_prev) \
+                + dt * (self._K_prev * self._dx_prev - self._h_prev)
         traj = self._predict(meas, dt)
         q, qd = traj[-1][0], traj[-1][1]
         kin = self.model.kinematics(q, qd)
@@ -208,8 +310,9 @@ class OpSpaceSMPC(Controller):
             x, J, Jd_qd = kin.x(idx), kin.J_task(idx), kin.Jd_qd_task(idx)
         xd = J @ qd
         h = self._h(meas)
+        if self._varying:  # this step's target, then gains (the QP task shares K, D)
+            self._advance_changes(meas.t, dt, x, xd)
         # integrals at the predicted time: measured part + predicted intermediate states
-        x_meas = self._x_of(meas.q)
         Ix, Ih = self.Ix.copy(), self.Ih + d * Ts * h
         for j in range(d):
             Ix += Ts * self._dx(self._x_of(traj[j][0]) if j else x_meas)
@@ -219,7 +322,12 @@ class OpSpaceSMPC(Controller):
         v_eq = self.stack.solve(state)
         self._fallback = self.stack.fallback
         # sliding variable; w: the joint rate the null-space surface compares
-        S, w = self._surface(state, Ix, Ih), traj[-1][-1]
+        if self._varying:
+            S = self._lead(state) + self.Y + self.D * self._wrapped(x - x_meas) \
+                + self.K * (Ix - self.Ix) - (Ih - self.Ih)
+        else:
+            S = self._surface(state, Ix, Ih)
+        w = traj[-1][-1]
         if self._first:
             self.qd_eq = w.copy()
             self.qd_prev, self.v_eq_prev = w.copy(), np.zeros(self.n)
@@ -238,7 +346,25 @@ class OpSpaceSMPC(Controller):
         s = self.signals
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
         s["qp_fallback"] = np.array([float(self._fallback)])
+        if self._varying:
+            self._x_prev, self._D_prev, self._K_prev = x_meas, self.D.copy(), self.K.copy()
+            self._hist.append((meas.t, self._D_prev, self._K_prev, self.x_d.copy()))
+            if self.configured_varying:
+                s["imp_K"], s["imp_D"], s["x_d"] = self._K_prev, self._D_prev, self.x_d.copy()
         return tau
+
+    def _advance_changes(self, t: float, dt: float, x: np.ndarray, xd: np.ndarray) -> None:
+        """The target (a new goal, the limiter) and the gain schedule at the step at ``t``
+        [s]; ``x``, ``xd``: the task state the step acts on."""
+        if self._goal is not None:
+            if self.limiter is not None:
+                self.limiter.goal = self._goal
+            else:
+                self.x_d = self._goal
+            self._goal = None
+        if self.limiter is not None:
+            self.x_d = self.limiter.step(dt).copy()
+        self.impedance_schedule.step(t, dt, self._dx(x), xd)
 
     # -- the parts that depend on the controller's order ----------------------------------
     def _predict(self, meas: Measurement, dt: float) -> np.ndarray:
@@ -254,6 +380,10 @@ class OpSpaceSMPC(Controller):
     def _surface(self, s: StepState, Ix: np.ndarray, Ih: np.ndarray) -> np.ndarray:
         """``S = M x' + D (x - x_d) + K int(x - x_d) - int(h)`` (4.3), before the offset."""
         return self.M * s.xd + self.D * s.dx + self.K * Ix - Ih
+
+    def _lead(self, s: StepState) -> np.ndarray:
+        """The surface's terms above the damping's order: ``M x'``."""
+        return self.M * s.xd
 
     def _torque(self, meas: Measurement, s: StepState, kin, v: np.ndarray,
                 dt: float) -> np.ndarray:
@@ -276,6 +406,13 @@ class OpSpaceSMPC(Controller):
         """``x - x_d`` (m,), with Euler-angle components wrapped to (-pi, pi]."""
         dx = x - self.x_d
         if not self._position_only:
+            dx[self._angle_rows] = wrap(dx[self._angle_rows])
+        return dx
+
+    def _wrapped(self, dx: np.ndarray) -> np.ndarray:
+        """A difference of task coordinates (m,) with its Euler-angle components wrapped."""
+        if not self._position_only:
+            dx = dx.copy()
             dx[self._angle_rows] = wrap(dx[self._angle_rows])
         return dx
 
@@ -308,3 +445,17 @@ class OpSpaceSMPC(Controller):
         except np.linalg.LinAlgError:
             y = np.linalg.lstsq(JJt, Js, rcond=1e-12)[0]
         return sigma + sigma0 - J.T @ y
+
+
+def _numeric(v) -> bool:
+    """A number or an array-like of numbers (not a bool, not a string)."""
+    try:
+        a = np.asarray(v)
+    except Exception:  # noqa: BLE001 - a ragged list
+        return False
+    return a.dtype.kind in "iuf"
+
+
+def _show(v):
+    """A value as an error message shows it."""
+    return v.tolist() if isinstance(v, np.ndarray) else v

@@ -30,6 +30,7 @@ import dataclasses
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..measurement import Measurement
 from ..model import RobotModel
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold
@@ -115,6 +116,16 @@ class OpSpaceSMPC3(OpSpaceSMPC):
     def _surface(self, s: StepState, Ix: np.ndarray, Ih: np.ndarray) -> np.ndarray:
         """``S = P x'' + Q x' + R (x - x_d) + T int(x - x_d) - int(h)`` (5.23)."""
         return self.P * s.xdd + self.Q * s.xd + self.R * s.dx + self.T * Ix - Ih
+
+    def _lead(self, s: StepState) -> np.ndarray:
+        """The surface's terms above the damping's order: ``P x'' + Q x'``."""
+        return self.P * s.xdd + self.Q * s.xd
+
+    def set_impedance(self, K=None, D=None, ramp: float = 0.5, budget: float = 0.0) -> None:
+        """Not at order 3: the energy rule (the tank of a 2nd-order spring) does not hold
+        for the 3rd-order impedance; :meth:`set_target` works."""
+        raise ConfigError(f"{self.name}.set_impedance", "K/D", "not supported by the "
+                          "3rd-order controller (use opspace_smpc for online gain changes)")
 
     def _torque(self, meas: Measurement, s: StepState, kin, v: np.ndarray,
                 dt: float) -> np.ndarray:

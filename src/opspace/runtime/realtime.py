@@ -122,16 +122,20 @@ class TaskErrorClip:
     end-effector's measured position (the translational task coordinates only): the
     controller sees ``x + e_max (x_d - x) / |x_d - x|`` while it is farther. Inactive for a
     controller without ``x_d`` and ``idx`` (its task coordinates). The controller's own
-    target is kept as its ``x_d_target`` (and put back by :meth:`restore`)."""
+    target is kept as its ``x_d_target`` (and put back by :meth:`restore`). A controller
+    with a target rate limiter (``limiter``, :meth:`set_target`) gets the clipped target as
+    the limiter's goal: its ``x_d`` is the limiter's output, which the clip must not
+    overwrite."""
 
     def __init__(self, controller: Controller, e_max: float | None):
         self.c = controller
         idx = getattr(controller, "idx", None)
         # the target as built: kept on the controller (``x_d_target``) the first time, so a
         # second clip on the same controller does not take a clipped target for the true one
+        self.limited = getattr(controller, "limiter", None) is not None
         x_d = getattr(controller, "x_d_target", None)
         if x_d is None:
-            x_d = getattr(controller, "x_d", None)
+            x_d = getattr(controller, "x_target" if self.limited else "x_d", None)
         self.applies = e_max is not None and idx is not None and x_d is not None
         if self.applies:
             idx = np.asarray(idx, dtype=int)
@@ -156,13 +160,19 @@ class TaskErrorClip:
         if clipped:
             target[self.pos] = x + self.e_max * e / dist
             self.active_periods += 1
-        self.c.x_d = target
+        self._set(target)
         return clipped
+
+    def _set(self, target: np.ndarray) -> None:
+        if self.limited:
+            self.c.set_target(target)
+        else:
+            self.c.x_d = target
 
     def restore(self) -> None:
         """Give the controller its own target back."""
         if self.applies:
-            self.c.x_d = self.x_d.copy()
+            self._set(self.x_d.copy())
 
 
 class HoldLaw:

@@ -207,7 +207,9 @@ def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
                  ctrl_time=a["compute"][sel], meta=meta)
     imp = sc.build().impedance
     if imp is not None:
-        attach_reference(res, _ModelOnly(model), imp, float(t[0]))
+        hist = getattr(c, "impedance_history", None)  # gains and target that varied
+        attach_reference(res, _ModelOnly(model), imp, float(t[0]),
+                         history=hist() if hist is not None else None)
     return res
 
 

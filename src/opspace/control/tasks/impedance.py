@@ -25,7 +25,10 @@ from .base import StepState, Task, _check_order, _need
 
 
 class ImpedanceTask(Task):
-    """M, D, K: (m,) diagonal task impedance [kg, N s/m, N/m] (or the angular analogues)."""
+    """M, D, K: (m,) diagonal task impedance [kg, N s/m, N/m] (or the angular analogues).
+
+    A float array given is held, not copied: a controller that changes its gains online
+    (:class:`~opspace.control.impedance_schedule.ImpedanceSchedule`) updates it in place."""
 
     name = "impedance"
 
