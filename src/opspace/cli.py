@@ -58,6 +58,7 @@ examples:
                                             a Monte-Carlo study of the truth (Dask)
   opspace tune fig4_1_smpc_posture --trials 20 --draws 4 --duration 1
                                             gains searched by Optuna over such draws
+  opspace identify impedance_wrench         the apparent M, D, K per axis from force pulses
 
 """ + EXIT_CODES_HELP
 
@@ -125,6 +126,9 @@ def _parser() -> argparse.ArgumentParser:
     from .cli_tune import add_parser as add_tune
 
     add_tune(sub)
+    from .cli_identify import add_parser as add_identify
+
+    add_identify(sub)
     from .runtime.cli_runtime import add_parsers
 
     add_parsers(sub)
@@ -301,6 +305,12 @@ def cmd_tune(a) -> int:
     return tune(a)
 
 
+def cmd_identify(a) -> int:
+    from .cli_identify import cmd_identify as identify
+
+    return identify(a)
+
+
 def cmd_serve(a) -> int:
     from .runtime.cli_runtime import cmd_serve as serve
 
@@ -314,7 +324,7 @@ def cmd_rt(a) -> int:
 
 
 COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show, "sweep": cmd_sweep,
-            "tune": cmd_tune, "serve": cmd_serve, "rt": cmd_rt}
+            "tune": cmd_tune, "identify": cmd_identify, "serve": cmd_serve, "rt": cmd_rt}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .identify import fit_response
+from .model import TASK_COORDINATES
 from .result import Result
 from .verdict import assess
 
@@ -65,6 +67,67 @@ def constraint_metrics(res: Result, cons: dict) -> dict:
     return out
 
 
+def asked_impedance(res: Result) -> dict | None:
+    """The asked task impedance of a run: ``{"M", "D", "K", "P" (or None), "x_d"}``, (m,)
+    each on the reference's coordinates, or None (not an op-space impedance run).
+
+    From ``meta["impedance"]`` when the run stored it, else from the scenario's controller
+    section (``opspace_smpc``: M, D, K; ``opspace_smpc3``: P, Q, R, T as P, M, D, K; x_d
+    none: the initial pose); None too when the section schedules its gains or rate-limits
+    its target (``schedule``, ``target_v_max``, ``target_a_max``)."""
+    if res.meta.get("reference_coordinate") != "task":
+        return None
+    idx = np.asarray(res.meta["reference_idx"], dtype=int)
+    m = idx.size
+    stored = res.meta.get("impedance")
+    if stored is None:
+        c = (res.meta.get("scenario") or {}).get("controller") or {}
+        keys = {"opspace_smpc": ("M", "D", "K", None),
+                "opspace_smpc3": ("Q", "R", "T", "P")}.get(c.get("type"))
+        if keys is None or any(k is not None and k not in c for k in keys):
+            return None
+        if c.get("schedule") or c.get("target_v_max") is not None or \
+                c.get("target_a_max") is not None:
+            return None  # gains or target that vary: no one constant impedance was asked
+        stored = {"M": c[keys[0]], "D": c[keys[1]], "K": c[keys[2]],
+                  "P": c[keys[3]] if keys[3] else None, "x_d": c.get("x_d")}
+    out = {k: None if stored.get(k) is None else
+           np.broadcast_to(np.asarray(stored[k], dtype=float), (m,)).copy()
+           for k in ("M", "D", "K", "P", "x_d")}
+    if out["x_d"] is None:
+        out["x_d"] = res.pose[0, idx]
+    return out
+
+
+def identified_impedance(res: Result) -> dict | None:
+    """The apparent impedance of a run under its own wrench (:mod:`opspace.identify`):
+    per position axis with a non-zero force, the least-squares ``M, D, K`` against the
+    asked, fitted on the logged pose and wrench from the impedance's start
+    (``meta["reference_t_start"]``, else the constraints' ``t_start``, else 0). None when
+    the run applied no force or has no op-space impedance."""
+    asked = asked_impedance(res)
+    if asked is None:
+        return None
+    idx = np.asarray(res.meta["reference_idx"], dtype=int)
+    cols = [i for i in range(idx.size) if idx[i] < 3]
+    t_start = res.meta.get("reference_t_start")
+    if t_start is None:
+        t_start = (res.meta.get("constraints") or {}).get("t_start", res.t[0])
+    if t_start is None:  # the impedance never started
+        return None
+    k0 = int(np.searchsorted(res.t, t_start - 1e-9 * res.Ts))
+    h = res.wrench[k0:, idx[cols]] if cols else np.zeros((0, 0))
+    if not cols or len(res.t) - k0 < 12 or not np.any(h != 0):
+        return None
+    sub = {k: None if v is None else v[cols] for k, v in asked.items()}
+    fits = fit_response(res.t[k0:], res.pose[k0:, idx[cols]], h, sub,
+                        [TASK_COORDINATES[i] for i in idx[cols]], targets=sub["x_d"])
+    return {"fit": "least squares of the once-integrated impedance equation over the run's "
+                   "own wrench and pose (x' by central differences, the rest position "
+                   "fitted: equilibrium_m; the asked target: target_m)",
+            "t_start": float(res.t[k0]), "axes": [f.to_dict() for f in fits]}
+
+
 def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0) -> dict:
     """All metrics as a JSON-ready dict (lists per axis/joint)."""
     T = float(res.t[-1] - res.t[0]) + res.Ts
@@ -98,6 +161,9 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         "ctrl_step_p99_us": float(np.percentile(ct, 99)),
         "sim_s_per_wall_s": T / wall if wall > 0 else None,
     }
+    ident = identified_impedance(res)
+    if ident is not None:
+        out["identified_impedance"] = ident
     out["events"] = len(res.meta.get("events", []))
     out["verdict"] = assess(res, out)
     return out
