@@ -209,9 +209,10 @@ def test_the_numeric_cli_options_are_found():
 
 
 TEXTS = ["-3", "0", "-0.0", "2.5", "nan", "inf", "-inf", "1e300", "1e400", "abc", "true", ""]
-#: commands that run in real time against a robot: only their refused values are run here
-#: (an accepted one would start a real-time loop); tests/test_runtime.py runs them
-REALTIME = ("serve", "rt")
+#: commands whose accepted values start a long run: only their refused values are run here
+#: (an accepted one would start a real-time loop, an identification or a tuning study);
+#: tests/test_runtime.py, tests/test_identify.py and tests/test_tune.py run them
+REALTIME = ("serve", "rt", "identify", "tune")
 
 
 def _accepts(cmd: str, opt: str, text: str) -> bool:
@@ -239,7 +240,7 @@ def test_every_numeric_cli_option(capsys, tmp_path, cmd, opt, text):
         good = math.isfinite(float(text)) and float(text) > 0 and float(text) < 1e6
     except ValueError:
         good = False
-    if good and cmd not in REALTIME:  # (a real-time command here was given a refused one)
+    if good and cmd not in REALTIME:  # (a long command here was given a refused one)
         assert code == 0, err
     else:
         assert code == 2 and _one_line(err), err
