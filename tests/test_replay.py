@@ -310,9 +310,11 @@ def test_page_scripts_run_under_node(wrench_run, tmp_path):
         "global.MeshCat = {Viewer: function () {\n"
         "  this.handle_command_bytearray = (b) => sent.push(Buffer.from(b).toString('hex'));"
         "}};\n"
-        "global.document = {getElementById: (id) => id === 'meshcat-pane' ? {} : "
+        "global.document = {body: {dataset: {}}, getElementById: (id) => id === "
+        "'meshcat-pane' ? {} : "
         f"{{textContent: require('fs').readFileSync({str(tmp_path / 'c.json')!r}, 'utf8')}}}};\n"
-        + scripts[1] + "\nconsole.log(JSON.stringify(sent));\n")
+        + scripts[1] + "\nconsole.log(JSON.stringify(sent));\n"
+        "if (document.body.dataset.replayApplied !== String(sent.length)) process.exit(3);\n")
     (tmp_path / "c.json").write_text(blob, encoding="utf-8")
     (tmp_path / "loader.js").write_text(stub, encoding="utf-8")
     out = subprocess.run(["node", str(tmp_path / "loader.js")], check=True, timeout=60,
