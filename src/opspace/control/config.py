@@ -48,6 +48,7 @@ from ..model import RobotModel, task_indices
 from ..schema import MAX_DELAY_STEPS, Field, N, _check_value, validate_section
 from .base import Controller
 from .filtered_channel import ACCELERATION_SOURCES, FL_REFERENCES, FilteredTorqueChannel
+from .friction_compensation import FRICTION_VELOCITIES, FrictionCompensation
 from .inverse_dynamics import InverseDynamicsController
 from .joint_limits import JointLimits
 from .joint_smc import JointSMC
@@ -312,6 +313,26 @@ class ControllerConfig:
 @keyword_config
 class FrictionCompensationParams(ControllerConfig):
     friction_compensation: bool = param("bool", False, "add the model's friction torque")
+    friction_velocity: str = param(
+        "str", "model", "at which velocity the compensation is evaluated: model (the "
+        "predicted, the thesis's), or desired (the velocity the controller plans, qd_eq, "
+        "with a smooth sign: a feed-forward that cannot ring with the delay; opspace_smpc "
+        "without a filtered channel)", choices=FRICTION_VELOCITIES)
+    friction_band: float = param("float", 0.05, "with friction_velocity = desired: the "
+                                 "smooth sign's width tanh(v / band) [rad/s]",
+                                 check="positive", maximum=1e3)
+
+    def _friction(self, p, model, ctx, supported: bool):
+        """The compensation of the section ``p`` (None: off); ``supported``: whether this
+        controller can evaluate it at its planned velocity."""
+        if not p["friction_compensation"]:
+            return None
+        if p["friction_velocity"] == "desired" and not supported:
+            raise ScenarioError(f"{ctx.path}.friction_velocity", "desired",
+                                "only opspace_smpc without a filtered channel plans the "
+                                "velocity it is evaluated at; use model here")
+        return FrictionCompensation(model.friction_params, p["friction_velocity"],
+                                    p["friction_band"])
 
 
 @keyword_config
@@ -393,6 +414,11 @@ class FLParams(ControllerConfig):
             raise ScenarioError("model.filter", "none", "a filter-aware controller needs "
                                 "a filter model: give plant.filter (model.filter = "
                                 "\"plant\" takes it) or model.filter")
+        if friction and model.friction is None:
+            raise ScenarioError(f"{ctx.path}.friction_compensation", True,
+                                "the controller's model has no friction (model.friction = "
+                                "'none'): set model.friction = 'scaled' or this false")
+        self._friction(p, model, ctx, supported=False)  # "desired" is refused here
         try:
             return FilteredTorqueChannel(model, ctx.Ts, ctx.filter_model, delay=delay,
                                          method=p["fl_method"],
@@ -564,8 +590,9 @@ class InverseDynamicsConfig(FrictionCompensationParams, JointTargetParams, Joint
         qf = joint_target(p, model, ctx)
         check_impedance(ctx, ("1", "kv", "kp"), 1.0, p["kv"], p["kp"], p)
         ref = JointReference(qf, kind=p["reference"], duration=p["reference_duration"])
+        fc = self._friction(p, model, ctx, supported=False)
         ctrl = InverseDynamicsController(model, ctx.Ts, p["kp"], p["kv"], ref,
-                                         friction_compensation=p["friction_compensation"])
+                                         friction_compensation=fc is not None)
         n = model.n
 
         def forcing(t):
@@ -603,7 +630,8 @@ class JointSMCConfig(SMCParams, FilterTrackingParams, JointTargetParams, JointIm
         sw, limits, delay = self._smc_parts(p, model, ctx)
         ctrl = JointSMC(model, ctx.Ts, p["Bb"], p["Cb"], p["Gb"], ref, sw, ismc=p["ismc"],
                         delay=delay, prediction=p["prediction"], limits=limits,
-                        solver=p["solver"], friction_compensation=p["friction_compensation"],
+                        solver=p["solver"],
+                        friction_compensation=self._friction(p, model, ctx, False) is not None,
                         channel=self._maybe_channel(p, model, ctx, delay))
 
         def forcing(t):
@@ -825,7 +853,8 @@ class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
                            l1=p["l1"], l2=p["l2"], locked=locked,
                            limits=limits, delay=delay, prediction=p["prediction"],
                            solver=p["solver"], formulation=p["formulation"],
-                           friction_compensation=p["friction_compensation"],
+                           friction_compensation=self._friction(
+                               p, model, ctx, supported=p["torque_filter"] == "ignore"),
                            use_wrench=p["use_wrench"], ismc=p["ismc"],
                            extra_tasks=build_tasks(p["tasks"], model, ctx.Ts,
                                                    f"{ctx.path}.tasks"),

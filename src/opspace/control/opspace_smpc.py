@@ -53,6 +53,7 @@ from ..measurement import Measurement
 from ..model import RobotModel
 from .base import Controller
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold, wrap
+from .friction_compensation import FrictionCompensation
 from .impedance_schedule import ImpedanceSchedule
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
@@ -82,6 +83,9 @@ class OpSpaceSMPC(Controller):
     locked : 0-based indices of joints held at their initial angle.
     limits : JointLimits or None. delay, prediction : the delay the controller knows and the
     predictor ("none", "euler", "zoh"). use_wrench : take the measured wrench into account.
+    friction_compensation : False/None (none), True (the model's friction at the predicted
+    velocity) or a :class:`~.friction_compensation.FrictionCompensation` (e.g. at the
+    planned velocity ``qd_eq``); used without a filtered channel (the channel has its own).
     extra_tasks, extra_constraints : further :class:`Task` / :class:`EqualityConstraint`
     objects composed into the QP (e.g. a posture task at priority 3).
     schedule : gain changes ``(t [s], K (m,) or None, D (m,) or None, ramp [s], budget [J])``
@@ -107,7 +111,8 @@ class OpSpaceSMPC(Controller):
                  Q2: float = 1.0, hold_orientation: bool = True, l1: float = 3.0,
                  l2: float = 2.0, locked=(), limits: JointLimits | None = None,
                  delay: int = 0, prediction: str = "none", solver: str = "daqp",
-                 formulation: str = "hierarchical", friction_compensation: bool = False,
+                 formulation: str = "hierarchical",
+                 friction_compensation: bool | FrictionCompensation | None = False,
                  use_wrench: bool = True, ismc: bool = True,
                  extra_tasks: tuple[Task, ...] = (),
                  extra_constraints: tuple[EqualityConstraint, ...] = (),
@@ -159,8 +164,12 @@ class OpSpaceSMPC(Controller):
             lexicographic=(formulation == "hierarchical"
                            and self.Q1 >= 1e12 * self.Q2 * Ts * Ts))
         self._share_events(self.stack)
-        self.friction_compensation, self.use_wrench, self.ismc = (friction_compensation,
-                                                                  use_wrench, ismc)
+        if isinstance(friction_compensation, bool):
+            friction_compensation = (FrictionCompensation(model.friction_params)
+                                     if friction_compensation else None)
+        #: the friction torque added (None: none)
+        self.friction_compensation = friction_compensation
+        self.use_wrench, self.ismc = use_wrench, ismc
         self._position_only = bool(np.all(self.idx < 3))
         self._angle_rows = self.idx >= 3
         self._z = np.zeros((2, self.n))
@@ -394,8 +403,8 @@ class OpSpaceSMPC(Controller):
         ch = self.channel
         if ch is None:
             tau = self.model.inverse_dynamics(q, qd, v)
-            if self.friction_compensation:
-                tau = tau + self.model.friction_torque(q, qd)
+            if self.friction_compensation is not None:
+                tau = tau + self.friction_compensation.torque(q, qd, self.qd_eq)
             return tau if ext is None else tau - ext
         qdd, x3 = ch.state(q, qd, meas.q, meas.qd, dt, ext=ext)
         tau = ch.torque_for_jerk(q, qd, qdd, x3, ch.jerk_for_acceleration(q, qd, qdd, v, dt))
