@@ -76,6 +76,9 @@ def test_scenario_rules_for_obstacles():
     with pytest.raises(ScenarioError, match=r"plant.obstacles\[0\].colour.*unknown key"):
         load_scenario("contact_wall_press", ["plant.obstacles=[{type=\"box\", center=[0, 0, "
                                              "0], half_size=[1, 1, 1], colour=1}]"])
+    # obstacles without the end-effector's collision sphere: nothing would touch them
+    with pytest.raises(ScenarioError, match="plant.ee_radius.*> 0 with plant.obstacles"):
+        load_scenario("contact_wall_press", ["plant.ee_radius=0.0"])
     data = load_scenario("contact_wall_press").data["plant"]
     assert data["obstacles"][0]["euler"] == [0.0, 0.0, 0.0]  # the default filled in
 

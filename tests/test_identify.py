@@ -178,3 +178,15 @@ def test_without_the_wrench_measured_the_smc_rejects_the_force():
     ident = identify("impedance_wrench", ["plant.measurement.wrench='none'"], axes=["x"],
                      hold=0.4)
     assert ident.secant[0] > 5 * 200.0
+
+
+
+def test_a_run_too_short_for_the_fit_keeps_its_metrics():
+    """13 steps of a 3rd-order run with a force: too few samples for its 5 coefficients; the
+    fit is left out, the metrics (and the verdict) are there (once a ValueError lost them)."""
+    from opspace.simulate import run_scenario
+
+    res, _ = run_scenario("fig5_13_smpc3", ["duration=0.013",
+                                            "plant.wrench.value=[1.0, 0, 0, 0, 0, 0]"])
+    m = res.meta["metrics"]
+    assert "verdict" in m and "identified_impedance" not in m

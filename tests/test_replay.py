@@ -357,7 +357,7 @@ def test_a_real_headless_browser_renders_the_replay(tmp_path):
                  "--quiet", "--no-plots", "--replay"]) == 0
     page = tmp_path / "replay.html"
     _, commands = read_replay(page)
-    flags = [_browser(), "--no-sandbox", "--use-angle=swiftshader",
+    flags = [_browser(), "--headless", "--no-sandbox", "--use-angle=swiftshader",
              "--enable-unsafe-swiftshader", "--window-size=800,600",
              "--virtual-time-budget=3000"]
     dom = subprocess.run([*flags, "--dump-dom", page.as_uri()], capture_output=True,

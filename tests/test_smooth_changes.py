@@ -321,3 +321,55 @@ def test_scenario_schedule_is_the_step_api():
     np.testing.assert_array_equal(ka, hb[2])
     assert np.all(hb[2][-1] > 300.0)  # the change is under way (the tank sets its pace)
     np.testing.assert_allclose(ra.tau_cmd, rb.tau_cmd, rtol=0, atol=1e-6)
+
+
+# -- the history and the reset (review findings) -------------------------------------------
+def test_the_history_is_found_behind_wrappers():
+    from opspace.simulate import impedance_history
+
+    class Inner:
+        def impedance_history(self):
+            return "history"
+
+    class Wrapper:  # ObservedWrench, the experiment: the controller they wrap is .inner
+        def __init__(self, inner):
+            self.inner = inner
+
+    assert impedance_history(Wrapper(Wrapper(Inner()))) == "history"
+    assert impedance_history(Wrapper(object())) is None
+
+
+def _stepped(name: str, steps: int, each=None):
+    from opspace.measurement import Measurement
+
+    sc = Scenario(load_raw(name)[0])
+    c = sc.build().controller
+    q = np.asarray(sc.data["robot"]["q0"], dtype=float)
+    c.reset(Measurement(t=0.0, q=q, qd=np.zeros(c.n)))
+    for k in range(steps):
+        if each is not None:
+            each(c)
+        c.step(Measurement(t=(k + 1) * sc.data["Ts"], q=q, qd=np.zeros(c.n)))
+    return c, q
+
+
+def test_re_setting_the_same_target_every_period_does_not_grow_the_history():
+    # the runtime's task-error clip calls set_target every period: run-length history
+    x_d = [None]
+
+    def same(c):
+        x_d[0] = x_d[0] if x_d[0] is not None else np.array(c.x_d, dtype=float)
+        c.set_target(x_d[0])
+
+    c, _ = _stepped("impedance_wrench", 60, same)
+    assert len(c.impedance_history()[0]) == 1
+
+
+def test_a_pending_set_target_is_taken_at_a_reset():
+    from opspace.measurement import Measurement
+
+    c, q = _stepped("impedance_wrench", 3)
+    goal = np.array(c.x_d, dtype=float) + [0.01, 0.0, 0.0]
+    c.set_target(goal)  # not taken yet: no step since
+    c.reset(Measurement(t=0.0, q=q, qd=np.zeros(c.n)))
+    np.testing.assert_array_equal(c.x_d, goal)

@@ -32,6 +32,16 @@ writes OUT/identify.json and OUT/identify.png (measured vs ideal response per ax
 exit codes: 0 done, 1 unexpected error, 2 bad input (one line)"""
 
 
+def _nonnegative_seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds >= 0")
+    return v
+
+
 def add_parser(sub) -> argparse.ArgumentParser:
     """Add the ``identify`` subcommand to an argparse subparsers object; return it."""
     p = sub.add_parser("identify", help="identify the apparent M, D, K per task axis with "
@@ -48,7 +58,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--hold", type=_seconds, metavar="S", default=None,
                    help="each pulse is on for S seconds, then off for S (default: 4 time "
                         "constants of the asked model's slowest pole, 0.2 to 5 s)")
-    p.add_argument("--t-first", type=_seconds, metavar="S", default=None,
+    p.add_argument("--t-first", type=_nonnegative_seconds, metavar="S", default=None,
                    help="time of the first pulse, where the fit starts [s] (default: the "
                         "hold time, the start's transient settled)")
     p.add_argument("--out", metavar="DIR",

@@ -353,7 +353,9 @@ def identify(scenario: str | None = None, overrides: Sequence[str] = (),
     from .schema import MAX_STEPS
 
     if steps > MAX_STEPS:
-        raise ScenarioError("--hold", hold, f"the run ({exc.duration:g} s) exceeds "
+        field, value = (("--t-first", t_first) if t_first > 2 * hold * len(ax)
+                        else ("--hold", hold))
+        raise ScenarioError(field, value, f"the run ({exc.duration:g} s) exceeds "
                             f"{MAX_STEPS} control steps; shorten it or use fewer axes")
     x_d = target_of(imp, built.plant.wrench)
     built.plant.wrench = Wrench(function=exc)

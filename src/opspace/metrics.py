@@ -117,8 +117,9 @@ def identified_impedance(res: Result) -> dict | None:
         return None
     k0 = int(np.searchsorted(res.t, t_start - 1e-9 * res.Ts))
     h = res.wrench[k0:, idx[cols]] if cols else np.zeros((0, 0))
-    if not cols or len(res.t) - k0 < 12 or not np.any(h != 0):
-        return None
+    order = 3 if asked.get("P") is not None else 2
+    if not cols or len(res.t) - k0 < 3 * (order + 2) or not np.any(h != 0):
+        return None  # too short for the fit's coefficients (3 samples each), or no force
     sub = {k: None if v is None else v[cols] for k, v in asked.items()}
     fits = fit_response(res.t[k0:], res.pose[k0:, idx[cols]], h, sub,
                         [TASK_COORDINATES[i] for i in idx[cols]], targets=sub["x_d"])
@@ -161,7 +162,10 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         "ctrl_step_p99_us": float(np.percentile(ct, 99)),
         "sim_s_per_wall_s": T / wall if wall > 0 else None,
     }
-    ident = identified_impedance(res)
+    try:  # an optional fit: its failure must not cost the run its metrics
+        ident = identified_impedance(res)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        ident = {"error": f"{type(exc).__name__}: {exc}"}
     if ident is not None:
         out["identified_impedance"] = ident
     out["events"] = len(res.meta.get("events", []))

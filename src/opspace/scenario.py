@@ -352,6 +352,9 @@ def validate(raw: dict) -> dict:
     require(not plant["obstacles"] or plant["engine"] == "mujoco", "plant.obstacles",
             f"{len(plant['obstacles'])} obstacle(s)", "needs plant.engine = mujoco: the own "
             "plant has no contact")
+    require(not plant["obstacles"] or plant["ee_radius"] > 0, "plant.ee_radius",
+            plant["ee_radius"], "> 0 with plant.obstacles: the sphere is the end-effector's "
+            "only collision shape (without it the arm passes through every obstacle)")
     require(plant["ee_radius"] == 0.0 or plant["engine"] == "mujoco", "plant.ee_radius",
             plant["ee_radius"], "needs plant.engine = mujoco: the own plant has no contact "
             "(or 0.0)")

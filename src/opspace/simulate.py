@@ -86,10 +86,9 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
                  signals={k_: v[sl] for k_, v in signals.items()}, meta=info, error=error)
     if impedance is not None and k > 1:
         try:
-            history = getattr(controller, "impedance_history", None)
             attach_reference(res, plant, impedance,
                              getattr(controller, "t_impedance", 0.0),
-                             history=history() if history is not None else None)
+                             history=impedance_history(controller))
         except Exception as exc:  # noqa: BLE001 - keep the run without its reference
             res.meta["events"].append({"t": float(res.t[-1]), "kind": "no_reference",
                                        "detail": f"{type(exc).__name__}: {exc}"})
@@ -104,6 +103,21 @@ def _coordinates(plant: PlantProtocol, imp: ImpedanceModel, q, qd):
     kin = plant.model.kinematics(q, qd)
     return (np.concatenate([kin.p, kin.theta])[idx],
             np.concatenate([kin.J[:3] @ qd, kin.JA @ qd])[idx])
+
+
+def impedance_history(controller):
+    """The gains and target history ``(t, D, K, x_d)`` of the innermost controller of a
+    wrapper chain (ObservedWrench, the experiment: ``inner``), or None if they never
+    varied (or the controller keeps none)."""
+    for _ in range(10):
+        hist = getattr(type(controller), "impedance_history", None)
+        if hist is not None:
+            return controller.impedance_history()
+        inner = getattr(controller, "inner", None)
+        if inner is None:
+            return None
+        controller = inner
+    return None
 
 
 def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel,

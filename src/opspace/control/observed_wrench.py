@@ -19,7 +19,7 @@ Rows (``rows``): "all" hands the controller the whole estimated wrench; "force" 
 force rows (the moments zero). What is left of the model's error in the residual after the
 bias is a phantom wrench (:func:`opspace.observer_study.phantom_stiffness`); a controller
 that feeds ``J^T h`` forward (op-space SMPC without a filter model) takes its moment rows,
-which a position-only task impedance does not need, as torque. Measured on
+which a position-only task impedance does not need, as torque. Measured once by hand on
 ``impedance_wrench`` with ``N_hat = 0.9 N``: "all" ends in the end stops (the wrist's
 joints 5 and 7 leave first, at ~1.1 s), "force" keeps the run (its stiffness still off by
 the phantom force).
@@ -65,6 +65,9 @@ class ObservedWrench(Controller):
             raise ValueError(f"filter_dc = {filter_dc!r}: one of {', '.join(self.FILTER_DC)}")
         self.filter_model = filter_model  # as given
         if filter_model is not None and filter_dc == "unit":
+            if np.asarray(filter_model[0], dtype=float)[-1] == 0:
+                raise ValueError("filter_dc = 'unit': the filter model has zero DC gain "
+                                 "(num[-1] = 0)")
             num, den = (np.atleast_1d(np.asarray(c, dtype=float)) for c in filter_model)
             filter_model = (num * (den[-1] / num[-1]), den)  # DC gain num(0) / den(0) = 1
         super().__init__(inner.model, inner.Ts)

@@ -247,7 +247,8 @@ class OpSpaceSMPC(Controller):
 
     def impedance_history(self):
         """``(t (N,), D (N, m), K (N, m), x_d (N, m))``: the gains and target in force from
-        each step's stamp on, since they first varied; None if they never did."""
+        each step's stamp on (an entry only where one of them changed), since they first
+        varied; None if they never did."""
         if not self._hist:
             return None
         t, D, K, x = zip(*self._hist, strict=True)
@@ -275,6 +276,10 @@ class OpSpaceSMPC(Controller):
     def _reset(self, meas: Measurement) -> None:
         self.switching.reset()
         self.predictor.reset()
+        if self._goal is not None and self.limiter is None:
+            # a set_target not yet taken is taken now (a target persists across a reset; the
+            # gains restart from the built ones)
+            self.x_d = self._goal.copy()
         self._reset_state()
         self.impedance_schedule.reset()
         if self.limiter is not None:  # from the initial pose, at rest, toward the target
@@ -357,7 +362,13 @@ class OpSpaceSMPC(Controller):
         s["qp_fallback"] = np.array([float(self._fallback)])
         if self._varying:
             self._x_prev, self._D_prev, self._K_prev = x_meas, self.D.copy(), self.K.copy()
-            self._hist.append((meas.t, self._D_prev, self._K_prev, self.x_d.copy()))
+            last = self._hist[-1] if self._hist else None
+            if last is None or not (np.array_equal(last[1], self._D_prev)
+                                    and np.array_equal(last[2], self._K_prev)
+                                    and np.array_equal(last[3], self.x_d)):
+                # run-length: a step is kept only when something changed (a runtime that
+                # re-sets the same target every period does not grow it)
+                self._hist.append((meas.t, self._D_prev, self._K_prev, self.x_d.copy()))
             if self.configured_varying:
                 s["imp_K"], s["imp_D"], s["x_d"] = self._K_prev, self._D_prev, self.x_d.copy()
         return tau

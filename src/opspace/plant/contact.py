@@ -28,8 +28,9 @@ parameters, the contact wrench on the end-effector, and the geometry's own dista
   - ``FRICTION_TIMECONST`` = 1 s: in MuJoCo's convex soft-contact model a sliding contact,
     whose friction "wants" to stop it faster than the cone allows, has its normal force
     raised to widen the cone; with the friction directions as stiff as the normal one
-    (solreffriction = solref, MuJoCo's default) the wiping press of 3 N read 40-170 N and
-    the sphere hopped along the table (20 contact starts in 1 s); a lower ``impratio``
+    (solreffriction = solref, MuJoCo's default) the wiping press of 3 N read up to 157 N
+    and the sphere hopped along the table (8 contact starts; ``wiping_friction_as_normal``
+    in benchmarks/results/contact.json); a lower ``impratio``
     (0.01) tamed the normal force only by giving up Coulomb's law (friction ratio 0.26 for
     mu = 0.5). A slow friction reference (``a_ref = -2 v_t / 1 s``) asks little of the
     sliding contact: the normal force stayed within 2.7-3.4 N and the friction at exactly

@@ -175,7 +175,7 @@ def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
     simulation (``pose`` from the controller's model: the measured joints' end-effector).
     None if the controller never ran."""
     from ..result import Result
-    from ..simulate import attach_reference
+    from ..simulate import attach_reference, impedance_history
 
     log = runner.log
     if log is None or runner.sup is None or runner.sup.phase == "warmup":
@@ -207,9 +207,8 @@ def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
                  ctrl_time=a["compute"][sel], meta=meta)
     imp = sc.build().impedance
     if imp is not None:
-        hist = getattr(c, "impedance_history", None)  # gains and target that varied
         attach_reference(res, _ModelOnly(model), imp, float(t[0]),
-                         history=hist() if hist is not None else None)
+                         history=impedance_history(c))  # gains and target that varied
     return res
 
 
