@@ -190,3 +190,25 @@ def test_a_run_too_short_for_the_fit_keeps_its_metrics():
                                             "plant.wrench.value=[1.0, 0, 0, 0, 0, 0]"])
     m = res.meta["metrics"]
     assert "verdict" in m and "identified_impedance" not in m
+
+
+def test_a_failed_identification_run_is_kept_and_exits_1(tmp_path, capsys, monkeypatch):
+    """A run that fails (here: made to report a divergence) is not bad input: its result is
+    saved in OUT and the exit code is 1, with one line on stderr."""
+    import importlib
+
+    sim_mod = importlib.import_module("opspace.simulate")  # the module (opspace.simulate is
+    real = sim_mod.simulate                                # also the package's function)
+
+    def failing(*args, **kwargs):
+        res = real(*args, **kwargs)
+        res.meta.update(success=False, message="plant state diverged at t = 0.1 s")
+        return res
+
+    monkeypatch.setattr(sim_mod, "simulate", failing)  # identify imports it when called
+    a = _args(["impedance_wrench", "--axes", "y", "--hold", "0.2", "--out", str(tmp_path),
+               "--quiet", "--no-plots"])
+    assert cmd_identify(a) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "diverged" in err
+    assert (tmp_path / "result.npz").is_file() and not (tmp_path / "identify.json").exists()

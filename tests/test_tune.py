@@ -168,7 +168,7 @@ def test_bad_options_one_line(tmp_path, capsys, extra, names):
     assert tune_main([*BASE, "--out", str(out), *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("opspace: error:") and "\n" not in err and names in err, err
-    assert not (out / "tune.json").exists()
+    assert not out.exists()  # bad input writes nothing, not even the folder
 
 
 def test_no_default_space_is_one_line(tmp_path, capsys):

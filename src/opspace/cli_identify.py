@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -120,7 +121,7 @@ def table(ident) -> str:
 
 def cmd_identify(a) -> int:
     """Run ``opspace identify`` with parsed arguments ``a``; return the exit code."""
-    from .identify import identify, plot
+    from .identify import IdentificationFailed, identify, plot
 
     axes, amp = _axes(a.axes), _amplitudes(a.amplitude)
     name = a.scenario or DEFAULT_SCENARIO
@@ -142,6 +143,11 @@ def cmd_identify(a) -> int:
         if created and not any(out.iterdir()):
             out.rmdir()
         raise
+    except IdentificationFailed as exc:  # the run failed: keep it, exit 1
+        exc.result.save(out)
+        print(f"opspace: {exc}; the run is in {out} (result.npz, result.json)",
+              file=sys.stderr)
+        return 1
     e = ident.excitation
     print(f"scenario {ident.scenario}: force pulses of "
           + ", ".join(f"{amp_:.3g} N on {ax_}" for amp_, ax_ in

@@ -44,6 +44,15 @@ DEFAULT_DISPLACEMENT = 0.05
 COEFFICIENTS = {2: ("K", "D", "M"), 3: ("K", "D", "M", "P")}
 
 
+class IdentificationFailed(RuntimeError):
+    """The identification run itself failed (diverged, lost, an error in a step): not a
+    user's mistake. ``result``: the run up to there, to be saved and looked at."""
+
+    def __init__(self, message: str, result):
+        super().__init__(message)
+        self.result = result
+
+
 @dataclass
 class AxisFit:
     """The fit of one task axis.
@@ -371,8 +380,8 @@ def identify(scenario: str | None = None, overrides: Sequence[str] = (),
                    meta={"name": sc.name, "scenario": sc.data, "identify": exc.to_dict()},
                    progress=progress)
     if not res.success:
-        raise ScenarioError("scenario", sc.name, f"the identification run failed: "
-                            f"{res.meta['message']}")
+        raise IdentificationFailed(f"the identification run of {sc.name} failed: "
+                                   f"{res.meta['message']}", res)
     # the fit's window: from the first pulse (the start's own transient, the arm finding
     # its target, is no experiment of ours) to the end
     k0 = int(np.searchsorted(res.t, exc.t_first - 1e-9 * res.Ts))

@@ -34,7 +34,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ScenarioError, UsageError
+from .errors import OpspaceError, ScenarioError, UsageError
 from .progress import Progress
 
 MAX_TRIALS = 100_000
@@ -429,13 +429,19 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
         raise UsageError(f"--trials {trials}: must be an integer in [1, {MAX_TRIALS}]")
     if not 1 <= workers <= MAX_WORKERS:
         raise UsageError(f"--workers {workers}: must be an integer in [1, {MAX_WORKERS}]")
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ScenarioError("--out", str(out), f"cannot be used as the output folder "
                             f"({exc.strerror or exc})") from None
     storage = storage or f"sqlite:///{(out / 'tune.db').resolve()}"
-    study = open_study(tn, storage, study_name)
+    try:
+        study = open_study(tn, storage, study_name)
+    except OpspaceError:  # a bad --storage or a stored study of other settings: as it was
+        if created and not any(out.iterdir()):
+            out.rmdir()
+        raise
     dists = {p.name: p.distribution() for p in tn.space}
     done = len(_complete(study))
     if done:
