@@ -30,7 +30,8 @@ The controller sees the pulses as plant.measurement.wrench says (exact by defaul
 stiffness is far above the one asked).
 
 writes OUT/identify.json and OUT/identify.png (measured vs ideal response per axis)
-exit codes: 0 done, 1 unexpected error, 2 bad input (one line)"""
+exit codes: 0 done, 1 the run failed (its result kept in OUT) or an unexpected error,
+2 bad input (one line, nothing written)"""
 
 
 def _nonnegative_seconds(text: str) -> float:
