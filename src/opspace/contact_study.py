@@ -62,6 +62,18 @@ def _target(built) -> np.ndarray:
     return x
 
 
+def _pressed(scenario: str, overrides):
+    """A run pressing its target into the scenario's first obstacle: ``(result, built,
+    contact channels, x_d (3,), depth [m] of the target's sphere in the obstacle, the
+    obstacle's normal there (3,), the impedance's stiffness along it [N/m], the obstacle)``."""
+    res, built, obstacles, radius = _run(scenario, overrides)
+    ch = contact_channels(res, obstacles[:1], radius)
+    x_d = _target(built)
+    depth, n_d = penetration(obstacles[:1], radius, x_d)
+    depth, n_d = float(depth[0]), n_d[0]
+    return res, built, ch, x_d, depth, n_d, _stiffness_along(built, n_d), obstacles[0]
+
+
 def wall_press(scenario: str = "contact_wall_press", overrides=(), window: float = 0.5) -> dict:
     """Press the target ``depth`` behind a wall (the scenario's first obstacle): the steady
     normal force (mean over the last ``window`` [s]) against ``K depth`` (``depth`` the
@@ -69,12 +81,7 @@ def wall_press(scenario: str = "contact_wall_press", overrides=(), window: float
     normal), and against ``K (x_d - x) . n`` (the impedance's own law at the position
     reached); its ripple (std and peak-to-peak in the window); the contact's starts (more
     than one: it bounced); the largest penetration."""
-    res, built, obstacles, radius = _run(scenario, overrides)
-    ch = contact_channels(res, obstacles[:1], radius)
-    x_d = _target(built)
-    depth, n_d = penetration(obstacles[:1], radius, x_d)
-    depth, n_d = float(depth[0]), n_d[0]
-    K_n = _stiffness_along(built, n_d)
+    res, built, ch, x_d, depth, n_d, K_n, surface = _pressed(scenario, overrides)
     t = res.t
     last = t >= t[-1] - window
     fn = ch["normal_force"]
@@ -108,12 +115,7 @@ def wiping(scenario: str = "contact_wiping", overrides=(), speed_min: float = 0.
     normal force's mean, min and max against ``K depth``, the friction ratio
     ``|f_t| / f_n`` against the table's ``mu``; the distance slid, the contact losses (all,
     and those after the first ``settle`` [s] of contact)."""
-    res, built, obstacles, radius = _run(scenario, overrides)
-    ch = contact_channels(res, obstacles[:1], radius)
-    x_d = _target(built)
-    depth, n_d = penetration(obstacles[:1], radius, x_d)
-    depth, n_d = float(depth[0]), n_d[0]
-    K_n = _stiffness_along(built, n_d)
+    res, built, ch, x_d, depth, n_d, K_n, surface = _pressed(scenario, overrides)
     t, x = res.t, res.pose[:, :3]
     v = np.gradient(x, t, axis=0)
     v_t = np.linalg.norm(v - (v @ n_d)[:, None] * n_d, axis=1)
@@ -124,7 +126,7 @@ def wiping(scenario: str = "contact_wiping", overrides=(), speed_min: float = 0.
     fn, ft = ch["normal_force"], ch["tangential_force"]
     out = {"success": bool(res.success), "duration": float(t[-1]), "depth": depth,
            "target": x_d.tolist(), "normal": n_d.tolist(), "K_normal": K_n,
-           "force_expected": K_n * depth, "mu": obstacles[0].mu,
+           "force_expected": K_n * depth, "mu": surface.mu,
            "first_contact": starts[0] if starts else None,
            "contact_starts": len(starts),
            "contact_ends": sum(e["state"] == "end" for e in ev),
