@@ -531,16 +531,7 @@ def write_best(tn: Tuning, summary: dict, path: Path) -> None:
             f"cost {best['cost']:.6g} over {st.draws} draws, seed {st.seed})",
             f"# scenario {st.scenario} with: "
             + " ".join(st.base_overrides + tn.overrides(best["params"]))]
-    text = sc.to_toml()
-    try:
-        tomllib.loads(text)
-    except ValueError:  # dumps_toml writes an array of tables (controller.tasks) inline
-        import tomli_w
-
-        from .scenario import _drop_none
-
-        text = tomli_w.dumps(_drop_none(sc.data))
-    path.write_text("\n".join(head) + "\n" + text)
+    path.write_text("\n".join(head) + "\n" + sc.to_toml())
 
 
 def plot_tuning(summary: dict, folder: Path) -> list[Path]:
