@@ -182,9 +182,12 @@ def test_a_controller_exception_ends_in_the_safe_hold(tmp_path):
     base = controller_factory(sc, ov)
 
     class Failing(Stalling):
+        # fails on its 3rd step under control: the fewer periods before the failure, the
+        # fewer a slow machine has to starve the robot of commands (20 steps once let the
+        # robot's own 20-period command timeout fire first, in CI on a loaded hour)
         def step(self, meas):
             self.k += 1
-            if self.k > 20:
+            if self.k > 2:
                 raise RuntimeError("boom")
             return self.inner.step(meas)
 
