@@ -32,6 +32,9 @@ from opspace.runtime import link
 from opspace.runtime.robot_server import DEFAULT_HOST
 from opspace.runtime.session import make_server
 
+#: wall-clock timing over a real link: run alone on the machine (tools/run_tests)
+pytestmark = pytest.mark.realtime
+
 SCENARIO = "fig2_9_smc_sta"
 RATE = 250.0  # [Hz]: Ts = 4 ms
 TS = 1.0 / RATE

@@ -30,6 +30,9 @@ from opspace.runtime.realtime import PHASES, RealtimeRunner, RuntimeLimits
 from opspace.runtime.robot_server import LinkFaults
 from opspace.runtime.session import ServerProcess, controller_factory, load_for_link, save_run
 
+#: wall-clock timing over a real link: run alone on the machine (tools/run_tests)
+pytestmark = pytest.mark.realtime
+
 SCENARIO, RATE = "fig2_9_smc_sta", 250.0
 WARMUP = 50  # periods (0.2 s); control starts at about STATE 50
 #: the tests' limits: the defaults, but a deadline of 2 periods (8 ms), so that on a machine

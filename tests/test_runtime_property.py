@@ -46,6 +46,9 @@ from opspace.measurement import Measurement
 from opspace.runtime.realtime import RuntimeLimits, RuntimeSupervisor
 from opspace.scenario import load_scenario
 
+#: wall-clock timing over a real link: run alone on the machine (tools/run_tests)
+pytestmark = pytest.mark.realtime
+
 N_STEPS = 20  # periods per example
 MAX_EXAMPLES = 560  # N_STEPS * MAX_EXAMPLES >= 10^4 periods with some room
 MIN_STATES = 10_000
