@@ -6,7 +6,8 @@ In the same run: the controller's step time over a closed-loop simulation (media
 percentile), and the floor made of the calls it cannot avoid, timed on the states of that
 run: one dynamics evaluation (RNEA), one Jacobian + ``Jd qd`` (forward kinematics with
 velocity, joint Jacobians, frame Jacobian, classical frame acceleration) and one bare daqp
-solve of a QP of the same size (the controller's own last QP).
+solve of a QP of the same size (the controller's own last QP). ``bench_speed.py`` imports
+:func:`step_vs_floor`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,59 @@ from opspace.scenario import DEFAULT_SCENARIO, load_scenario
 from opspace.simulate import simulate
 
 
+def floor_times(ctrl, res, qp, kinematics: bool = True) -> dict:
+    """The floor's calls timed on every 10th state ``(q, qd)`` of the run ``res`` of
+    ``ctrl``: one RNEA, (``kinematics``) one Jacobian + ``Jd qd`` pass and (``qp`` not None)
+    one bare daqp solve of ``qp`` (the controller's last QP); each part's times [us] by
+    name, and their sum as ``"total"``."""
+    m = ctrl.model
+    md, d, f = m.model, m.data, m.frame_id
+    qs, qds = res.q[::10], res.qd[::10]
+    z = np.zeros(m.n)
+    t_dyn, t_kin, t_qp = [], [], []
+    solver = get_solver("daqp")
+    perf = time.perf_counter
+    for q, qd in zip(qs, qds, strict=True):
+        t0 = perf()
+        pin.rnea(md, d, q, qd, z)
+        t1 = perf()
+        if kinematics:
+            pin.forwardKinematics(md, d, q, qd, z)
+            pin.computeJointJacobians(md, d, q)
+            pin.updateFramePlacement(md, d, f)
+            pin.getFrameJacobian(md, d, f, pin.LOCAL_WORLD_ALIGNED)
+            pin.getFrameClassicalAcceleration(md, d, f, pin.LOCAL_WORLD_ALIGNED)
+        t2 = perf()
+        if qp is not None:
+            solver._solve(qp.H, qp.g, qp.lb, qp.ub, qp.A, qp.lbA, qp.ubA)
+        t3 = perf()
+        t_dyn.append(t1 - t0)
+        t_kin.append(t2 - t1)
+        t_qp.append(t3 - t2)
+    us = 1e6
+    out = {"dynamics": np.array(t_dyn) * us}
+    if kinematics:
+        out["jacobian_jdqd"] = np.array(t_kin) * us
+    if qp is not None:
+        out["qp_daqp"] = np.array(t_qp) * us
+    out["total"] = sum(out.values())
+    return out
+
+
+def step_vs_floor(ctrl, res, qp, kinematics: bool = True) -> dict:
+    """The controller's step times of the run ``res`` (the first 10 steps skipped) and the
+    floor (:func:`floor_times`) on its states, as stats [us], and median step / median
+    floor."""
+    parts = floor_times(ctrl, res, qp, kinematics)
+    out = {"controller": ctrl.name}
+    if qp is not None:
+        out["qp_rows"] = int(qp.m)
+    out["controller_step"] = stats(res.ctrl_time[10:] * 1e6)
+    out.update({f"floor_{k}": stats(v) for k, v in parts.items()})
+    out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
@@ -32,43 +86,7 @@ def main() -> None:
     sc = load_scenario(a.scenario, [f"duration={a.duration}"])
     b = sc.build()
     res = simulate(b.plant, b.controller, a.duration)
-    ctrl = b.controller
-    m = ctrl.model
-    md, d, f = m.model, m.data, m.frame_id
-    qs, qds = res.q[::10], res.qd[::10]
-    z = np.zeros(m.n)
-    t_dyn, t_kin, t_qp = [], [], []
-    qp = ctrl.qp
-    solver = get_solver("daqp")
-    perf = time.perf_counter
-    for q, qd in zip(qs, qds, strict=True):
-        t0 = perf()
-        pin.rnea(md, d, q, qd, z)
-        t1 = perf()
-        pin.forwardKinematics(md, d, q, qd, z)
-        pin.computeJointJacobians(md, d, q)
-        pin.updateFramePlacement(md, d, f)
-        pin.getFrameJacobian(md, d, f, pin.LOCAL_WORLD_ALIGNED)
-        pin.getFrameClassicalAcceleration(md, d, f, pin.LOCAL_WORLD_ALIGNED)
-        t2 = perf()
-        solver._solve(qp.H, qp.g, qp.lb, qp.ub, qp.A, qp.lbA, qp.ubA)
-        t3 = perf()
-        t_dyn.append(t1 - t0)
-        t_kin.append(t2 - t1)
-        t_qp.append(t3 - t2)
-    us = 1e6
-    floor = np.array(t_dyn) + np.array(t_kin) + np.array(t_qp)
-    step = res.ctrl_time[10:] * us
-    out = {
-        "scenario": a.scenario, "controller": ctrl.name, "qp_rows": int(qp.m),
-        "controller_step": stats(step),
-        "floor_dynamics": stats(np.array(t_dyn) * us),
-        "floor_jacobian_jdqd": stats(np.array(t_kin) * us),
-        "floor_qp_daqp": stats(np.array(t_qp) * us),
-        "floor_total": stats(floor * us),
-    }
-    out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
-    report(out, a.json)
+    report({"scenario": a.scenario, **step_vs_floor(b.controller, res, b.controller.qp)}, a.json)
 
 
 if __name__ == "__main__":

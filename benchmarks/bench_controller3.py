@@ -35,7 +35,7 @@ the plant's, ``qdd`` the controller's own ``qdd_pred``):
 Not in the floor, timed on the same states for reference: ``kinematics_pass``, one plain pass
 as in the chapter-4 floor (``forwardKinematics`` with velocity, joint Jacobians, frame
 Jacobian, classical acceleration), of which the step makes four per period (one for the
-step, three in ``task_jerk``).
+step, three in ``task_jerk``). ``bench_speed.py`` imports :func:`step_vs_floor`.
 """
 
 from __future__ import annotations
@@ -64,16 +64,10 @@ def jerk_bias(R, v, a, da_dq, da_dv, qd, qdd) -> np.ndarray:
     return np.concatenate([R @ lin, R @ (np.cross(w, aw) + adot[3:])])
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="fig5_13_smpc3")
-    ap.add_argument("--duration", type=float, default=3.0)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
-    b = sc.build()
-    res = simulate(b.plant, b.controller, a.duration)
-    ctrl = b.controller
+def step_vs_floor(ctrl, res) -> dict:
+    """The controller's step times of the run ``res`` (the first 10 steps skipped) and the
+    floor (see the module docstring) timed on its states, as stats [us], the ratio of the
+    medians and ``jerk_bias_check``."""
     m = ctrl.model
     md, d, f = m.model, m.data, m.frame_id
     qs, qds, qdds = res.q[::10], res.qd[::10], res.signals["qdd_pred"][::10]
@@ -119,7 +113,7 @@ def main() -> None:
     floor = t_dyn + t_der + t_kin + t_qp
     step = res.ctrl_time[10:] * us
     out = {
-        "scenario": a.scenario, "controller": ctrl.name, "qp_rows": int(qp.m),
+        "controller": ctrl.name, "qp_rows": int(qp.m),
         "controller_step": stats(step),
         "floor_dynamics_rnea": stats(t_dyn),
         "floor_rnea_derivatives": stats(t_der),
@@ -130,7 +124,19 @@ def main() -> None:
         "jerk_bias_check": check,
     }
     out["ratio_median"] = out["controller_step"]["median_us"] / out["floor_total"]["median_us"]
-    report(out, a.json)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="fig5_13_smpc3")
+    ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
+    b = sc.build()
+    res = simulate(b.plant, b.controller, a.duration)
+    report({"scenario": a.scenario, **step_vs_floor(b.controller, res)}, a.json)
 
 
 if __name__ == "__main__":

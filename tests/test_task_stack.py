@@ -214,3 +214,62 @@ def test_scenario_orientation_hold_gives_way_before_locked_joints():
     assert fb and all("locked_joints" not in e["rows"] for e in fb), fb[:3]
     assert any("orientation_hold" in e["rows"] for e in fb)
     assert max(m["constraints"]["locked_max_dev"]) < 5e-3
+
+
+# -- the closed form: an identity task under bounds only is a clip ---------------------------
+class _Box:
+    """Fixed bounds (a BoundConstraint's interface)."""
+
+    def __init__(self, lb, ub):
+        self.lb, self.ub = np.asarray(lb, float), np.asarray(ub, float)
+
+    def reset(self, q, kin):
+        pass
+
+    def bounds(self, s):
+        return self.lb, self.ub
+
+
+def _solve_both(b, lb, ub, weight=1.0):
+    """(x, relaxed, events) of the closed form and of the QP chain (closed_form off)."""
+    out = []
+    for closed in (True, False):
+        st = TaskStack(3, [JointAccelerationTask(3, weight=weight)], bounds=[_Box(lb, ub)],
+                       formulation="normal")
+        assert st.closed_form  # it applies to this stack
+        st.closed_form = closed
+        s = StepState(0.0, np.zeros(3), np.zeros(3), 1e-3, extra={"v_des": np.asarray(b, float)})
+        x = st.solve(s)
+        out.append((x, st.relaxed, st.fallback, [e["kind"] for e in st.events]))
+    return out
+
+
+@pytest.mark.parametrize("b", [[0.5, -0.2, 0.1], [3.0, -0.2, -5.0], [1.0, 1.0, 1.0]])
+@pytest.mark.parametrize("weight", [1.0, 1e10, np.array([1.0, 2.0, 3.0])])
+def test_closed_form_is_the_qp_minimiser_with_the_same_relaxation(b, weight):
+    """clip(b, lb, ub) is the QP's minimiser (daqp to 1e-10) and says the task gave way
+    exactly when the QP chain does, with the same event."""
+    fast, ref = _solve_both(b, [-1.0, -1.0, -1.0], [1.0, 2.0, 0.5], weight)
+    np.testing.assert_allclose(fast[0], ref[0], atol=1e-10)
+    np.testing.assert_array_equal(fast[0], np.clip(b, [-1, -1, -1], [1, 2, 0.5]))
+    assert fast[1:] == ref[1:]
+
+
+def test_closed_form_leaves_what_it_cannot_solve_to_the_qp_chain():
+    """Empty bounds (lb > ub) or a non-finite desired value: the closed form does not apply
+    and the stack's chain answers (finite, within the bounds it can keep)."""
+    for b, lb, ub in (([0.0, 0.0, 0.0], [1.0, -1.0, -1.0], [0.5, 1.0, 1.0]),
+                      ([np.nan, 0.0, 0.0], [-1.0] * 3, [1.0] * 3)):
+        fast, ref = _solve_both(b, lb, ub)
+        assert np.all(np.isfinite(fast[0]))
+        np.testing.assert_array_equal(fast[0], ref[0])
+        assert fast[1:] == ref[1:]
+
+
+def test_closed_form_only_for_a_lone_identity_task_without_constraints(yumi):
+    assert not TaskStack(7, [PostureTask(7)]).closed_form
+    assert not TaskStack(7, [JointAccelerationTask(7), PostureTask(7)]).closed_form
+    assert not TaskStack(7, [JointAccelerationTask(7)],
+                         constraints=[LockedJoints([6], 7)]).closed_form
+    assert not TaskStack(7, [JointAccelerationTask(7, weight=np.r_[np.ones(6), 0.0])]
+                         ).closed_form

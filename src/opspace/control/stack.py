@@ -17,6 +17,13 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
 4. **last resort**: only the bounds are left; :class:`SafeQPSolver`'s own chain
    (clipped unconstrained minimiser, zeros) with its events. Bounds are never dropped.
 
+**Closed form** (before 1-4): one task whose rows are the identity (``identity_rows``, the
+joint-space SMC's ``v = v_des``) with bounds only and no constraint is the QP
+``min w ||v - b||^2, lb <= v <= ub``, separable per joint with a positive weight: its unique
+minimiser is ``clip(b, lb, ub)``, taken directly when ``b`` is finite and ``lb <= ub``
+(otherwise 1-4, which handle the rest). The task gives way (``qp_relaxed``) exactly when
+steps 1-2 would say so; ``closed_form = False`` forces 1-4 (tests compare the two).
+
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
 """
@@ -62,6 +69,9 @@ class TaskStack:
         wmax = max(float(np.max(t.weight)) for t in self.tasks)
         self.relax_weight = relax_weight if relax_weight is not None else 1e2 * wmax
         self.qp = QP(n)
+        t0 = self.tasks[0]
+        self.closed_form = (len(self.tasks) == 1 and not self.constraints
+                            and t0.identity_rows and bool(np.all(np.asarray(t0.weight) > 0)))
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
         self.fallback = False  # a constraint gave way or the last resort was used
 
@@ -86,6 +96,11 @@ class TaskStack:
         task_rows = [(t, *t.rows(s)) for t in self.tasks]
         cons = [(c, *c.rows(s)) for c in self.constraints]
         lb, ub = self._bounds(s)
+        if self.closed_form:
+            x = self._clipped(task_rows[0][2], lb, ub)
+            if x is not None:  # unclipped: the task holds exactly (no residual to test)
+                names = () if (x == task_rows[0][2]).all() else self._gave_way(task_rows, x)
+                return self._done(s.t, x, names, False)
         qp = self.qp
         top = self.tasks[0].priority
         if self.lexicographic:
@@ -126,6 +141,18 @@ class TaskStack:
         names = (tuple(t.name for t, _, _ in top_rows) + tuple(c.name for c, _, _ in cons)
                  + ("last_resort",))
         return self._done(s.t, res.x, names, True, reason)
+
+    @staticmethod
+    def _clipped(b: np.ndarray, lb, ub) -> np.ndarray | None:
+        """``clip(b, lb, ub)`` (n,), the closed-form minimiser; None where it does not
+        apply (``b`` not finite, a bound NaN or ``lb > ub``)."""
+        if not np.isfinite(b).all():
+            return None
+        if lb is None:
+            return np.array(b, dtype=float)
+        if not (lb <= ub).all():  # also False for a NaN bound
+            return None
+        return np.minimum(np.maximum(b, lb), ub)
 
     @staticmethod
     def _gave_way(top_rows, x) -> tuple[str, ...]:

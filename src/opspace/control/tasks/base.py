@@ -86,6 +86,9 @@ class Task:
 
     name = "task"
     orders: tuple[int, ...] = (2,)
+    #: True when :meth:`rows` always returns ``A = I`` (n, n): alone in a stack with bounds
+    #: only, the QP is then solved in closed form (:class:`~opspace.control.stack.TaskStack`)
+    identity_rows = False
 
     def __init__(self, priority: int = 1, weight: float = 1.0, name: str | None = None):
         if int(priority) < 1:

@@ -13,6 +13,7 @@ class JointAccelerationTask(Task):
 
     name = "joint_acceleration"
     orders = (2, 3)  # at order 3 the same rows ask for a joint jerk [rad/s^3]
+    identity_rows = True  # A = I: with bounds only, the QP is a clip (TaskStack)
 
     def __init__(self, n: int, priority: int = 1, weight: float = 1.0):
         super().__init__(priority, weight)

@@ -1,0 +1,221 @@
+"""The README's performance table (issue 12), made from the speed benchmark's JSON.
+
+    .venv/bin/python tools/perf_report.py                 # print the table
+    .venv/bin/python tools/perf_report.py --write-readme  # also replace it in README.md
+
+Reads ``benchmarks/results/speed.json`` (``--json FILE``), written by
+``benchmarks/bench_speed.py --json benchmarks/results/speed.json``, and prints the command
+that made it and a markdown table: each figure, its floor or peer, the ratio (all measured
+in that one run), issue 12's target and whether it is met. Every number comes from the JSON;
+only the targets are the issue's. ``--write-readme`` puts the same text between the
+``<!-- perf-table:begin -->`` and ``<!-- perf-table:end -->`` markers of the README
+(``--readme FILE``) and exits 1, with a one-line error, if they are not there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+JSON = ROOT / "benchmarks" / "results" / "speed.json"
+README = ROOT / "README.md"
+BEGIN, END = "<!-- perf-table:begin -->", "<!-- perf-table:end -->"
+
+#: issue 12's targets ("Done when"; the plant's from its item 3)
+STEP_TO_FLOOR_MAX = 3.0
+P99_TO_MEDIAN_MAX = 2.0
+PLANT_TO_MUJOCO_MAX = 3.0
+LOOP_MIN_SIM_S_PER_WALL_S = 5.0
+TWO_DOF_TO_PEER_MIN = 1.0
+
+CONTROLLERS = {"default": "default", "joint_smc": "joint-space SMC",
+               "smpc3": "3rd-order op-space SMPC"}
+NONE = "—"
+
+
+@dataclass
+class Row:
+    """One line of the table; ``met`` None where there is no target or no peer."""
+
+    figure: str
+    measured: str
+    reference: str
+    ratio: str
+    target: str
+    met: bool | None
+
+    def markdown(self) -> str:
+        met = {True: "yes", False: "**no**", None: "n/a"}[self.met]
+        return (f"| {self.figure} | {self.measured} | {self.reference} | {self.ratio} | "
+                f"{self.target} | {met} |")
+
+
+def us(x: float) -> str:
+    return f"{x:.0f} us" if x >= 100 else f"{x:.1f} us"
+
+
+def speed(x: float) -> str:
+    return f"{x:.2f} sim s / wall s"
+
+
+def control_rows(data: dict) -> list[Row]:
+    rows = []
+    for key, label in CONTROLLERS.items():
+        c = data.get("control_step", {}).get(key)
+        if c is None:
+            continue
+        name = f"control step, {label} (`{c['scenario']}`)"
+        r = c["ratio_median_to_floor"]
+        rows.append(Row(f"{name}, median", us(c["step_median_us"]),
+                        f"floor {us(c['floor_median_us'])}: {c['floor']}", f"{r:.1f}x",
+                        f"<= {STEP_TO_FLOOR_MAX:g}x floor", r <= STEP_TO_FLOOR_MAX))
+        r = c["ratio_p99_to_median"]
+        rows.append(Row(f"{name}, p99", us(c["step_p99_us"]),
+                        f"its median {us(c['step_median_us'])}", f"{r:.2f}x",
+                        f"<= {P99_TO_MEDIAN_MAX:g}x median", r <= P99_TO_MEDIAN_MAX))
+    return rows
+
+
+def plant_rows(data: dict) -> list[Row]:
+    p = data.get("plant_step")
+    if p is None:
+        return []
+    mj = p.get("mujoco")
+    rows = []
+    for key, label in (("own_default", "with friction"), ("own_no_friction", "no friction")):
+        own = p[key]
+        name = (f"plant step, the default's own plant {label} (one {p['Ts_s'] * 1e3:g} ms "
+                f"period, {p['substeps']} sub-steps)")
+        target = f"<= {PLANT_TO_MUJOCO_MAX:g}x MuJoCo"
+        if mj is None:
+            rows.append(Row(name, us(own["median_us"]),
+                            f"MuJoCo absent ({p.get('mujoco_absent', 'not installed')})",
+                            NONE, target, None))
+            continue
+        r = own["ratio_median_to_mujoco"]
+        rows.append(Row(name, us(own["median_us"]),
+                        f"MuJoCo {mj['integrator']} at {mj['timestep_s']:g} s (equal "
+                        f"accuracy): {us(mj['median_us'])}", f"{r:.1f}x", target,
+                        r <= PLANT_TO_MUJOCO_MAX))
+    return rows
+
+
+def loop_rows(data: dict) -> list[Row]:
+    rows = []
+    for key, rate, required in (("default_1000hz", "1 kHz", True),
+                                ("default_250hz", "250 Hz", False)):
+        lp = data.get("loop", {}).get(key)
+        if lp is None:
+            continue
+        x = lp["sim_s_per_wall_s"]
+        target = f">= {LOOP_MIN_SIM_S_PER_WALL_S:g} sim s / wall s" if required else NONE
+        rows.append(Row(f"whole loop, default (`{lp['scenario']}`) at {rate}", speed(x),
+                        NONE, NONE, target, x >= LOOP_MIN_SIM_S_PER_WALL_S if required
+                        else None))
+    return rows
+
+
+def two_dof_rows(data: dict) -> list[Row]:
+    d = data.get("two_dof")
+    if d is None:
+        return []
+    peer = d.get("opensmc")
+    rows = []
+    for key, label, required in (("opspace", "", True),
+                                 ("opspace_substeps_1", ", 1 sub-step", False)):
+        ours = d[key]["sim_s_per_wall_s"]
+        name = (f"2-DOF loop, joint SMC + STA on planar2{label} ({d['duration_s']:g} s at "
+                f"{d['Ts_s'] * 1e3:g} ms)")
+        target = f">= {TWO_DOF_TO_PEER_MIN:g}x OpenSMC" if required else NONE
+        if peer is None:
+            rows.append(Row(name, speed(ours), f"OpenSMC absent ({d.get('opensmc_absent')})",
+                            NONE, target, None))
+            continue
+        r = d[key]["ratio_to_opensmc"]
+        rows.append(Row(name, speed(ours), f"OpenSMC 2-link arm, SMC + STA: "
+                        f"{speed(peer['sim_s_per_wall_s'])}", f"{r:.2f}x", target,
+                        r >= TWO_DOF_TO_PEER_MIN if required else None))
+    return rows
+
+
+def rows(data: dict) -> list[Row]:
+    return control_rows(data) + plant_rows(data) + loop_rows(data) + two_dof_rows(data)
+
+
+def header(data: dict) -> str:
+    v, m = data.get("versions", {}), data.get("machine", {})
+    libs = ", ".join(f"{k} {v.get(k) or 'absent'}" for k in
+                     ("python", "pinocchio", "mujoco", "opensmc"))
+    load = ""
+    if "load_average_1min_start" in m:
+        load = (f"; 1-min load average {m['load_average_1min_start']:.2f} at the start, "
+                f"{m.get('load_average_1min_end', float('nan')):.2f} at the end")
+    quick = " (`--quick`: short runs, not the README's figures)" if data.get("quick") else ""
+    return (f"Measured in one run of `{data['command']}`{quick} on {data['date']} "
+            f"({libs}; {m.get('cpus', '?')} cores{load}).")
+
+
+def notes(data: dict) -> str:
+    """How the plant and 2-DOF figures were taken (the JSON's own words)."""
+    out = []
+    p = data.get("plant_step")
+    if p is not None:
+        mj = p.get("mujoco")
+        why = f"; MuJoCo's step: {mj['why']}" if mj else ""
+        out.append(f"Plant steps: {p['motion']}{why}.")
+    d = data.get("two_dof")
+    if d is not None and d.get("opensmc") is not None:
+        o = d["opensmc"]
+        out.append(f"2-DOF: median of {d['repeats']} alternated runs each; OpenSMC: "
+                   f"{o['plant']}, {o['controller']}, {o['integrator']}.")
+    return " ".join(out)
+
+
+def table(data: dict) -> str:
+    lines = ["| figure | measured | floor / peer (same run) | ratio | target (issue 12) "
+             "| met |", "|---|---|---|---|---|---|"]
+    lines += [r.markdown() for r in rows(data)]
+    text = header(data) + "\n\n" + "\n".join(lines)
+    extra = notes(data)
+    return text + ("\n\n" + extra if extra else "")
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with the part between the markers replaced by ``block``; ValueError if
+    the markers are missing or out of order."""
+    i, j = text.find(BEGIN), text.find(END)
+    if i < 0 or j < i:
+        raise ValueError(f"no {BEGIN} ... {END} markers")
+    return text[:i + len(BEGIN)] + "\n" + block + "\n" + text[j:]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=JSON, help="the benchmark's JSON")
+    ap.add_argument("--readme", type=Path, default=README, help="the README to write")
+    ap.add_argument("--write-readme", action="store_true",
+                    help="replace the table between the README's perf-table markers")
+    a = ap.parse_args(argv)
+    try:
+        data = json.loads(a.json.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"perf_report: cannot read {a.json}: {exc}", file=sys.stderr)
+        return 1
+    block = table(data)
+    print(block)
+    if a.write_readme:
+        try:
+            a.readme.write_text(replace_block(a.readme.read_text(), block))
+        except (OSError, ValueError) as exc:
+            print(f"perf_report: {a.readme}: {exc}", file=sys.stderr)
+            return 1
+        print(f"wrote the performance table into {a.readme}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
