@@ -109,10 +109,10 @@ def loop_speed(res, Ts: float) -> dict:
 # -- (a) control step vs floor ---------------------------------------------------------------
 def joint_qp(ctrl):
     """The joint SMC's QP if its step solves one (None: no joint limits, or the limits'
-    QP is solved in closed form, a clip: ``TaskStack.closed_form``)."""
+    QP is solved in closed form, a clip: ``TaskStack.clip_form``)."""
     if getattr(ctrl, "limits", None) is None:
         return None
-    if getattr(getattr(ctrl, "stack", None), "closed_form", False):
+    if getattr(getattr(ctrl, "stack", None), "clip_form", False):
         return None
     qp = getattr(ctrl, "qp", None)
     return ctrl.stack.qp if qp is None else qp

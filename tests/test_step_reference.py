@@ -1,27 +1,43 @@
-"""The fast control step against the reference step (issue 12): the same torques to 1e-10 on
-the states of every scenario in the catalogue.
+"""The fast control step against the reference step (issue 12), on the states of every
+scenario in the catalogue.
 
-The reference is the slow, general path each fast path replaces, kept in the code and used
-only here: :func:`reference_mode` turns every fast path of a controller off (today: the task
-stack's closed-form clip for an identity task under bounds, whose reference is the full QP
-chain through daqp). A scenario's run with its own (fast) controller gives the measurements;
-a second controller, built from the same scenario in reference mode, steps on the same
-measurements (open loop: both see exactly the same inputs), and the torques must agree to
-1e-10 (relative to the torques' scale, floored at 1 N m): the closed form is exact, and daqp
-stops at its own optimality tolerance, far below that.
+The fast paths all live in the task stack's solve (``TaskStack.closed_form``): the clip that
+answers an identity task under bounds only, and the null-space (QR) solution of the
+lexicographic step 1 when its bounds are inactive. Everything else in a step is shared code,
+a function of the stack's ``v``. So the comparison is made where the paths differ, on the
+same state: at every step of a scenario's run (150 periods) each stack's solve is evaluated
+both ways on the same rows, and
+
+* wherever a closed form answered, its ``v`` must equal an independent, slow and accurate
+  reference to 1e-10 (relative to ``max(1, |v|)``): for the clip, the QP chain through daqp
+  (exact there); for step 1, the same equality-constrained problem solved by SciPy's SVD
+  null space and least squares (``scipy.linalg.null_space``, ``lstsq``), a different
+  algorithm;
+* the QP chain (``closed_form = False``, the code path the closed forms replace) must agree
+  with it to daqp's own accuracy, 1e-8: daqp meets the rows to ~1e-11 absolute (measured:
+  4e-12 to 7e-12 where the QR solution meets them to 2e-15), which through ``cond(E)`` up to
+  ~5e3 on these runs moves ``v`` by up to ~1e-9 relative;
+* both give the same relaxation state (``relaxed``, ``fallback``).
+
+Why not compare the torques of two whole runs: a switching function (sign, super-twisting)
+turns a 1e-15 difference of ``sigma`` near zero into a different sign, so two runs of exactly
+equal-to-rounding implementations part after some steps even in open loop; the state must
+be the same for the comparison to mean something.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg as sl
 
 from opspace.control.stack import TaskStack
 from opspace.scenario import catalogue, load_scenario
 from opspace.simulate import simulate
 
 STEPS = 150  # control periods per scenario (0.15 s at 1 ms): past the start transients
-TOL = 1e-10
+TOL = 1e-10  # fast vs the accurate reference (issue 12)
+TOL_QP = 1e-8  # fast vs the QP chain: daqp's own accuracy (module docstring)
 
 
 def _stacks(obj, seen=None, depth=0):
@@ -32,7 +48,6 @@ def _stacks(obj, seen=None, depth=0):
     seen.add(id(obj))
     if isinstance(obj, TaskStack):
         return [obj]
-    out = []
     if isinstance(obj, list | tuple):
         items = obj
     elif isinstance(obj, dict):
@@ -41,63 +56,77 @@ def _stacks(obj, seen=None, depth=0):
         items = list(vars(obj).values())
     else:
         return []
+    out = []
     for v in items:
         out += _stacks(v, seen, depth + 1)
     return out
 
 
-def reference_mode(controller):
-    """Turn off every fast path of ``controller`` (in place); returns the number turned
-    off."""
-    k = 0
-    for st in _stacks(controller):
-        if st.closed_form:
-            st.closed_form = False
-            k += 1
-    return k
+def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
+    """Step 1's equality-constrained minimiser by SciPy's SVD (the reference)."""
+    rows = [(t, *t.rows(s)) for t in st.tasks]
+    top = st.tasks[0].priority
+    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
+    lower = [r for r in rows if r[0].priority != top]
+    H, g = st._lower_cost(lower) if lower else (np.eye(st.n), np.zeros(st.n))
+    E = np.vstack([A for _, A, _ in eq])
+    e = np.concatenate([b for _, _, b in eq])
+    vp = sl.lstsq(E, e)[0]  # the minimum-norm solution of E v = e
+    Z = sl.null_space(E)
+    if Z.shape[1] == 0:
+        return vp
+    w = sl.lstsq(Z.T @ H @ Z, -(Z.T @ (H @ vp + g)))[0]
+    return vp + Z @ w
 
 
-def _recorded(name: str):
-    """(scenario data, measurements, torques) of the first STEPS periods of ``name``."""
-    sc = load_scenario(name, [])
-    Ts = sc.data["Ts"]
-    b = sc.build()
-    meas, orig = [], b.plant.measure
+def _compare(st: TaskStack, log: list):
+    """Wrap ``st.solve``: both paths on the same rows, the fast one's answer returned."""
+    solve = st.solve
 
-    def rec():
-        m = orig()
-        meas.append(m)
-        return m
+    def both(s):
+        st.closed_form = False
+        x_qp = solve(s)
+        ref_state = (st.relaxed, st.fallback)
+        st.closed_form = True
+        hits = st.closed_hits
+        x = solve(s)
+        if st.closed_hits > hits:
+            exact = x_qp if st.clip_form else _svd_equality_optimum(st, s)
+            scale = max(1.0, float(np.abs(exact).max()))
+            log.append((float(np.abs(x - exact).max()) / scale,
+                        float(np.abs(x - x_qp).max()) / scale,
+                        ref_state == (st.relaxed, st.fallback), s.t))
+        return x
 
-    b.plant.measure = rec
-    res = simulate(b.plant, b.controller, STEPS * Ts)
-    return sc, meas, res.tau_cmd[:len(meas) - 1]
-
-
-FAST = []  # the scenarios in which a fast path was on (filled as the test runs)
+    st.solve = both
 
 
 @pytest.mark.parametrize("name", sorted(catalogue()))
 def test_fast_step_matches_the_reference_step(name):
-    sc, meas, tau_fast = _recorded(name)
-    ref = sc.build().controller
-    n_off = reference_mode(ref)
-    tau_ref = []
-    ref.reset(meas[0])  # simulate() resets on one measurement, then steps on the next ones
-    for m in meas[1:]:
-        tau_ref.append(ref.step(m))
-    tau_ref = np.array(tau_ref)
-    k = min(len(tau_ref), len(tau_fast))
-    assert k >= STEPS // 2, f"{name}: only {k} steps"
-    scale = max(1.0, float(np.abs(tau_ref[:k]).max()))
-    err = float(np.abs(tau_fast[:k] - tau_ref[:k]).max())
-    assert err <= TOL * scale, f"{name}: fast vs reference torque {err:.3g} N m ({n_off} off)"
-    if n_off:
-        FAST.append(name)
+    sc = load_scenario(name, [])
+    b = sc.build()
+    log: list = []
+    for st in _stacks(b.controller):
+        _compare(st, log)
+    res = simulate(b.plant, b.controller, STEPS * sc.data["Ts"])
+    assert res.meta["success"], res.meta.get("message")
+    if not log:
+        return  # no closed form applies in this scenario (nothing to compare)
+    err, err_qp, same, t = (np.array(c) for c in zip(*log, strict=True))
+    assert err.max() <= TOL, f"{name}: fast vs reference {err.max():.3g} at t = {t[err.argmax()]}"
+    assert err_qp.max() <= TOL_QP, f"{name}: fast vs the QP chain {err_qp.max():.3g}"
+    assert same.all(), f"{name}: relaxation state differs at t = {t[~same][0]}"
 
 
-def test_the_closed_form_is_on_where_it_applies():
-    """The joint-space SMC with joint limits (fig3_4's predictive SMC) runs the closed form:
-    the comparison above is not vacuous."""
-    b = load_scenario("fig3_4_predictive_smc", []).build()
-    assert reference_mode(b.controller) >= 1
+@pytest.mark.parametrize("name", ["fig3_4_predictive_smc", "yumi_f2_smpc_fl", "panda_smpc",
+                                  "contact_wall_press"])
+def test_the_closed_forms_answer_in_the_runs_compared(name):
+    """The joint-space SMC's limit QP (a clip) and the op-space SMPC's step 1 are answered
+    in closed form on a good share of these runs' steps: the comparison above is not
+    vacuous (the rest: a bound active, or step 1 not applicable, e.g. the impedance giving
+    way)."""
+    sc = load_scenario(name, [])
+    b = sc.build()
+    simulate(b.plant, b.controller, STEPS * sc.data["Ts"])
+    hits = sum(st.closed_hits for st in _stacks(b.controller))
+    assert hits >= STEPS // 5, f"{name}: {hits} closed-form solves in {STEPS} steps"

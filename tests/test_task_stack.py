@@ -236,7 +236,7 @@ def _solve_both(b, lb, ub, weight=1.0):
     for closed in (True, False):
         st = TaskStack(3, [JointAccelerationTask(3, weight=weight)], bounds=[_Box(lb, ub)],
                        formulation="normal")
-        assert st.closed_form  # it applies to this stack
+        assert st.clip_form  # it applies to this stack
         st.closed_form = closed
         s = StepState(0.0, np.zeros(3), np.zeros(3), 1e-3, extra={"v_des": np.asarray(b, float)})
         x = st.solve(s)
@@ -267,9 +267,9 @@ def test_closed_form_leaves_what_it_cannot_solve_to_the_qp_chain():
 
 
 def test_closed_form_only_for_a_lone_identity_task_without_constraints(yumi):
-    assert not TaskStack(7, [PostureTask(7)]).closed_form
-    assert not TaskStack(7, [JointAccelerationTask(7), PostureTask(7)]).closed_form
+    assert not TaskStack(7, [PostureTask(7)]).clip_form
+    assert not TaskStack(7, [JointAccelerationTask(7), PostureTask(7)]).clip_form
     assert not TaskStack(7, [JointAccelerationTask(7)],
-                         constraints=[LockedJoints([6], 7)]).closed_form
+                         constraints=[LockedJoints([6], 7)]).clip_form
     assert not TaskStack(7, [JointAccelerationTask(7, weight=np.r_[np.ones(6), 0.0])]
-                         ).closed_form
+                         ).clip_form

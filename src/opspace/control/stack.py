@@ -17,12 +17,18 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
 4. **last resort**: only the bounds are left; :class:`SafeQPSolver`'s own chain
    (clipped unconstrained minimiser, zeros) with its events. Bounds are never dropped.
 
-**Closed form** (before 1-4): one task whose rows are the identity (``identity_rows``, the
-joint-space SMC's ``v = v_des``) with bounds only and no constraint is the QP
-``min w ||v - b||^2, lb <= v <= ub``, separable per joint with a positive weight: its unique
-minimiser is ``clip(b, lb, ub)``, taken directly when ``b`` is finite and ``lb <= ub``
-(otherwise 1-4, which handle the rest). The task gives way (``qp_relaxed``) exactly when
-steps 1-2 would say so; ``closed_form = False`` forces 1-4 (tests compare the two).
+**Closed forms** (``closed_form = False`` forces the QP chain, the reference that
+``tests/test_step_reference.py`` compares them with):
+
+* one task whose rows are the identity (``identity_rows``, the joint-space SMC's
+  ``v = v_des``) with bounds only and no constraint is the QP ``min w ||v - b||^2,
+  lb <= v <= ub``, separable per joint with a positive weight: its unique minimiser is
+  ``clip(b, lb, ub)``, taken directly when ``b`` is finite and ``lb <= ub`` (otherwise 1-4).
+  The task gives way (``qp_relaxed``) exactly when steps 1-2 would say so;
+* step 1 without its bounds is an equality-constrained least-squares problem, solved by the
+  null-space method (a QR of the rows); when that minimiser also satisfies the bounds it is
+  step 1's optimum (the cost is strictly convex on the equalities' null space), so the QP is
+  skipped. Otherwise (a bound active, dependent or unmet rows) step 1 goes to the QP.
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
@@ -31,6 +37,7 @@ to a non-empty one), not at every step of it.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
@@ -70,8 +77,13 @@ class TaskStack:
         self.relax_weight = relax_weight if relax_weight is not None else 1e2 * wmax
         self.qp = QP(n)
         t0 = self.tasks[0]
-        self.closed_form = (len(self.tasks) == 1 and not self.constraints
-                            and t0.identity_rows and bool(np.all(np.asarray(t0.weight) > 0)))
+        #: the one identity task under bounds only: its QP is a clip (see the module doc)
+        self.clip_form = (len(self.tasks) == 1 and not self.constraints
+                          and t0.identity_rows and bool(np.all(np.asarray(t0.weight) > 0)))
+        #: take the closed forms where they apply (False: always the QP chain, the
+        #: reference the tests compare them with)
+        self.closed_form = True
+        self.closed_hits = 0  # solves answered by a closed form (since construction)
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
         self.fallback = False  # a constraint gave way or the last resort was used
 
@@ -96,10 +108,11 @@ class TaskStack:
         task_rows = [(t, *t.rows(s)) for t in self.tasks]
         cons = [(c, *c.rows(s)) for c in self.constraints]
         lb, ub = self._bounds(s)
-        if self.closed_form:
+        if self.closed_form and self.clip_form:
             x = self._clipped(task_rows[0][2], lb, ub)
             if x is not None:  # unclipped: the task holds exactly (no residual to test)
                 names = () if (x == task_rows[0][2]).all() else self._gave_way(task_rows, x)
+                self.closed_hits += 1
                 return self._done(s.t, x, names, False)
         qp = self.qp
         top = self.tasks[0].priority
@@ -107,8 +120,14 @@ class TaskStack:
             level = [r for r in task_rows if r[0].priority == top]
             n_rows = sum(len(b) for _, _, b in level) + sum(len(b) for _, _, b in cons)
             if n_rows <= self.n:
+                lower = [r for r in task_rows if r[0].priority != top]
+                if self.closed_form:
+                    x = self._equality_optimum(lower, (*level, *cons), lb, ub)
+                    if x is not None:
+                        self.closed_hits += 1
+                        return self._done(s.t, x, (), False)
                 qp.reset()
-                self._add_cost(qp, [r for r in task_rows if r[0].priority != top])
+                self._add_cost(qp, lower)
                 for _, A, b in (*level, *cons):
                     qp.add_equality(A, b)
                 if lb is not None:
@@ -174,6 +193,11 @@ class TaskStack:
         if not rows:
             qp.add_regularisation(1.0)
             return
+        qp.add_cost(*self._lower_cost(rows))
+
+    def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal;
+        ``rows`` not empty."""
         H = np.zeros((self.n, self.n))
         g = np.zeros(self.n)
         for t, A, b in rows:  # sum of w A^T A, -w A^T b (no cost factors: step 1 is "normal")
@@ -183,7 +207,58 @@ class TaskStack:
         scale = float(np.max(np.diag(H)))
         if not (scale > 0.0 and np.isfinite(scale)):
             scale = 1.0
-        qp.add_cost(H / scale, g / scale)
+        return H / scale, g / scale
+
+    #: the closed-form equality optimum is accepted with row residuals up to this times
+    #: ``1 + max|E| ||v||_inf`` (the exact layer's own primal tolerance)
+    KKT_TOL = 1e-9
+
+    def _equality_optimum(self, lower, eq_rows, lb, ub) -> np.ndarray | None:
+        """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
+        g^T v`` subject to the equalities ``E v = e`` alone, by the null-space method on a
+        QR factorisation ``E^T = [Q1 Q2] [R; 0]``: ``v = Q1 R^-T e + Q2 w`` with ``(Q2^T H
+        Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps cond(E)`` on the rows, where the KKT
+        system's LU loses ``cond(E)^2``). The cost is strictly convex on the null space of
+        ``E`` (the velocity task's identity, or the regularisation), so this ``v`` is unique,
+        and when it also satisfies the bounds it is the bounded problem's optimum as well.
+        None (the QP decides) when ``E`` has more rows than columns or is rank deficient
+        (``|R_ii| <= 1e-12 max|R_ii|``), ``v`` is not finite, the rows are not met to
+        :attr:`KKT_TOL`, or a bound is violated."""
+        n = self.n
+        E = np.vstack([A for _, A, _ in eq_rows])
+        e = np.concatenate([b for _, _, b in eq_rows])
+        k = e.shape[0]
+        if k > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
+            return None
+        # LAPACK directly (numpy.linalg's wrappers cost ~10x the 7 x 6 factorisation)
+        qr, tau, _, info = lapack.dgeqrf(E.T)  # E^T = Q R, Householder form (n, k)
+        d = np.abs(np.diag(qr[:k, :k]))
+        if info != 0 or d.min() <= 1e-12 * d.max():
+            return None
+        y, info = lapack.dtrtrs(qr[:k, :k], e, lower=0, trans=1)  # R^T y = e
+        full = np.zeros((n, n))
+        full[:, :k] = qr
+        Q, _, info2 = lapack.dorgqr(full, tau)  # the complete Q (n, n)
+        if info != 0 or info2 != 0:
+            return None
+        vp = Q[:, :k] @ y
+        if k < n and lower:
+            H, g = self._lower_cost(lower)
+            Q2 = Q[:, k:]
+            _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
+            if info != 0:
+                return None
+            v = vp + Q2 @ w
+        else:  # no freedom left, or the regularisation 1/2 ||v||^2: v_p is the minimiser
+            v = vp
+        if not np.isfinite(v).all():
+            return None
+        scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
+        if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
+            return None
+        if lb is not None and not ((lb <= v).all() and (v <= ub).all()):
+            return None
+        return v
 
     def _done(self, t, x, names: tuple[str, ...], fallback: bool, reason: str = ""):
         if names and names != self.relaxed:  # an episode of relaxation starts
