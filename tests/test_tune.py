@@ -223,3 +223,32 @@ def test_interrupted_study_continues(tmp_path, monkeypatch, capsys):
     s2 = _tune(out, "--trials", "3", "--no-plots")
     done = _complete(s2)
     assert len(done) == 3 and done[0]["params"] == _complete(s)[0]["params"]
+
+
+def test_an_engine_failure_leaves_outputs_of_the_stored_trials(tmp_path, monkeypatch, capsys):
+    """The engine fails in the second trial: exit 1 with a one-line error, and tune.json /
+    best.toml describe the stored study (the first, complete trial), not an earlier call's;
+    the same command then continues."""
+    from opspace import sweep, tune
+
+    real, calls = tune.evaluate, []
+
+    def failing_second_trial(*args, **kw):
+        calls.append(args)
+        if len(calls) == 2:
+            raise sweep.EngineError("the scheduler went away")
+        return real(*args, **kw)
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "tune.json").write_text('{"stale": true}\n')
+    monkeypatch.setattr(tune, "evaluate", failing_second_trial)
+    assert tune_main([*BASE, "--out", str(out), "--trials", "3", "--no-plots"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "scheduler went away" in err and "tune.json" in err
+    s = json.loads((out / "tune.json").read_text())
+    assert "stale" not in s and s["failed"] == "the scheduler went away"
+    assert [t["state"] for t in s["trials"]] == ["COMPLETE", "FAIL"]
+    assert (out / "best.toml").is_file()
+    monkeypatch.setattr(tune, "evaluate", real)
+    assert len(_complete(_tune(out, "--trials", "3", "--no-plots"))) == 3

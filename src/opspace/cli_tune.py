@@ -121,7 +121,9 @@ def cmd_tune(a) -> int:
                              workers=workers, plots=not a.no_plots, progress=not a.quiet,
                              log=log)
     except EngineError as exc:
-        print(f"opspace: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"opspace: error: {' '.join(str(exc).split())}; the complete trials so far are "
+              f"in {out / 'tune.json'} (the same command continues the study)",
+              file=sys.stderr)
         return 1
     print(format_summary(summary))
     t = summary["timing"]

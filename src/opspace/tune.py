@@ -450,7 +450,7 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
     ran, engine_info = 0, {"kind": "serial", "workers": 1, "start_s": 0.0}
     bar = Progress(trials, label="trials", after=0.5) if progress and done < trials else None
     eng = _Engine(workers, None, log=log) if workers > 1 and done < trials else None
-    interrupted = False
+    interrupted, failure = False, None
     try:
         if eng is not None:
             eng.__enter__()
@@ -478,13 +478,22 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
                 bar.show(n, f"{n}/{trials} trials")
     except KeyboardInterrupt:
         interrupted = True
+    except Exception as exc:  # noqa: BLE001 - the engine failed: write what is stored, re-raise
+        failure = exc
     finally:
         if bar is not None:
             bar.close()
         if eng is not None:
-            eng.__exit__(None, None, None)
+            try:
+                eng.__exit__(None, None, None)
+            except Exception:  # noqa: BLE001 - a broken engine may fail to close as well
+                if failure is None:
+                    raise
+    # tune.json and best.toml always describe the stored study, also after a failure (not
+    # the previous call's files, which would then be stale)
     summary = summarize(tn, study, storage, study_name)
     summary["interrupted"] = interrupted
+    summary["failed"] = None if failure is None else " ".join(str(failure).split())
     summary["timing"] = {"wall_s": time.perf_counter() - t_start, "ran": ran,
                          "engine": engine_info}
     if summary["best"] is not None:
@@ -492,6 +501,8 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
     _write_json(out / "tune.json", summary)
     summary["plots"] = [str(p) for p in (plot_tuning(summary, out / "plots") if plots
                                          and summary["trials"] else [])]
+    if failure is not None:
+        raise failure
     return summary
 
 
