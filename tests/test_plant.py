@@ -71,6 +71,32 @@ def test_friction_matches_formula_outside_band_and_opposes_motion():
     np.testing.assert_allclose(f.dtorque_dqd(q, qd), fd, rtol=1e-5)
 
 
+def test_friction_scalar_path_is_bit_for_bit_the_array_expressions():
+    """torque / dtorque_dqd on one state (the per-joint float path) equal the array
+    expressions (torque_array / dtorque_dqd_array) exactly: random states over four decades
+    of speed, the band edges to 1e-10, zero, -0, nan and +-inf; other shapes take the array
+    path."""
+    f = FrictionModel(YUMI_FRICTION)
+    th = YUMI_FRICTION.qd_th
+    rng = np.random.default_rng(7)
+    edges = [-1.0, 1.0, 0.0, -0.0, 1 - 1e-10, -(1 + 1e-10)]
+    for k in range(3000):
+        q = rng.uniform(-2, 2, 7)
+        qd = rng.uniform(-1, 1, 7) * rng.choice([1e-4, 1e-2, 1.0, 10.0])
+        if k % 5 == 0:
+            qd = th * rng.choice(edges, 7)
+        np.testing.assert_array_equal(f.torque(q, qd), f.torque_array(q, qd))
+        np.testing.assert_array_equal(f.dtorque_dqd(q, qd), f.dtorque_dqd_array(q, qd))
+    for v in (np.nan, np.inf, -np.inf):
+        qd = np.array([v, 0.1, -0.1, 0.0, v, 1.0, -1.0])
+        np.testing.assert_array_equal(f.torque(np.zeros(7), qd),
+                                      f.torque_array(np.zeros(7), qd))
+        np.testing.assert_array_equal(f.dtorque_dqd(np.zeros(7), qd),
+                                      f.dtorque_dqd_array(np.zeros(7), qd))
+    Q, QD = rng.uniform(-1, 1, (4, 7)), rng.uniform(-1, 1, (4, 7))
+    np.testing.assert_array_equal(f.torque(Q, QD), f.torque_array(Q, QD))
+
+
 # -- delay ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("d", [0, 1, 2, 5])
 def test_delay_line_delays_by_exactly_d_steps(d):

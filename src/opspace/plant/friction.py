@@ -55,7 +55,15 @@ class FrictionParams:
 
 
 class FrictionModel:
-    """Evaluates eq. (4.20) and its velocity derivative; no state."""
+    """Evaluates eq. (4.20) and its velocity derivative; no state.
+
+    :meth:`torque` and :meth:`dtorque_dqd` take one state (shape (n,)) on a scalar path: the
+    exponentials as one numpy call, the rest per joint on Python floats, in the same order
+    of the same IEEE operations as the array expressions of :meth:`torque_array` and
+    :meth:`dtorque_dqd_array` (the reference, used for any other shape), so the two agree
+    bit for bit (``tests/test_plant.py``) at a third of the cost for a 7-joint arm (numpy's
+    per-call overhead, ~1 us a call here, is most of an array expression on 7 numbers).
+    """
 
     def __init__(self, params: FrictionParams):
         self.p = params
@@ -63,15 +71,45 @@ class FrictionModel:
         # values of the velocity-dependent part at +qd_th (the band's end points)
         self._tau_th = (p.tc + (p.ts - p.tc) * np.exp(-p.a * p.qd_th)) + p.kv * p.qd_th
         self._band_slope = self._tau_th / p.qd_th
+        self._neg_a = -p.a  # as the array path computes it: -p.a, then times |qd|
+        # per joint, as Python floats: (qd_th, band slope, tc, ts - tc, kv, eta, q0)
+        self._rows = list(zip(p.qd_th.tolist(), self._band_slope.tolist(), p.tc.tolist(),
+                              (p.ts - p.tc).tolist(), p.kv.tolist(), p.eta.tolist(),
+                              p.q0.tolist(), strict=True))
+        # for the derivative: (qd_th, band slope, -(ts - tc) * a, kv)
+        self._drows = list(zip(p.qd_th.tolist(), self._band_slope.tolist(),
+                               (-(p.ts - p.tc) * p.a).tolist(), p.kv.tolist(), strict=True))
 
     def _outer(self, qd: np.ndarray) -> np.ndarray:
         p = self.p
         aqd = np.abs(qd)
         return (p.tc + (p.ts - p.tc) * np.exp(-p.a * aqd)) * np.sign(qd) + p.kv * qd
 
+    def _one_state(self, q, qd) -> bool:
+        n = self.p.n
+        return (type(qd) is np.ndarray and type(q) is np.ndarray and qd.shape == (n,)
+                and q.shape == (n,) and qd.dtype == np.float64 and q.dtype == np.float64)
+
     def torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Friction torque [N m], shape (n,), opposing motion (enters the plant with + sign
         on the left-hand side of ``B qdd + n + tau_f = tau``)."""
+        if not self._one_state(q, qd):
+            return self.torque_array(q, qd)
+        ex = np.exp(self._neg_a * np.abs(qd)).tolist()
+        out = []
+        for (th, slope, tc, dts, kv, eta, q0), v, x, e in zip(self._rows, qd.tolist(),
+                                                               q.tolist(), ex, strict=True):
+            if abs(v) < th:
+                t = slope * v
+            else:
+                sgn = 1.0 if v > 0.0 else -1.0 if v < 0.0 else v  # np.sign (0 -> 0, nan -> nan)
+                t = (tc + dts * e) * sgn + kv * v
+            out.append(t + eta * (x + q0))
+        return np.array(out)
+
+    def torque_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """:meth:`torque` as array expressions, for any broadcastable shapes (the reference
+        of the scalar path)."""
         p = self.p
         inside = np.abs(qd) < p.qd_th
         tau = np.where(inside, self._band_slope * qd, self._outer(qd))
@@ -79,6 +117,15 @@ class FrictionModel:
 
     def dtorque_dqd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Diagonal of d tau_f / d qd [N m s/rad], shape (n,)."""
+        if not self._one_state(q, qd):
+            return self.dtorque_dqd_array(q, qd)
+        ex = np.exp(self._neg_a * np.abs(qd)).tolist()
+        return np.array([slope if abs(v) < th else c * e + kv
+                         for (th, slope, c, kv), v, e in zip(self._drows, qd.tolist(), ex,
+                                                             strict=True)])
+
+    def dtorque_dqd_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """:meth:`dtorque_dqd` as array expressions (the reference of the scalar path)."""
         p = self.p
         aqd = np.abs(qd)
         outer = -(p.ts - p.tc) * p.a * np.exp(-p.a * aqd) + p.kv
