@@ -52,3 +52,26 @@ def test_braking_with_the_bounds_never_crosses_the_limit():
 def test_beyond_rescue_brakes_at_maximum():
     lb, ub = _lim().bounds(np.array([0.99]), np.array([1.9]))
     np.testing.assert_allclose([lb[0], ub[0]], [-10.0, -10.0])
+
+
+def test_float_path_is_bit_for_bit_the_array_expressions(yumi):
+    """bounds() on one state (the per-joint float path) equals bounds_array() exactly,
+    signs of zero included: random states inside and up to 0.2 rad beyond the limits, at
+    the limits to 1e-12, speeds over three decades, nan and +-inf in q or qd."""
+    L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
+    rng = np.random.default_rng(11)
+    for k in range(3000):
+        q = rng.uniform(yumi.q_min - 0.2, yumi.q_max + 0.2)
+        qd = rng.uniform(-1, 1, 7) * rng.choice([0.01, 1.0, 3.0, 10.0])
+        if k % 5 == 0:
+            q = np.where(rng.random(7) < 0.5, L.q_max, L.q_min) + rng.choice(
+                [0.0, 1e-12, -1e-12], 7)
+        for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
+            np.testing.assert_array_equal(fast, ref)
+            np.testing.assert_array_equal(np.signbit(fast), np.signbit(ref))
+    with np.errstate(invalid="ignore"):
+        for v in (np.nan, np.inf, -np.inf):
+            x = np.array([v, 0.0, 0.1, -0.1, v, 1.0, -1.0])
+            for q, qd in ((np.zeros(7), x), (x, np.zeros(7))):
+                for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
+                    np.testing.assert_array_equal(fast, ref)

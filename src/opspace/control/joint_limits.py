@@ -44,6 +44,8 @@ larger ``qddd_max`` shrinks both (``tests/test_order3_rows.py`` measures them).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -91,7 +93,40 @@ class JointLimits:
         return lb, ub, lb_pos, ub_pos
 
     def bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdd, each (n,)."""
+        """(lb, ub) on qdd, each (n,).
+
+        One state (float (n,) arrays) takes a per-joint float path with the same IEEE
+        operations in the same order as the array expressions of :meth:`bounds_array` (the
+        reference: any other input; bit for bit the same, ``tests/test_joint_limits.py``),
+        about a quarter of their cost on 7 joints (numpy's ~1 us per call is most of it)."""
+        n = self.q_min.shape[0]
+        if not (type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == (n,)
+                and qd.shape == (n,) and q.dtype == np.float64 and qd.dtype == np.float64):
+            return self.bounds_array(q, qd)
+        if self._rows is None:
+            self._rows = list(zip(self.q_min.tolist(), self.q_max.tolist(),
+                                  self.qd_max.tolist(), self.qdd_max.tolist(), strict=True))
+        Ts = self.Ts
+        a = Ts * Ts
+        Ts2, a4, a2 = 2 * Ts, 4 * a, 2 * a
+        lbs, ubs = [], []
+        for (lo, hi, vmax, A), x, v in zip(self._rows, q.tolist(), qd.tolist(), strict=True):
+            # the position bound toward the upper limit, then the lower one mirrored
+            # (_position_upper2 on (q_max - q, qd) and (q - q_min, -qd))
+            ub_pos = _upper2(hi - x, v, Ts, a, Ts2, a4, a2, A)
+            lb_pos = -_upper2(x - lo, -v, Ts, a, Ts2, a4, a2, A)
+            ub = _min(_min(A, (vmax - v) / Ts), ub_pos)
+            lb = _max(_max(-A, (-vmax - v) / Ts), lb_pos)
+            if lb > ub:  # beyond what the bounds can save: brake with the position bound
+                lb = ub = _min(_max(ub_pos if v > 0 else lb_pos, -A), A)
+            lbs.append(lb)
+            ubs.append(ub)
+        return np.array(lbs), np.array(ubs)
+
+    _rows = None  # per joint (q_min, q_max, qd_max, qdd_max) as floats, made at first use
+
+    def bounds_array(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`bounds` as array expressions (the reference of its float path)."""
         A = self.qdd_max
         lb, ub, lb_pos, ub_pos = self._unresolved(q, qd)
         bad = lb > ub
@@ -134,3 +169,23 @@ class JointLimits:
             lb = np.where(bad, brake, lb)
             ub = np.where(bad, brake, ub)
         return lb, ub
+
+
+def _max(a: float, b: float) -> float:
+    """``np.maximum`` on two floats: NaN propagates; of two equal values, ``b``."""
+    return a if (a > b or a != a) else b
+
+
+def _min(a: float, b: float) -> float:
+    """``np.minimum`` on two floats: NaN propagates; of two equal values, ``b``."""
+    return a if (a < b or a != a) else b
+
+
+def _upper2(dist: float, qd: float, Ts: float, a: float, Ts2: float, a4: float, a2: float,
+            A: float) -> float:
+    """:meth:`JointLimits._position_upper2` for one side of one joint, in its operation
+    order (``Ts2 = 2 Ts``, ``a = Ts^2``, ``a4 = 4 a``, ``a2 = 2 a``)."""
+    b = Ts2 * qd + A * a
+    disc = b * b - a4 * (qd * qd - (2 * A) * (dist - Ts * qd))
+    root = (-b + math.sqrt(_max(disc, 0.0))) / a2
+    return root if disc >= 0 else -A
