@@ -172,13 +172,13 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
         pose[k], wrench[k] = plant.model.pose(plant.q), plant.wrench_now()
         for name in shapes:
             signals[name][k] = controller.signals[name]
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             events.append({"t": plant.t, "kind": "non_finite_torque"})
             return k + 1
         plant.advance(tau)
         done[0] = k + 1
         tau_m[k] = plant.tau_m
-        if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.qd))):
+        if not (np.isfinite(plant.q).all() and np.isfinite(plant.qd).all()):
             events.append({"t": plant.t, "kind": "non_finite_state"})
             return k + 1
         if bar is not None and k % 50 == 0:
