@@ -12,16 +12,14 @@ solve of a QP of the same size (the controller's own last QP). ``bench_speed.py`
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 import pinocchio as pin
-from timing import report, stats
+from timing import scenario_main, stats
 
 from opspace.control.qp import get_solver
-from opspace.scenario import DEFAULT_SCENARIO, load_scenario
-from opspace.simulate import simulate
+from opspace.scenario import DEFAULT_SCENARIO
 
 
 def floor_times(ctrl, res, qp, kinematics: bool = True) -> dict:
@@ -78,15 +76,8 @@ def step_vs_floor(ctrl, res, qp, kinematics: bool = True) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
-    ap.add_argument("--duration", type=float, default=3.0)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
-    b = sc.build()
-    res = simulate(b.plant, b.controller, a.duration)
-    report({"scenario": a.scenario, **step_vs_floor(b.controller, res, b.controller.qp)}, a.json)
+    scenario_main(__doc__, DEFAULT_SCENARIO,
+                  lambda b, res: step_vs_floor(b.controller, res, b.controller.qp))
 
 
 if __name__ == "__main__":

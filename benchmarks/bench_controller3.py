@@ -40,17 +40,14 @@ step, three in ``task_jerk``). ``bench_speed.py`` imports :func:`step_vs_floor`.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 import pinocchio as pin
-from timing import report, stats
+from timing import scenario_main, stats
 
 from opspace.control.jerk_kinematics import task_jerk
 from opspace.control.qp import get_solver
-from opspace.scenario import load_scenario
-from opspace.simulate import simulate
 
 LWA, LOCAL = pin.LOCAL_WORLD_ALIGNED, pin.LOCAL
 
@@ -128,15 +125,7 @@ def step_vs_floor(ctrl, res) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="fig5_13_smpc3")
-    ap.add_argument("--duration", type=float, default=3.0)
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    sc = load_scenario(a.scenario, [f"duration={a.duration}"])
-    b = sc.build()
-    res = simulate(b.plant, b.controller, a.duration)
-    report({"scenario": a.scenario, **step_vs_floor(b.controller, res)}, a.json)
+    scenario_main(__doc__, "fig5_13_smpc3", lambda b, res: step_vs_floor(b.controller, res))
 
 
 if __name__ == "__main__":

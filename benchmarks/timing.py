@@ -33,3 +33,21 @@ def report(out: dict, path: str | None) -> None:
     if path:
         with open(path, "w") as fh:
             fh.write(text + "\n")
+
+
+def scenario_main(doc: str, default_scenario: str, measure) -> None:
+    """The command line of a benchmark on one scenario's closed-loop run: ``--scenario``,
+    ``--duration`` [s], ``--json FILE``; ``measure(built, result)`` gives the figures."""
+    import argparse
+
+    from opspace.scenario import load_scenario
+    from opspace.simulate import simulate
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--scenario", default=default_scenario)
+    ap.add_argument("--duration", type=float, default=3.0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    b = load_scenario(a.scenario, [f"duration={a.duration}"]).build()
+    res = simulate(b.plant, b.controller, a.duration)
+    report({"scenario": a.scenario, **measure(b, res)}, a.json)
