@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import gc
 import time
 import traceback
 
 import numpy as np
 
+from .collector import paused
 from .control.base import Controller
 from .impedance import ImpedanceModel, ideal_response
 from .model import TASK_COORDINATES
@@ -45,14 +45,10 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
     k = 0
     done = [0]  # periods the plant has completed (what is logged if a step fails)
     error: BaseException | None = None
-    gc_was = gc.isenabled()
-    # the objects that exist now are frozen out of the collector and it is off for the loop
-    # (a collection inside a control step is its longest tail; the loop makes no cycles)
-    gc.freeze()
-    gc.disable()
     try:
-        k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
-                  ctrl_time, signals, shapes, events, bar, done)
+        with paused():  # the loop makes no reference cycles
+            k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
+                      ctrl_time, signals, shapes, events, bar, done)
     except KeyboardInterrupt:
         k = done[0]
         events.append({"t": plant.t, "kind": "interrupted"})
@@ -61,10 +57,6 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
         error = exc
         events.append({"t": plant.t, "kind": "error", "detail": f"{type(exc).__name__}: {exc}",
                        "traceback": "".join(traceback.format_exception(exc))})
-    finally:
-        gc.unfreeze()
-        if gc_was:
-            gc.enable()
     if events and events[-1]["kind"] in ("non_finite_torque", "non_finite_state",
                                          "interrupted", "error"):
         success = False

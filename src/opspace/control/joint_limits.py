@@ -67,6 +67,9 @@ class JointLimits:
                                        self.q_min.shape).copy()
         self.Ts = float(Ts)
         self._A2 = np.concatenate((self.qdd_max, self.qdd_max))
+        # per joint (q_min, q_max, qd_max, qdd_max) as floats, for bounds()' float path
+        self._rows = list(zip(self.q_min.tolist(), self.q_max.tolist(), self.qd_max.tolist(),
+                              self.qdd_max.tolist(), strict=True))
         self.qddd_max = (self.qdd_max / self.JERK_RAMP_TIME if qddd_max is None else
                          np.broadcast_to(np.asarray(qddd_max, dtype=float),
                                          self.q_min.shape).copy())
@@ -103,9 +106,6 @@ class JointLimits:
         if not (type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == (n,)
                 and qd.shape == (n,) and q.dtype == np.float64 and qd.dtype == np.float64):
             return self.bounds_array(q, qd)
-        if self._rows is None:
-            self._rows = list(zip(self.q_min.tolist(), self.q_max.tolist(),
-                                  self.qd_max.tolist(), self.qdd_max.tolist(), strict=True))
         Ts = self.Ts
         a = Ts * Ts
         Ts2, a4, a2 = 2 * Ts, 4 * a, 2 * a
@@ -122,8 +122,6 @@ class JointLimits:
             lbs.append(lb)
             ubs.append(ub)
         return np.array(lbs), np.array(ubs)
-
-    _rows = None  # per joint (q_min, q_max, qd_max, qdd_max) as floats, made at first use
 
     def bounds_array(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`bounds` as array expressions (the reference of its float path)."""

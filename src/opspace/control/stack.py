@@ -121,13 +121,17 @@ class TaskStack:
             n_rows = sum(len(b) for _, _, b in level) + sum(len(b) for _, _, b in cons)
             if n_rows <= self.n:
                 lower = [r for r in task_rows if r[0].priority != top]
+                cost = self._lower_cost(lower) if lower else None  # for both ways
                 if self.closed_form:
-                    x = self._equality_optimum(lower, (*level, *cons), lb, ub)
+                    x = self._equality_optimum(cost, (*level, *cons), lb, ub)
                     if x is not None:
                         self.closed_hits += 1
                         return self._done(s.t, x, (), False)
                 qp.reset()
-                self._add_cost(qp, lower)
+                if cost is None:  # no lower level: a tiny regularisation
+                    qp.add_regularisation(1.0)
+                else:
+                    qp.add_cost(*cost)
                 for _, A, b in (*level, *cons):
                     qp.add_equality(A, b)
                 if lb is not None:
@@ -187,17 +191,9 @@ class TaskStack:
                 out.append(t.name)
         return tuple(out)
 
-    def _add_cost(self, qp: QP, rows) -> None:
-        """The lower levels' weighted cost, divided by its largest diagonal (same minimiser,
-        unit-scale Hessian); a tiny regularisation if there is none."""
-        if not rows:
-            qp.add_regularisation(1.0)
-            return
-        qp.add_cost(*self._lower_cost(rows))
-
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal;
-        ``rows`` not empty."""
+        """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
+        (same minimiser, unit-scale Hessian); ``rows`` not empty."""
         H = np.zeros((self.n, self.n))
         g = np.zeros(self.n)
         for t, A, b in rows:  # sum of w A^T A, -w A^T b (no cost factors: step 1 is "normal")
@@ -213,9 +209,10 @@ class TaskStack:
     #: ``1 + max|E| ||v||_inf`` (the exact layer's own primal tolerance)
     KKT_TOL = 1e-9
 
-    def _equality_optimum(self, lower, eq_rows, lb, ub) -> np.ndarray | None:
+    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | None:
         """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
-        g^T v`` subject to the equalities ``E v = e`` alone, by the null-space method on a
+        g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
+        equalities ``E v = e`` alone, by the null-space method on a
         QR factorisation ``E^T = [Q1 Q2] [R; 0]``: ``v = Q1 R^-T e + Q2 w`` with ``(Q2^T H
         Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps cond(E)`` on the rows, where the KKT
         system's LU loses ``cond(E)^2``). The cost is strictly convex on the null space of
@@ -242,8 +239,8 @@ class TaskStack:
         if info != 0 or info2 != 0:
             return None
         vp = Q[:, :k] @ y
-        if k < n and lower:
-            H, g = self._lower_cost(lower)
+        if k < n and cost is not None:
+            H, g = cost
             Q2 = Q[:, k:]
             _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
             if info != 0:

@@ -38,13 +38,14 @@ fresh state for ``duration``), the end (a last hold period, then BYE).
 
 from __future__ import annotations
 
-import gc
 import time
 from collections import deque
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..collector import paused
 from ..control.base import Controller
 from ..measurement import Measurement
 from ..plant.robot_controller import default_gains
@@ -397,23 +398,17 @@ class RealtimeRunner:
             + int(round(self.limits.hold_time / Ts)) + 10
         self.log = log = RunLog.empty(K, n)
         self._bad: deque = deque()
-        gc_was = gc.isenabled()
         interrupted = False
-        if self.gc_mode == "frozen":
-            gc.collect()
-            gc.freeze()
-            gc.disable()
+        pause = paused(collect=True) if self.gc_mode == "frozen" else nullcontext()
         wall0 = time.perf_counter()
         try:
-            self._loop(log, K)
-        except KeyboardInterrupt:
-            interrupted = True
-            self._interrupted_hold(log, K)
+            with pause:
+                try:
+                    self._loop(log, K)
+                except KeyboardInterrupt:
+                    interrupted = True
+                    self._interrupted_hold(log, K)
         finally:
-            if self.gc_mode == "frozen":
-                if gc_was:
-                    gc.enable()
-                gc.unfreeze()
             try:
                 drv.close()
             except OSError:
