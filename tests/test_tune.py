@@ -252,3 +252,72 @@ def test_an_engine_failure_leaves_outputs_of_the_stored_trials(tmp_path, monkeyp
     assert (out / "best.toml").is_file()
     monkeypatch.setattr(tune, "evaluate", real)
     assert len(_complete(_tune(out, "--trials", "3", "--no-plots"))) == 3
+
+
+# -- gains of some joints only: FIELD[i,j,...] ---------------------------------------------
+def test_joint_indexed_gains_set_only_their_joints(tmp_path):
+    """``W[5,6,7]`` and ``W[1,2,3,4]`` tune the wrist's and the arm's STA gains apart: a
+    trial's overrides are one W vector with each entry's joints replaced (the others kept
+    from the scenario), the baseline is the scenario's own value per group, and the run
+    gets exactly that vector."""
+    from opspace.tune import gain_overrides, make_tuning
+
+    space = _space(tmp_path, '[space]\n"W[5,6,7]" = {low = 10.0, high = 3000.0, log = true}\n'
+                             '"u_g" = {low = 0.5, high = 5.0}\n')[1]
+    tn = make_tuning("fig4_14_smpc_friction", 0, 1, [], space)
+    assert [(p.field, p.joints) for p in tn.space] == [("W", (5, 6, 7)), ("u_g", None)]
+    assert tn.baseline is None  # the scenario's W = 2 is below the wrist range's 10
+    got = tn.overrides({"W[5,6,7]": 300.0, "u_g": 2.0})
+    assert got == ["controller.u_g=2.0",
+                   "controller.W=[2.0, 2.0, 2.0, 2.0, 300.0, 300.0, 300.0]"]
+    sc = load_scenario("fig4_14_smpc_friction", got)
+    assert sc.data["controller"]["W"] == [2.0, 2.0, 2.0, 2.0, 300.0, 300.0, 300.0]
+    # two groups of one field, the scenario's per-joint vector as the rest
+    c = {"W": [10.0, 15.0, 15.0, 5.0, 5.0, 5.0, 5.0]}
+    from opspace.tune import Param
+    sp = (Param("W[1,2]", 1.0, 50.0), Param("W[7]", 1.0, 50.0))
+    assert gain_overrides(sp, {"W[1,2]": 20.0, "W[7]": 40.0}, c, 7) == [
+        "controller.W=[20.0, 20.0, 15.0, 5.0, 5.0, 5.0, 40.0]"]
+    assert c["W"] == [10.0, 15.0, 15.0, 5.0, 5.0, 5.0, 5.0]  # not changed in place
+    # the baseline of a group is the scenario's value when the group's joints agree
+    space2 = _space(tmp_path, '[space]\n"W[1,2,3,4]" = {low = 1.0, high = 50.0}\n'
+                              '"W[5,6,7]" = {low = 1.0, high = 50.0}\n')[1]
+    tn2 = make_tuning("fig4_14_smpc_friction", 0, 1, [], space2)
+    assert tn2.baseline == {"W[1,2,3,4]": 2.0, "W[5,6,7]": 2.0}
+    assert tn2.overrides(tn2.baseline) == ["controller.W=[2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]"]
+
+
+@pytest.mark.parametrize("entry, says", [
+    ('"W[0]"', "1..7"), ('"W[8]"', "1..7"), ('"W[5,5]"', "distinct"), ('"W[]"', "1..7"),
+    ('"W[x]"', "FIELD[i,j,...]"), ('"W[5, 6]"', "'W[5,6]'"), ('"W[5"', "FIELD[i,j,...]"),
+    ('"u_g[1]"', "one number"), ('"WW[1]"', "not a field"), ('"K[1]"', "not tunable"),
+])
+def test_joint_indexed_gain_errors_are_one_line(tmp_path, capsys, entry, says):
+    extra = _space(tmp_path, f"[space]\n{entry} = {{low = 1.0, high = 2.0}}\n")
+    out = tmp_path / "out"
+    assert tune_main(["fig4_14_smpc_friction", "--draws", "1", "--duration", "0.1", "--quiet",
+                      "--trials", "1", "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("opspace: error:") and "\n" not in err and says in err, err
+    assert not out.exists()
+
+
+def test_overlapping_joint_groups_are_refused(tmp_path, capsys):
+    extra = _space(tmp_path, '[space]\nW = {low = 1.0, high = 2.0}\n'
+                             '"W[5,6,7]" = {low = 1.0, high = 2.0}\n')
+    assert tune_main(["fig4_14_smpc_friction", "--trials", "1", "--quiet", "--out",
+                      str(tmp_path / "o"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "W[5,6,7]" in err and "overlap" in err and "\n" not in err
+
+
+def test_a_joint_indexed_study_runs_and_its_best_toml_has_the_vector(tmp_path):
+    extra = _space(tmp_path, '[space]\n"W[5,6,7]" = {low = 10.0, high = 100.0, log = true}\n')
+    out = tmp_path / "o"
+    assert tune_main(["fig4_14_smpc_friction", "--draws", "1", "--duration", "0.05",
+                      "--quiet", "--no-plots", "--trials", "2", "--out", str(out),
+                      *extra]) == 0
+    s = json.loads((out / "tune.json").read_text())
+    best = s["best"]["params"]["W[5,6,7]"]
+    W = load_scenario(str(out / "best.toml")).data["controller"]["W"]
+    assert W == [2.0, 2.0, 2.0, 2.0, best, best, best]

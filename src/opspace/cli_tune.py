@@ -30,7 +30,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                     "sqlite:///OUT/tune.db): the same command again continues it up to "
                     "--trials complete trials.", 88),
         epilog=COST_HELP + "\n\n--space FILE.toml:\n  [space]\n  W = {low = 0.1, high = 200.0, "
-               "log = true}   # controller.W, one value for all joints\n  u_g = {low = 0.5, "
+               "log = true}   # controller.W, one value for all joints\n  \"W[5,6,7]\" = "
+               "{low = 10.0, high = 3000.0, log = true}   # or only joints 5-7 (1-based)\n"
+               "  u_g = {low = 0.5, "
                "high = 5.0}\n  [weights]\n  tracking = 100.0\n\nwrites OUT/best.toml (the "
                "full scenario with the best gains: opspace run OUT/best.toml), "
                "OUT/tune.json, OUT/plots/tune_cost.png\nexit codes: 0 done, 1 the engine "

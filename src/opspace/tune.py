@@ -1,9 +1,10 @@
 """Automatic gain tuning: ``opspace tune SCENARIO --trials N`` (issue 13, item 3).
 
 Optuna's TPE sampler searches the controller's gains (a :class:`Param` per gain: a scenario
-field of ``[controller]``, one value for every joint/axis, uniform or log-uniform between
-``low`` and ``high``) to minimise :data:`COST_HELP`'s cost over a small Monte-Carlo set of
-``M`` draws of the plant's truth (:func:`opspace.sweep.draw_overrides`, seeds ``SEED + i``).
+field of ``[controller]``, one value for every joint/axis or, as ``FIELD[i,j,...]``, for some
+joints, uniform or log-uniform between ``low`` and ``high``) to minimise :data:`COST_HELP`'s
+cost over a small Monte-Carlo set of ``M`` draws of the plant's truth
+(:func:`opspace.sweep.draw_overrides`, seeds ``SEED + i``).
 Every trial runs the *same* draws (common random numbers), so two trials differ only by their
 gains, and the tuned gains are robust to a set of plants, not fitted to one.
 
@@ -72,8 +73,11 @@ NOT_TUNABLE = frozenset({"M", "D", "K", "Bb", "Cb", "Gb", "P", "Q", "R", "T", "k
 
 @dataclass(frozen=True)
 class Param:
-    """One tuned gain: the scenario field ``controller.NAME`` (one value for all elements of a
-    per-joint vector), uniform (or log-uniform: ``log``) in ``[low, high]``."""
+    """One tuned gain: the scenario field ``controller.FIELD``, uniform (or log-uniform:
+    ``log``) in ``[low, high]``. ``name`` is ``FIELD`` (one value for every element of a
+    per-joint vector) or ``FIELD[i,j,...]`` (only those joints, 1-based: e.g. ``W[5,6,7]``
+    for the wrist's SMC gains, the other elements kept from the scenario or set by
+    another ``FIELD[...]`` of the space)."""
 
     name: str
     low: float
@@ -82,8 +86,19 @@ class Param:
     integer: bool = False
 
     @property
+    def field(self) -> str:
+        return self.name.split("[", 1)[0]
+
+    @property
+    def joints(self) -> tuple[int, ...] | None:
+        """The 1-based joints of ``FIELD[i,j,...]``, or None (every element)."""
+        if "[" not in self.name:
+            return None
+        return tuple(int(j) for j in self.name[self.name.index("[") + 1:-1].split(","))
+
+    @property
     def key(self) -> str:
-        return f"controller.{self.name}"
+        return f"controller.{self.field}"
 
     def distribution(self):
         import optuna
@@ -93,9 +108,33 @@ class Param:
                                                         log=self.log)
         return optuna.distributions.FloatDistribution(self.low, self.high, log=self.log)
 
+    def value(self, v):
+        return int(v) if self.integer else float(v)
+
     def override(self, value) -> str:
-        v = int(value) if self.integer else float(value)
-        return f"{self.key}={v!r}"
+        """The ``--set`` override of a whole-field gain (see :func:`gain_overrides`)."""
+        return f"{self.key}={self.value(value)!r}"
+
+
+def gain_overrides(space, params: dict, controller: dict, n: int) -> list[str]:
+    """The ``--set`` overrides of the gains ``params`` (name -> value) of ``space``: one per
+    field; a field with ``FIELD[...]`` parameters becomes the scenario's (n,) vector
+    ``controller[FIELD]`` with those joints replaced."""
+    out, vectors = [], {}
+    for p in space:
+        if p.name not in params:
+            continue
+        if p.joints is None:
+            out.append(p.override(params[p.name]))
+            continue
+        if p.field not in vectors:
+            base = controller[p.field]
+            vectors[p.field] = ([float(x) for x in base] if isinstance(base, list)
+                                else [float(base)] * n)
+        for j in p.joints:
+            vectors[p.field][j - 1] = p.value(params[p.name])
+    out += [f"controller.{f}={v!r}" for f, v in vectors.items()]
+    return out
 
 
 # -- the search space ----------------------------------------------------------------------
@@ -140,9 +179,11 @@ def _number(path: str, v, integer: bool = False) -> float:
     return v
 
 
-def parse_space(table: dict, ctype: str, path: str = "space") -> tuple[Param, ...]:
-    """The ``[space]`` table (``NAME = {low, high, log}``) for controller type ``ctype``;
-    one-line :class:`ScenarioError` naming ``space.NAME[.key]``."""
+def parse_space(table: dict, ctype: str, path: str = "space", n: int = 0
+                ) -> tuple[Param, ...]:
+    """The ``[space]`` table (``NAME = {low, high, log}``, ``NAME`` a field or
+    ``FIELD[i,j,...]``, joints 1..``n``) for controller type ``ctype``; one-line
+    :class:`ScenarioError` naming ``space.NAME[.key]``."""
     from .control.registry import controller_type
 
     fields = {f.name: f for f in controller_type(ctype).fields}
@@ -150,18 +191,28 @@ def parse_space(table: dict, ctype: str, path: str = "space") -> tuple[Param, ..
     if not isinstance(table, dict) or not table:
         raise ScenarioError(path, table, "a table of NAME = {low = .., high = .., log = "
                             f"false}} entries; tunable for {ctype}: {', '.join(tunable)}")
-    out = []
+    out, taken = [], {}
     for name, spec in table.items():
         p = f"{path}.{name}"
-        if name not in fields:
+        field, joints = _split_name(p, name, spec, n)
+        if field not in fields:
             raise ScenarioError(p, spec, f"not a field of controller type {ctype}; "
                                 f"tunable: {', '.join(tunable)}")
-        if name in NOT_TUNABLE:
+        if field in NOT_TUNABLE:
             raise ScenarioError(p, spec, "defines the impedance, target or model the "
                                 "controller is judged against: not tunable")
-        if not _tunable(fields[name]):
+        if not _tunable(fields[field]):
             raise ScenarioError(p, spec, f"not a number (or a one-for-all vector); "
                                 f"tunable: {', '.join(tunable)}")
+        if joints is not None and fields[field].kind != "vector":
+            raise ScenarioError(p, spec, f"{field} is one number, not a per-joint vector: "
+                                f"give it as {field}, without joints")
+        mine = set(range(1, n + 1)) if joints is None else set(joints)
+        for other, theirs in taken.get(field, []):
+            if mine & theirs:
+                raise ScenarioError(p, spec, f"its joints overlap {other}'s: each joint of "
+                                    f"{field} is tuned by one entry")
+        taken.setdefault(field, []).append((name, mine))
         if not isinstance(spec, dict):
             raise ScenarioError(p, spec, "a table {low = .., high = .., log = false}")
         unknown = set(spec) - {"low", "high", "log"}
@@ -171,7 +222,7 @@ def parse_space(table: dict, ctype: str, path: str = "space") -> tuple[Param, ..
         for k in ("low", "high"):
             if k not in spec:
                 raise ScenarioError(f"{p}.{k}", None, "missing: give low and high")
-        integer = fields[name].is_integer
+        integer = fields[field].is_integer
         lo = _number(f"{p}.low", spec["low"], integer)
         hi = _number(f"{p}.high", spec["high"], integer)
         log = spec.get("log", False)
@@ -183,6 +234,27 @@ def parse_space(table: dict, ctype: str, path: str = "space") -> tuple[Param, ..
             raise ScenarioError(f"{p}.low", lo, "must be > 0 for a log-uniform range")
         out.append(Param(name, lo, hi, log=log, integer=integer))
     return tuple(out)
+
+
+def _split_name(path: str, name: str, spec, n: int) -> tuple[str, tuple[int, ...] | None]:
+    """``FIELD`` -> (FIELD, None); ``FIELD[i,j,...]`` -> (FIELD, joints), each in 1..n, no
+    repeats (one-line :class:`ScenarioError` otherwise)."""
+    if "[" not in name:
+        return name, None
+    field, rest = name.split("[", 1)
+    allowed = f"FIELD[i,j,...] with distinct joints in 1..{n}, e.g. W[5,6,7]"
+    if not field or not rest.endswith("]"):
+        raise ScenarioError(path, spec, f"not a field name or {allowed}")
+    try:
+        joints = tuple(int(j) for j in rest[:-1].split(","))
+    except ValueError:
+        raise ScenarioError(path, spec, f"not {allowed}") from None
+    if not joints or len(set(joints)) != len(joints) or not all(1 <= j <= n for j in joints):
+        raise ScenarioError(path, spec, f"not {allowed}")
+    canonical = f"{field}[{','.join(str(j) for j in joints)}]"
+    if name != canonical:
+        raise ScenarioError(path, spec, f"write it as {canonical!r} ({allowed})")
+    return field, joints
 
 
 def _tunable(f) -> bool:
@@ -270,13 +342,14 @@ class Tuning:
     space: tuple[Param, ...]
     weights: dict[str, float]
     baseline: dict | None    # the scenario's own gains (None: not all in the ranges)
+    n: int = 0               # the robot's joints (for FIELD[...] gains)
 
     def specs(self) -> list[dict]:
         return [self.study.draw(i) for i in range(self.study.draws)]
 
     def overrides(self, params: dict) -> list[str]:
         """The ``--set`` overrides of a trial's gains."""
-        return [p.override(params[p.name]) for p in self.space]
+        return gain_overrides(self.space, params, self.study.data["controller"], self.n)
 
     def settings(self) -> dict:
         st = self.study
@@ -301,7 +374,9 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
     w = parse_weights(wtable, f"{space_file}: weights" if space_file else "weights")
     w.update(weights or {})
     ctype = st.data["controller"]["type"]
-    space = (parse_space(table, ctype, f"{space_file}: space") if table is not None
+    c = st.data["controller"]
+    n = load_scenario(scenario, overrides).build().plant.n
+    space = (parse_space(table, ctype, f"{space_file}: space", n) if table is not None
              else default_space(st.data))
     pinned = {_key_of(a) for a in overrides}
     for p in space:
@@ -311,22 +386,24 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
     for end in ("low", "high"):  # both ends of every range validate (and build) like `run`
         for p in space:
             try:
-                load_scenario(scenario, overrides + [p.override(getattr(p, end))])
+                load_scenario(scenario, overrides + gain_overrides(
+                    [p], {p.name: getattr(p, end)}, c, n))
             except ScenarioError as exc:
                 raise ScenarioError(f"space.{p.name}.{end}", getattr(p, end),
                                     f"not a valid {p.key}: {exc.allowed}") from None
-        load_scenario(scenario, overrides + [p.override(getattr(p, end))
-                                             for p in space]).build()
-    c = st.data["controller"]
+        load_scenario(scenario, overrides + gain_overrides(
+            space, {p.name: getattr(p, end) for p in space}, c, n)).build()
     base = {}
     for p in space:
-        v = c[p.name]
+        v = c[p.field]
+        if p.joints is not None and isinstance(v, list):
+            v = [v[j - 1] for j in p.joints]
         v = v[0] if isinstance(v, list) and v and all(x == v[0] for x in v) else v
         if isinstance(v, list) or not p.low <= v <= p.high:
             base = None
             break
-        base[p.name] = int(v) if p.integer else float(v)
-    return Tuning(study=st, space=space, weights=w, baseline=base)
+        base[p.name] = p.value(v)
+    return Tuning(study=st, space=space, weights=w, baseline=base, n=n)
 
 
 def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
