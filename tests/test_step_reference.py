@@ -3,10 +3,10 @@ scenario in the catalogue.
 
 The fast paths all live in the task stack's solve (``TaskStack.closed_form``): the clip that
 answers an identity task under bounds only, and the null-space (QR) solution of the
-lexicographic step 1 when its bounds are inactive. Everything else in a step is shared code,
-a function of the stack's ``v``. So the comparison is made where the paths differ, on the
-same state: at every step of a scenario's run (150 periods) each stack's solve is evaluated
-both ways on the same rows, and
+lexicographic step 1 with its active bounds (or its proof that step 1 is infeasible).
+Everything else in a step is shared code, a function of the stack's ``v``. So the
+comparison is made where the paths differ, on the same state: at every step of a
+scenario's run (150 periods) each stack's solve is evaluated both ways on the same rows, and
 
 * wherever a closed form answered, its ``v`` must equal an independent, slow and accurate
   reference to 1e-10 (relative to ``max(1, |v|)``): for the clip, the QP chain through daqp
@@ -17,7 +17,10 @@ both ways on the same rows, and
   with it to daqp's own accuracy, 1e-8: daqp meets the rows to ~1e-11 absolute (measured:
   4e-12 to 7e-12 where the QR solution meets them to 2e-15), which through ``cond(E)`` up to
   ~5e3 on these runs moves ``v`` by up to ~1e-9 relative;
-* both give the same relaxation state (``relaxed``, ``fallback``).
+* both give the same relaxation state (``relaxed``, ``fallback``);
+* where the closed form proved step 1 infeasible (its QP skipped), the QP chain's step 1
+  failed as well: both answer by the later steps, with the impedance (or a constraint)
+  giving way, and agree.
 
 Why not compare the torques of two whole runs: a switching function (sign, super-twisting)
 turns a 1e-15 difference of ``sigma`` near zero into a different sign, so two runs of exactly
@@ -63,20 +66,36 @@ def _stacks(obj, seen=None, depth=0):
 
 
 def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
-    """Step 1's equality-constrained minimiser by SciPy's SVD (the reference)."""
+    """Step 1's minimiser by SciPy's SVD (the reference): the equalities plus the bounds the
+    closed form held active (``st.active``) as equalities, then certified as the bounded
+    problem's optimum by its KKT conditions checked here: every bound met, and the
+    multipliers (SciPy's least squares on the stationarity equations) of the active bounds
+    of the right sign. (The cost is strictly convex on the equalities' null space, so a KKT
+    point is the unique optimum; a wrong active set fails the certificate.)"""
     rows = [(t, *t.rows(s)) for t in st.tasks]
     top = st.tasks[0].priority
     eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
     lower = [r for r in rows if r[0].priority != top]
     H, g = st._lower_cost(lower) if lower else (np.eye(st.n), np.zeros(st.n))
+    lb, ub = st._bounds(s)
     E = np.vstack([A for _, A, _ in eq])
     e = np.concatenate([b for _, _, b in eq])
+    k0 = len(e)
+    for i, side in st.active:
+        E = np.vstack([E, np.eye(st.n)[i]])
+        e = np.append(e, lb[i] if side == "lower" else ub[i])
     vp = sl.lstsq(E, e)[0]  # the minimum-norm solution of E v = e
     Z = sl.null_space(E)
-    if Z.shape[1] == 0:
-        return vp
-    w = sl.lstsq(Z.T @ H @ Z, -(Z.T @ (H @ vp + g)))[0]
-    return vp + Z @ w
+    v = vp if Z.shape[1] == 0 else vp + Z @ sl.lstsq(Z.T @ H @ Z, -(Z.T @ (H @ vp + g)))[0]
+    if st.active:
+        scale = 1.0 + float(np.abs(v).max())
+        assert (lb - v).max() <= 1e-12 * scale and (v - ub).max() <= 1e-12 * scale
+        r = -(H @ v + g)
+        nu = sl.lstsq(E.T, r)[0]
+        assert np.abs(E.T @ nu - r).max() <= 1e-9 * (1.0 + np.abs(r).max())  # stationary
+        sign = np.array([-1.0 if side == "lower" else 1.0 for _, side in st.active])
+        assert (nu[k0:] * sign).min() >= -1e-9 * (1.0 + np.abs(r).max()), "a multiplier"
+    return v
 
 
 def _compare(st: TaskStack, log: list):
@@ -88,9 +107,16 @@ def _compare(st: TaskStack, log: list):
         x_qp = solve(s)
         ref_state = (st.relaxed, st.fallback)
         st.closed_form = True
-        hits = st.closed_hits
+        hits, skips = st.closed_hits, st.infeasible_hits
         x = solve(s)
-        if st.closed_hits > hits:
+        if st.infeasible_hits > skips:  # step 1 proved infeasible: its QP skipped
+            scale = max(1.0, float(np.abs(x_qp).max()))
+            # the QP chain's step 1 failed too: it answered by step 2 or later, where the
+            # impedance gives way (or a constraint does), and so did the fast path
+            log.append((0.0, float(np.abs(x - x_qp).max()) / scale,
+                        ref_state == (st.relaxed, st.fallback) and ref_state != ((), False),
+                        s.t))
+        elif st.closed_hits > hits:
             exact = x_qp if st.clip_form else _svd_equality_optimum(st, s)
             scale = max(1.0, float(np.abs(exact).max()))
             log.append((float(np.abs(x - exact).max()) / scale,
@@ -130,3 +156,18 @@ def test_the_closed_forms_answer_in_the_runs_compared(name):
     simulate(b.plant, b.controller, STEPS * sc.data["Ts"])
     hits = sum(st.closed_hits for st in _stacks(b.controller))
     assert hits >= STEPS // 5, f"{name}: {hits} closed-form solves in {STEPS} steps"
+
+
+def test_the_active_set_and_the_infeasibility_proof_answer_somewhere():
+    """Bounds held active and step 1 proved infeasible both occur on the runs above (the
+    comparison covers them, not only the free case): fig4_14_smpc_friction holds joint-limit
+    bounds active; the default proves step 1 infeasible on some steps."""
+    counts = {}
+    for name in ("fig4_14_smpc_friction", "yumi_f2_smpc_fl"):
+        sc = load_scenario(name, [])
+        b = sc.build()
+        simulate(b.plant, b.controller, 1.0)
+        sts = _stacks(b.controller)
+        counts[name] = (sum(st.active_hits for st in sts), sum(st.infeasible_hits for st in sts))
+    assert counts["fig4_14_smpc_friction"][0] >= 10, counts
+    assert counts["yumi_f2_smpc_fl"][1] >= 10, counts

@@ -25,10 +25,12 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
   lb <= v <= ub``, separable per joint with a positive weight: its unique minimiser is
   ``clip(b, lb, ub)``, taken directly when ``b`` is finite and ``lb <= ub`` (otherwise 1-4).
   The task gives way (``qp_relaxed``) exactly when steps 1-2 would say so;
-* step 1 without its bounds is an equality-constrained least-squares problem, solved by the
-  null-space method (a QR of the rows); when that minimiser also satisfies the bounds it is
-  step 1's optimum (the cost is strictly convex on the equalities' null space), so the QP is
-  skipped. Otherwise (a bound active, dependent or unmet rows) step 1 goes to the QP.
+* step 1 is an equality-constrained least-squares problem under bounds, solved by the
+  null-space method (a QR of the rows) with a few primal active-set passes on the bounds
+  (a violated bound held, a wrong-signed one released); an answer is taken only when it is
+  a KKT point, hence step 1's optimum (the cost is strictly convex on the equalities' null
+  space), and the QP is skipped. Otherwise (dependent or unmet rows, no KKT point in
+  ``ACTIVE_SET_PASSES``) step 1 goes to the QP.
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
@@ -84,7 +86,12 @@ class TaskStack:
         #: reference the tests compare them with)
         self.closed_form = True
         self.closed_hits = 0  # solves answered by a closed form (since construction)
+        self.active_hits = 0  # ... of them with a bound held active
+        #: solves whose step 1 the closed form proved infeasible (its QP skipped)
+        self.infeasible_hits = 0
+        self.infeasible = False  # the last solve's step 1 was proved infeasible
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
+        self.active: tuple = ()  # bounds the last closed-form step 1 held active
         self.fallback = False  # a constraint gave way or the last resort was used
 
     # -- building -----------------------------------------------------------------------
@@ -122,23 +129,27 @@ class TaskStack:
             if n_rows <= self.n:
                 lower = [r for r in task_rows if r[0].priority != top]
                 cost = self._lower_cost(lower) if lower else None  # for both ways
+                self.infeasible = False
                 if self.closed_form:
                     x = self._equality_optimum(cost, (*level, *cons), lb, ub)
                     if x is not None:
                         self.closed_hits += 1
+                        self.active_hits += bool(self.active)
                         return self._done(s.t, x, (), False)
-                qp.reset()
-                if cost is None:  # no lower level: a tiny regularisation
-                    qp.add_regularisation(1.0)
-                else:
-                    qp.add_cost(*cost)
-                for _, A, b in (*level, *cons):
-                    qp.add_equality(A, b)
-                if lb is not None:
-                    qp.set_bounds(lb, ub)
-                res = self.exact.attempt(qp)
-                if res.status == "optimal":
-                    return self._done(s.t, res.x, (), False)
+                    self.infeasible_hits += self.infeasible
+                if not self.infeasible:  # (a proved-infeasible step 1: no QP for it)
+                    qp.reset()
+                    if cost is None:  # no lower level: a tiny regularisation
+                        qp.add_regularisation(1.0)
+                    else:
+                        qp.add_cost(*cost)
+                    for _, A, b in (*level, *cons):
+                        qp.add_equality(A, b)
+                    if lb is not None:
+                        qp.set_bounds(lb, ub)
+                    res = self.exact.attempt(qp)
+                    if res.status == "optimal":
+                        return self._done(s.t, res.x, (), False)
         top_rows = [r for r in task_rows if r[0].priority == top]
         soft: list = []  # constraints that gave way
         reason = ""
@@ -209,23 +220,121 @@ class TaskStack:
     #: ``1 + max|E| ||v||_inf`` (the exact layer's own primal tolerance)
     KKT_TOL = 1e-9
 
+    #: bounds the closed form may make active, one a pass (a primal active-set step on the
+    #: QR solution); beyond that the QP decides
+    ACTIVE_SET_PASSES = 4
+
     def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | None:
         """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
         g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
-        equalities ``E v = e`` alone, by the null-space method on a
-        QR factorisation ``E^T = [Q1 Q2] [R; 0]``: ``v = Q1 R^-T e + Q2 w`` with ``(Q2^T H
-        Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps cond(E)`` on the rows, where the KKT
-        system's LU loses ``cond(E)^2``). The cost is strictly convex on the null space of
-        ``E`` (the velocity task's identity, or the regularisation), so this ``v`` is unique,
-        and when it also satisfies the bounds it is the bounded problem's optimum as well.
-        None (the QP decides) when ``E`` has more rows than columns or is rank deficient
-        (``|R_ii| <= 1e-12 max|R_ii|``), ``v`` is not finite, the rows are not met to
-        :attr:`KKT_TOL`, or a bound is violated."""
+        equalities ``E v = e`` and the bounds ``lb <= v <= ub``.
+
+        Each pass solves the equalities plus the bounds held active (``v_i`` = its bound) by
+        the null-space method on a QR factorisation (:meth:`_null_space_solve`); a bound the
+        solution violates becomes active (the worst one), an active bound whose multiplier
+        has the wrong sign is released; the answer is returned only when it is a KKT point:
+        rows met to :attr:`KKT_TOL`, every bound satisfied, every active bound's multiplier
+        of the right sign. The cost is strictly convex on the null space of ``E`` (the
+        velocity task's identity, or the regularisation), so a KKT point is the unique
+        optimum. None (the QP decides) when a pass is rank deficient or not finite, or no KKT
+        point is found in :attr:`ACTIVE_SET_PASSES` changes of the active set.
+        ``self.active``: the bounds held at the answer, ``((joint, "lower"|"upper"), ...)``."""
         n = self.n
         E = np.vstack([A for _, A, _ in eq_rows])
         e = np.concatenate([b for _, _, b in eq_rows])
-        k = e.shape[0]
-        if k > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
+        k0 = e.shape[0]
+        if k0 > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
+            return None
+        if lb is not None and not (lb <= ub).all():  # also False for a NaN bound
+            return None
+        H, g = cost if cost is not None else (None, None)
+        active: list[tuple[int, str]] = []
+        for _ in range(self.ACTIVE_SET_PASSES + 1):
+            if active:
+                idx = [i for i, _ in active]
+                S = np.zeros((len(active), n))
+                S[np.arange(len(active)), idx] = 1.0
+                val = np.array([lb[i] if side == "lower" else ub[i] for i, side in active])
+                Ea, ea = np.vstack([E, S]), np.concatenate([e, val])
+            else:
+                Ea, ea = E, e
+            sol = self._null_space_solve(H, g, Ea, ea)
+            if sol is None:
+                return None
+            v, qr, Q = sol
+            if active:
+                v[idx] = val  # on the bound exactly (the rows hold to rounding)
+            scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
+            if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
+                return None
+            if lb is None:
+                self.active = ()
+                return v
+            below, above = lb - v, v - ub
+            worst = int(np.argmax(np.maximum(below, above)))
+            if max(below[worst], above[worst]) > 0.0:  # violated (never an active one)
+                if not active and n - k0 == 1 and self._line_infeasible(v, Q[:, k0], lb, ub):
+                    self.infeasible = True
+                    return None
+                active.append((worst, "lower" if below[worst] > 0.0 else "upper"))
+                continue
+            if not active:
+                self.active = ()
+                return v
+            # multipliers of Ea^T nu = -(H v + g): a lower bound's must be <= 0, an upper's >= 0
+            r = -(v if H is None else H @ v + g)
+            k = ea.shape[0]
+            nu, info = lapack.dtrtrs(qr[:k, :k], Q[:, :k].T @ r, lower=0, trans=0)
+            if info != 0 or not np.isfinite(nu).all():
+                return None
+            mu = nu[k0:] * np.array([-1.0 if side == "lower" else 1.0 for _, side in active])
+            tol = 1e-12 * (1.0 + float(np.abs(r).max()))
+            bad = int(np.argmin(mu))
+            if mu[bad] >= -tol:
+                self.active = tuple(active)
+                return v
+            active.pop(bad)
+        return None
+
+    #: step 1 is declared infeasible only when every point of its equalities' line leaves a
+    #: bound by more than this times ``1 + max|v|`` (far beyond the QP's own tolerances, so
+    #: the exact QP this skips would have failed too)
+    INFEASIBLE_MARGIN = 1e-6
+
+    def _line_infeasible(self, v, z, lb, ub) -> bool:
+        """Whether no point ``v + t z`` of the line the equalities leave (one degree of
+        freedom; ``z`` the unit null-space direction) meets the bounds: the smallest, over
+        ``t``, of the largest bound violation exceeds :attr:`INFEASIBLE_MARGIN` (a
+        certificate: the two binding bounds alone already force it)."""
+        margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
+        lo, hi, z_lo, z_hi = -np.inf, np.inf, 1.0, 1.0
+        for i in range(self.n):
+            zi = float(z[i])
+            if abs(zi) <= 1e-12:  # this joint does not move along the line
+                if lb[i] - v[i] > margin or v[i] - ub[i] > margin:
+                    return True
+                continue
+            a, b = (lb[i] - v[i]) / zi, (ub[i] - v[i]) / zi
+            if zi < 0:
+                a, b = b, a
+            if a > lo:
+                lo, z_lo = a, abs(zi)
+            if b < hi:
+                hi, z_hi = b, abs(zi)
+        # below lo bound i_lo is violated by (lo - t)|z_lo|, above hi i_hi by (t - hi)|z_hi|:
+        # the best t balances the two
+        return lo > hi and (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin
+
+    def _null_space_solve(self, H, g, E, e):
+        """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)
+        subject to ``E v = e`` by the null-space method on ``E^T = [Q1 Q2] [R; 0]``: ``v =
+        Q1 R^-T e + Q2 w`` with ``(Q2^T H Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps
+        cond(E)`` on the rows, where the KKT system's LU loses ``cond(E)^2``); ``qr`` is
+        LAPACK's Householder form of ``E^T`` (R in its upper triangle), ``Q`` the complete
+        orthogonal factor (n, n). None when ``E`` has more rows than columns, is rank deficient
+        (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite."""
+        n, k = self.n, e.shape[0]
+        if k > n:
             return None
         # LAPACK directly (numpy.linalg's wrappers cost ~10x the 7 x 6 factorisation)
         qr, tau, _, info = lapack.dgeqrf(E.T)  # E^T = Q R, Householder form (n, k)
@@ -239,8 +348,7 @@ class TaskStack:
         if info != 0 or info2 != 0:
             return None
         vp = Q[:, :k] @ y
-        if k < n and cost is not None:
-            H, g = cost
+        if k < n and H is not None:
             Q2 = Q[:, k:]
             _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
             if info != 0:
@@ -250,12 +358,7 @@ class TaskStack:
             v = vp
         if not np.isfinite(v).all():
             return None
-        scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
-        if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
-            return None
-        if lb is not None and not ((lb <= v).all() and (v <= ub).all()):
-            return None
-        return v
+        return v, qr, Q
 
     def _done(self, t, x, names: tuple[str, ...], fallback: bool, reason: str = ""):
         if names and names != self.relaxed:  # an episode of relaxation starts
