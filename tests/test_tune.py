@@ -321,3 +321,32 @@ def test_a_joint_indexed_study_runs_and_its_best_toml_has_the_vector(tmp_path):
     best = s["best"]["params"]["W[5,6,7]"]
     W = load_scenario(str(out / "best.toml")).data["controller"]["W"]
     assert W == [2.0, 2.0, 2.0, 2.0, best, best, best]
+
+
+# -- the chattering part over some joints: --chattering-joints --------------------------------
+def test_chattering_joints_take_the_max_over_those_joints_only():
+    hf = [0.9, 0.1, 0.2, 0.95, 0.05, 0.3, 0.15]
+    result = {"metrics": {"chattering": {"hf_share": hf}}, "verdict": "ok"}
+    assert draw_parts(result)["chattering"] == 0.95
+    assert draw_parts(result, (5, 6, 7))["chattering"] == 0.3
+    assert draw_parts(result, (5,))["chattering"] == 0.05
+    # a lost draw (no metrics) counts as the cap, with or without joints
+    assert draw_parts({"metrics": None, "verdict": "diverged"}, (5, 6, 7))["chattering"] == \
+        CAPS["chattering"]
+
+
+def test_chattering_joints_are_recorded_and_checked(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert tune_main([*BASE, "--out", str(out), "--trials", "1", "--no-plots",
+                      "--chattering-joints", "5,6,7"]) == 0
+    s = json.loads((out / "tune.json").read_text())
+    assert s["settings"]["chattering_joints"] == [5, 6, 7]
+    # the same study without the option is another study (its settings differ)
+    assert tune_main([*BASE, "--out", str(out), "--trials", "2", "--no-plots"]) == 2
+    assert "chattering_joints" in capsys.readouterr().err
+    for bad, says in (("0,5", "1..7"), ("5,5", "distinct"), ("8", "1..7"), ("a,b", "I,J")):
+        assert tune_main([*BASE, "--out", str(tmp_path / "x"), "--trials", "1",
+                          "--chattering-joints", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("opspace: error:") and "\n" not in err and says in err, err
+        assert not (tmp_path / "x").exists()

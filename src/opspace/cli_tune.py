@@ -61,6 +61,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="override a scenario field for every draw (not a tuned gain)")
     t.add_argument("--space", metavar="FILE.toml", default=None,
                    help="search space ([space]) and cost weights ([weights])")
+    t.add_argument("--chattering-joints", metavar="I,J,..", default=None,
+                   help="the chattering part over these joints only (1-based, e.g. 5,6,7 "
+                        "for a wrist; default: every joint)")
     t.add_argument("--weight", dest="weights", action="append", default=[],
                    metavar="NAME=VALUE",
                    help="a cost weight (tracking, constraint, chattering, verdict); "
@@ -109,8 +112,15 @@ def cmd_tune(a) -> int:
             raise UsageError(f"argument --duration: {exc}") from None
     if not a.study or not a.study.strip():
         raise UsageError(f"--study {a.study!r}: must be a non-empty name")
+    cj = None
+    if a.chattering_joints is not None:
+        try:
+            cj = tuple(int(j) for j in a.chattering_joints.split(","))
+        except ValueError:
+            raise UsageError(f"--chattering-joints {a.chattering_joints!r}: joints as "
+                             "I,J,.. (1-based integers), e.g. 5,6,7") from None
     tn = make_tuning(a.scenario or "default", seed, draws, overrides, a.space,
-                     _weights(a.weights))
+                     _weights(a.weights), chattering_joints=cj)
     st = tn.study
     out = Path(a.out) if a.out else Path("runs") / f"tune-{st.data['name']}-s{seed}"
     print(f"tune {st.data['name']} ({st.source}): {trials} trials x {draws} draws, seed "

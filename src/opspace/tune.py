@@ -62,7 +62,8 @@ cost of a trial (minimised), over its M draws i (the same draws for every trial)
        + w_verdict    * (share of draws whose verdict is not ok)
   tracking_max_abs: max over axes of max_t |x - x_ref| (x_ref: the ideal impedance);
   constraint: max over held Euler angles and locked joints of the deviation from the start;
-  hf_share_max: max over joints of the commanded torque's power share above 10 Hz;
+  hf_share_max: max over joints (--chattering-joints: those) of the commanded torque's
+    power share above 10 Hz;
   a failed draw or a non-finite metric counts as the cap.
   default weights: tracking=100 [1/m], constraint=10 [1/rad], chattering=1, verdict=100"""
 
@@ -299,12 +300,18 @@ def load_space_file(path: str) -> tuple[dict | None, dict]:
 
 
 # -- the cost ------------------------------------------------------------------------------
-def draw_parts(result: dict) -> dict[str, float]:
+def draw_parts(result: dict, chattering_joints: tuple[int, ...] | None = None
+               ) -> dict[str, float]:
     """The raw (unweighted) parts of one draw's result (:func:`opspace.sweep.run_draw`),
-    each capped by :data:`CAPS` (a failed draw or non-finite metric: the cap)."""
+    each capped by :data:`CAPS` (a failed draw or non-finite metric: the cap); the
+    chattering part over ``chattering_joints`` (1-based) only, when given."""
     from .sweep import scalars
 
     s = scalars(result.get("metrics"))
+    if chattering_joints is not None:
+        hf = (((result.get("metrics") or {}).get("chattering") or {}).get("hf_share"))
+        s["hf_share_max"] = (max(float(hf[j - 1]) for j in chattering_joints)
+                             if hf and len(hf) >= max(chattering_joints) else None)
 
     def capped(v, cap):
         return cap if v is None or not math.isfinite(v) else min(float(v), cap)
@@ -343,6 +350,7 @@ class Tuning:
     weights: dict[str, float]
     baseline: dict | None    # the scenario's own gains (None: not all in the ranges)
     n: int = 0               # the robot's joints (for FIELD[...] gains)
+    chattering_joints: tuple[int, ...] | None = None  # the chattering part's joints (1-based)
 
     def specs(self) -> list[dict]:
         return [self.study.draw(i) for i in range(self.study.draws)]
@@ -357,12 +365,14 @@ class Tuning:
                 "scenario_name": st.data["name"], "seed": st.seed, "draws": st.draws,
                 "base_overrides": st.base_overrides,
                 "space": [dataclasses.asdict(p) for p in self.space],
-                "weights": self.weights}
+                "weights": self.weights,
+                **({"chattering_joints": list(self.chattering_joints)}
+                   if self.chattering_joints is not None else {})}
 
 
 def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
-                space_file: str | None = None, weights: dict[str, float] | None = None
-                ) -> Tuning:
+                space_file: str | None = None, weights: dict[str, float] | None = None,
+                chattering_joints: tuple[int, ...] | None = None) -> Tuning:
     """Validate everything a tuning needs (a one-line error before any run)."""
     from .scenario import load_scenario
     from .sweep import _key_of, make_study
@@ -403,7 +413,13 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
             base = None
             break
         base[p.name] = p.value(v)
-    return Tuning(study=st, space=space, weights=w, baseline=base, n=n)
+    if chattering_joints is not None and not (
+            chattering_joints and len(set(chattering_joints)) == len(chattering_joints)
+            and all(1 <= j <= n for j in chattering_joints)):
+        raise UsageError(f"--chattering-joints {','.join(map(str, chattering_joints))}: "
+                         f"distinct joints in 1..{n}, e.g. 5,6,7")
+    return Tuning(study=st, space=space, weights=w, baseline=base, n=n,
+                  chattering_joints=chattering_joints)
 
 
 def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
@@ -429,7 +445,7 @@ def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
             if on_draw:
                 on_draw(len(results))
     ordered = [results[s["index"]] for s in specs]
-    parts = [draw_parts(r) for r in ordered]
+    parts = [draw_parts(r, tn.chattering_joints) for r in ordered]
     cost, weighted = trial_cost(parts, tn.weights)
     verdicts: dict[str, int] = {}
     for r in ordered:
