@@ -237,6 +237,11 @@ def parse_space(table: dict, ctype: str, path: str = "space", n: int = 0
     return tuple(out)
 
 
+def _distinct_joints(joints: tuple[int, ...], n: int) -> bool:
+    """Whether ``joints`` (1-based) is a non-empty tuple of distinct joints in 1..n."""
+    return bool(joints) and len(set(joints)) == len(joints) and all(1 <= j <= n for j in joints)
+
+
 def _split_name(path: str, name: str, spec, n: int) -> tuple[str, tuple[int, ...] | None]:
     """``FIELD`` -> (FIELD, None); ``FIELD[i,j,...]`` -> (FIELD, joints), each in 1..n, no
     repeats (one-line :class:`ScenarioError` otherwise)."""
@@ -250,7 +255,7 @@ def _split_name(path: str, name: str, spec, n: int) -> tuple[str, tuple[int, ...
         joints = tuple(int(j) for j in rest[:-1].split(","))
     except ValueError:
         raise ScenarioError(path, spec, f"not {allowed}") from None
-    if not joints or len(set(joints)) != len(joints) or not all(1 <= j <= n for j in joints):
+    if not _distinct_joints(joints, n):
         raise ScenarioError(path, spec, f"not {allowed}")
     canonical = f"{field}[{','.join(str(j) for j in joints)}]"
     if name != canonical:
@@ -386,6 +391,9 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
     ctype = st.data["controller"]["type"]
     c = st.data["controller"]
     n = load_scenario(scenario, overrides).build().plant.n
+    if chattering_joints is not None and not _distinct_joints(chattering_joints, n):
+        raise UsageError(f"--chattering-joints {','.join(map(str, chattering_joints))}: "
+                         f"distinct joints in 1..{n}, e.g. 5,6,7")
     space = (parse_space(table, ctype, f"{space_file}: space", n) if table is not None
              else default_space(st.data))
     pinned = {_key_of(a) for a in overrides}
@@ -413,11 +421,6 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
             base = None
             break
         base[p.name] = p.value(v)
-    if chattering_joints is not None and not (
-            chattering_joints and len(set(chattering_joints)) == len(chattering_joints)
-            and all(1 <= j <= n for j in chattering_joints)):
-        raise UsageError(f"--chattering-joints {','.join(map(str, chattering_joints))}: "
-                         f"distinct joints in 1..{n}, e.g. 5,6,7")
     return Tuning(study=st, space=space, weights=w, baseline=base, n=n,
                   chattering_joints=chattering_joints)
 

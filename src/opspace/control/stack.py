@@ -89,7 +89,6 @@ class TaskStack:
         self.active_hits = 0  # ... of them with a bound held active
         #: solves whose step 1 the closed form proved infeasible (its QP skipped)
         self.infeasible_hits = 0
-        self.infeasible = False  # the last solve's step 1 was proved infeasible
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
         self.active: tuple = ()  # bounds the last closed-form step 1 held active
         self.fallback = False  # a constraint gave way or the last resort was used
@@ -129,15 +128,16 @@ class TaskStack:
             if n_rows <= self.n:
                 lower = [r for r in task_rows if r[0].priority != top]
                 cost = self._lower_cost(lower) if lower else None  # for both ways
-                self.infeasible = False
+                infeasible = False
                 if self.closed_form:
                     x = self._equality_optimum(cost, (*level, *cons), lb, ub)
-                    if x is not None:
+                    if isinstance(x, np.ndarray):
                         self.closed_hits += 1
                         self.active_hits += bool(self.active)
                         return self._done(s.t, x, (), False)
-                    self.infeasible_hits += self.infeasible
-                if not self.infeasible:  # (a proved-infeasible step 1: no QP for it)
+                    infeasible = x is self.INFEASIBLE
+                    self.infeasible_hits += infeasible
+                if not infeasible:  # (a proved-infeasible step 1: no QP for it)
                     qp.reset()
                     if cost is None:  # no lower level: a tiny regularisation
                         qp.add_regularisation(1.0)
@@ -224,7 +224,10 @@ class TaskStack:
     #: QR solution); beyond that the QP decides
     ACTIVE_SET_PASSES = 4
 
-    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | None:
+    #: what :meth:`_equality_optimum` returns for a step 1 proved infeasible
+    INFEASIBLE = "infeasible"
+
+    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | str | None:
         """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
         g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
         equalities ``E v = e`` and the bounds ``lb <= v <= ub``.
@@ -237,8 +240,10 @@ class TaskStack:
         of the right sign. The cost is strictly convex on the null space of ``E`` (the
         velocity task's identity, or the regularisation), so a KKT point is the unique
         optimum. None (the QP decides) when a pass is rank deficient or not finite, or no KKT
-        point is found in :attr:`ACTIVE_SET_PASSES` changes of the active set.
-        ``self.active``: the bounds held at the answer, ``((joint, "lower"|"upper"), ...)``."""
+        point is found in :attr:`ACTIVE_SET_PASSES` changes of the active set;
+        :attr:`INFEASIBLE` when, with one degree of freedom left, no point of the equalities'
+        line meets the bounds (:meth:`_line_infeasible`). ``self.active``: the bounds held
+        at the answer, ``((joint, "lower"|"upper"), ...)``."""
         n = self.n
         E = np.vstack([A for _, A, _ in eq_rows])
         e = np.concatenate([b for _, _, b in eq_rows])
@@ -274,8 +279,7 @@ class TaskStack:
             worst = int(np.argmax(np.maximum(below, above)))
             if max(below[worst], above[worst]) > 0.0:  # violated (never an active one)
                 if not active and n - k0 == 1 and self._line_infeasible(v, Q[:, k0], lb, ub):
-                    self.infeasible = True
-                    return None
+                    return self.INFEASIBLE
                 active.append((worst, "lower" if below[worst] > 0.0 else "upper"))
                 continue
             if not active:
