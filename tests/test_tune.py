@@ -160,6 +160,10 @@ def _space(tmp_path, text):
     (["--trials", "2", "SPACE:[space]\nW = {low = 1.0}"], "space.W.high"),
     (["--trials", "2", "SPACE:[weights]\ntracking = true"], "weights.tracking"),
     (["--trials", "2", "SPACE:[spaces]\n"], "spaces"),
+    (["--trials", "2", "SPACE:[targets]\nverdict = 0.5"], "targets.verdict"),
+    (["--trials", "2", "SPACE:[targets]\nconstraint = 0.0"], "targets.constraint"),
+    (["--trials", "2", "SPACE:[targets]\nchattering = 2.0"], "targets.chattering"),
+    (["--trials", "2", "SPACE:[targets]\ntracking = \"5 mm\""], "targets.tracking"),
 ])
 def test_bad_options_one_line(tmp_path, capsys, extra, names):
     if extra[-1].startswith("SPACE:"):
@@ -350,3 +354,39 @@ def test_chattering_joints_are_recorded_and_checked(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith("opspace: error:") and "\n" not in err and says in err, err
         assert not (tmp_path / "x").exists()
+
+
+def test_targets_cost_only_their_excess():
+    """With [targets], a part costs w_k * mean_i max(x_ik - t_k, 0) (COST_HELP)."""
+    a = {"tracking": 0.004, "constraint": 0.03, "chattering": 0.05, "verdict": 0.0}
+    b = {"tracking": 0.008, "constraint": 0.01, "chattering": 0.25, "verdict": 1.0}
+    w = {"tracking": 200.0, "constraint": 50.0, "chattering": 10.0, "verdict": 100.0}
+    t = {"tracking": 0.005, "constraint": 0.02, "chattering": 0.1}
+    cost, parts = trial_cost([a, b], w, t)
+    assert parts["tracking"] == pytest.approx(200 * (0 + 0.003) / 2)
+    assert parts["constraint"] == pytest.approx(50 * (0.01 + 0) / 2)
+    assert parts["chattering"] == pytest.approx(10 * (0 + 0.15) / 2)
+    assert parts["verdict"] == pytest.approx(50.0)  # the verdict has no target
+    assert cost == pytest.approx(0.3 + 0.25 + 0.75 + 50.0)
+    # every target met costs nothing; without targets the sum is the plain one
+    assert trial_cost([a], w, {"tracking": 1.0, "constraint": 1.0, "chattering": 1.0})[0] == 0
+    assert trial_cost([a, b], w, None) == trial_cost([a, b], w)
+    assert trial_cost([a, b], w, {})[0] == pytest.approx(
+        200 * 0.006 + 50 * 0.02 + 10 * 0.15 + 50.0)
+
+
+def test_targets_are_recorded_and_used(tmp_path, capsys):
+    extra = _space(tmp_path, "[space]\ndelta = {low = 0.05, high = 0.5, log = true}\n"
+                             "[targets]\nchattering = 1.0\nconstraint = 0.5\n")
+    out = tmp_path / "o"
+    s = _tune(out, "--trials", "2", "--no-plots", *extra)
+    assert s["settings"]["targets"] == {"chattering": 1.0, "constraint": 0.5}
+    for t in _complete(s):  # a share never exceeds 1: the chattering part costs nothing
+        assert t["parts"]["chattering"] == 0.0
+        assert t["parts"]["constraint"] == pytest.approx(
+            10.0 * max(t["raw"]["constraint"] - 0.5, 0.0), abs=1e-12)
+    # the same study without the targets is another study (its settings differ)
+    assert tune_main([*BASE, "--out", str(out), "--trials", "3", "--no-plots",
+                      *_space(tmp_path, "[space]\ndelta = {low = 0.05, high = 0.5, "
+                              "log = true}\n")]) == 2
+    assert "targets" in capsys.readouterr().err

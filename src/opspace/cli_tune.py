@@ -33,8 +33,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                "log = true}   # controller.W, one value for all joints\n  \"W[5,6,7]\" = "
                "{low = 10.0, high = 3000.0, log = true}   # or only joints 5-7 (1-based)\n"
                "  u_g = {low = 0.5, "
-               "high = 5.0}\n  [weights]\n  tracking = 100.0\n\nwrites OUT/best.toml (the "
-               "full scenario with the best gains: opspace run OUT/best.toml), "
+               "high = 5.0}\n  [weights]\n  tracking = 100.0\n  [targets]   # optional: "
+               "thresholds, only the excess costs\n  constraint = 0.02\n\nwrites "
+               "OUT/best.toml (the full scenario with the best gains: opspace run OUT/best.toml), "
                "OUT/tune.json, OUT/plots/tune_cost.png\nexit codes: 0 done, 1 the engine "
                "failed, 2 bad input, 130 interrupted (run again to continue)")
     t.add_argument("scenario", nargs="?", default=None, metavar="NAME|FILE",
@@ -60,7 +61,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    metavar="KEY=VALUE",
                    help="override a scenario field for every draw (not a tuned gain)")
     t.add_argument("--space", metavar="FILE.toml", default=None,
-                   help="search space ([space]) and cost weights ([weights])")
+                   help="search space ([space]), cost weights ([weights]) and thresholds "
+                        "([targets])")
     t.add_argument("--chattering-joints", metavar="I,J,..", default=None,
                    help="the chattering part over these joints only (1-based, e.g. 5,6,7 "
                         "for a wrist; default: every joint)")

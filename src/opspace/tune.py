@@ -10,7 +10,8 @@ gains, and the tuned gains are robust to a set of plants, not fitted to one.
 
 The search space is :func:`default_space` (per controller type and switching function: the
 switching gains and the constraint poles), or a ``--space FILE.toml`` with ``[space]`` and
-``[weights]`` tables (the scenario schema is untouched). The impedance the controller is
+``[weights]`` tables and an optional ``[targets]`` (thresholds: a part costs only its excess
+over its target, so targets met together cost nothing; the scenario schema is untouched). The impedance the controller is
 judged against (``M D K``, ``Bb Cb Gb``, ``P Q R T``, ``kp kv``) and the targets are never
 tunable: changing them would move the yardstick, not improve the controller.
 
@@ -53,6 +54,8 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 #: caps of a draw's raw parts (a non-finite or missing metric counts as its cap)
 CAPS: dict[str, float] = {"tracking": 1.0, "constraint": math.pi, "chattering": 1.0,
                           "verdict": 1.0}
+#: the parts a ``[targets]`` threshold may be set on (the verdict is already a threshold)
+TARGET_PARTS = ("tracking", "constraint", "chattering")
 
 COST_HELP = """\
 cost of a trial (minimised), over its M draws i (the same draws for every trial):
@@ -65,7 +68,10 @@ cost of a trial (minimised), over its M draws i (the same draws for every trial)
   hf_share_max: max over joints (--chattering-joints: those) of the commanded torque's
     power share above 10 Hz;
   a failed draw or a non-finite metric counts as the cap.
-  default weights: tracking=100 [1/m], constraint=10 [1/rad], chattering=1, verdict=100"""
+  default weights: tracking=100 [1/m], constraint=10 [1/rad], chattering=1, verdict=100
+  with [targets] in --space (e.g. tracking = 0.005, constraint = 0.02, chattering = 0.1):
+    a part with a target costs only what exceeds it, w_k * mean_i max(x_ik - t_k, 0):
+    every target met costs 0 (thresholds as constraints, not a trade of one against another)"""
 
 #: controller fields that define what the controller is judged against, never tuned
 NOT_TUNABLE = frozenset({"M", "D", "K", "Bb", "Cb", "Gb", "P", "Q", "R", "T", "kp", "kv",
@@ -287,8 +293,26 @@ def parse_weights(table: dict, path: str = "weights") -> dict[str, float]:
     return out
 
 
-def load_space_file(path: str) -> tuple[dict | None, dict]:
-    """``(space table or None, weights table)`` of a ``--space`` TOML file."""
+def parse_targets(table: dict, path: str = "targets") -> dict[str, float]:
+    """The ``[targets]`` table: a threshold > 0 per part of :data:`TARGET_PARTS` (in that
+    part's unit; unknown names are errors)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(path, table, f"a table of {', '.join(TARGET_PARTS)}")
+    out = {}
+    for k, v in table.items():
+        if k not in TARGET_PARTS:
+            raise ScenarioError(f"{path}.{k}", v, f"unknown target; known: "
+                                f"{', '.join(TARGET_PARTS)}")
+        v = _number(f"{path}.{k}", v)
+        if not 0 < v <= CAPS[k]:
+            raise ScenarioError(f"{path}.{k}", v, f"must be in (0, {CAPS[k]:g}]")
+        out[k] = float(v)
+    return out
+
+
+def load_space_file(path: str) -> tuple[dict | None, dict, dict]:
+    """``(space table or None, weights table, targets table)`` of a ``--space`` TOML
+    file."""
     p = Path(path)
     try:
         raw = tomllib.loads(p.read_text())
@@ -297,11 +321,12 @@ def load_space_file(path: str) -> tuple[dict | None, dict]:
             from None
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise ScenarioError("--space", path, f"is not valid TOML ({exc})") from None
-    unknown = set(raw) - {"space", "weights"}
+    unknown = set(raw) - {"space", "weights", "targets"}
     if unknown:
         k = sorted(unknown)[0]
-        raise ScenarioError(f"{path}: {k}", raw[k], "unknown table; known: [space], [weights]")
-    return raw.get("space"), raw.get("weights", {})
+        raise ScenarioError(f"{path}: {k}", raw[k],
+                            "unknown table; known: [space], [weights], [targets]")
+    return raw.get("space"), raw.get("weights", {}), raw.get("targets", {})
 
 
 # -- the cost ------------------------------------------------------------------------------
@@ -336,12 +361,15 @@ def draw_parts(result: dict, chattering_joints: tuple[int, ...] | None = None
     }
 
 
-def trial_cost(parts: list[dict[str, float]], weights: dict[str, float]
-               ) -> tuple[float, dict[str, float]]:
+def trial_cost(parts: list[dict[str, float]], weights: dict[str, float],
+               targets: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:
     """``(cost, weighted parts)`` of a trial from its draws' raw parts (in draw order):
-    part ``k`` = ``w_k * mean_i x_ik`` and the cost is their sum (see :data:`COST_HELP`)."""
+    part ``k`` = ``w_k * mean_i x_ik``, or with a target ``t_k``
+    ``w_k * mean_i max(x_ik - t_k, 0)``, and the cost is their sum (see :data:`COST_HELP`)."""
     m = len(parts)
-    weighted = {k: weights[k] * math.fsum(p[k] for p in parts) / m for k in DEFAULT_WEIGHTS}
+    t = targets or {}
+    weighted = {k: weights[k] * math.fsum(max(p[k] - t[k], 0.0) if k in t else p[k]
+                                          for p in parts) / m for k in DEFAULT_WEIGHTS}
     return math.fsum(weighted.values()), weighted
 
 
@@ -356,6 +384,7 @@ class Tuning:
     baseline: dict | None    # the scenario's own gains (None: not all in the ranges)
     n: int = 0               # the robot's joints (for FIELD[...] gains)
     chattering_joints: tuple[int, ...] | None = None  # the chattering part's joints (1-based)
+    targets: dict[str, float] | None = None  # [targets]: thresholds of parts (None: none)
 
     def specs(self) -> list[dict]:
         return [self.study.draw(i) for i in range(self.study.draws)]
@@ -372,7 +401,8 @@ class Tuning:
                 "space": [dataclasses.asdict(p) for p in self.space],
                 "weights": self.weights,
                 **({"chattering_joints": list(self.chattering_joints)}
-                   if self.chattering_joints is not None else {})}
+                   if self.chattering_joints is not None else {}),
+                **({"targets": self.targets} if self.targets else {})}
 
 
 def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
@@ -385,8 +415,9 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
     if not 1 <= draws <= MAX_TUNE_DRAWS:
         raise UsageError(f"--draws {draws}: must be an integer in [1, {MAX_TUNE_DRAWS}]")
     st = make_study(scenario, seed, draws, overrides)
-    table, wtable = load_space_file(space_file) if space_file else (None, {})
+    table, wtable, ttable = load_space_file(space_file) if space_file else (None, {}, {})
     w = parse_weights(wtable, f"{space_file}: weights" if space_file else "weights")
+    targets = parse_targets(ttable, f"{space_file}: targets") or None
     w.update(weights or {})
     ctype = st.data["controller"]["type"]
     c = st.data["controller"]
@@ -422,7 +453,7 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
             break
         base[p.name] = p.value(v)
     return Tuning(study=st, space=space, weights=w, baseline=base, n=n,
-                  chattering_joints=chattering_joints)
+                  chattering_joints=chattering_joints, targets=targets)
 
 
 def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
@@ -449,7 +480,7 @@ def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
                 on_draw(len(results))
     ordered = [results[s["index"]] for s in specs]
     parts = [draw_parts(r, tn.chattering_joints) for r in ordered]
-    cost, weighted = trial_cost(parts, tn.weights)
+    cost, weighted = trial_cost(parts, tn.weights, tn.targets)
     verdicts: dict[str, int] = {}
     for r in ordered:
         verdicts[r["verdict"]] = verdicts.get(r["verdict"], 0) + 1
