@@ -19,7 +19,7 @@ import pinocchio as pin
 from timing import scenario_main, stats
 
 from opspace.control.qp import get_solver
-from opspace.scenario import DEFAULT_SCENARIO
+from opspace.scenario import REFERENCE_SCENARIO
 
 
 def floor_times(ctrl, res, qp, kinematics: bool = True) -> dict:
@@ -76,7 +76,7 @@ def step_vs_floor(ctrl, res, qp, kinematics: bool = True) -> dict:
 
 
 def main() -> None:
-    scenario_main(__doc__, DEFAULT_SCENARIO,
+    scenario_main(__doc__, REFERENCE_SCENARIO,
                   lambda b, res: step_vs_floor(b.controller, res, b.controller.qp))
 
 

@@ -1,7 +1,7 @@
-"""The real-time runtime against the UDP robot server on loopback, in one run: the default
-scenario (or --scenario) at 1 kHz and 250 Hz, Python's garbage collector frozen or left
-alone, the deadline the period (and at 1 kHz a relaxed one, --relaxed-deadline); and a
-cheaper scenario (--light) at 1 kHz.
+"""The real-time runtime against the UDP robot server on loopback, in one run: the reference
+scenario yumi_f2_smpc_fl (the default until issue 13's showcase; or --scenario) at 1 kHz
+and 250 Hz, Python's garbage collector frozen or left alone, the deadline the period (and
+at 1 kHz a relaxed one, --relaxed-deadline); and a cheaper scenario (--light) at 1 kHz.
 
 Prints a markdown table (the README's) and writes the reports as JSON (--json).
 
@@ -17,6 +17,7 @@ import json
 from opspace.metrics import compute_metrics
 from opspace.runtime.realtime import RuntimeLimits
 from opspace.runtime.session import load_for_link, result_from_log, run_over_link
+from opspace.scenario import REFERENCE_SCENARIO
 from opspace.simulate import run_scenario
 
 
@@ -39,7 +40,7 @@ def simulated(scenario, rate, duration) -> float | None:
 
 
 def measure(scenario, rate, gc_mode, deadline, duration):
-    name = scenario or "default"
+    name = scenario or REFERENCE_SCENARIO
     runner, server = run_over_link(scenario, rate=rate, duration=duration, gc_mode=gc_mode,
                                    limits=RuntimeLimits(deadline=deadline))
     r = runner.report
@@ -87,7 +88,8 @@ HEADER = ("| scenario | rate | GC | deadline [us] | periods under control | comp
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario", default=None)
+    ap.add_argument("--scenario", default=REFERENCE_SCENARIO,
+                    help=f"the scenario run at 1 kHz and 250 Hz (default {REFERENCE_SCENARIO})")
     ap.add_argument("--duration", type=float, default=3.0)
     ap.add_argument("--relaxed-deadline", type=float, default=0.005,
                     help="the 1 kHz run's relaxed deadline [s] (default 0.005)")

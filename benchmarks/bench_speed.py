@@ -55,11 +55,11 @@ from timing import report, stats, time_calls
 import opspace
 from opspace.robots import ROBOTS, load_robot
 from opspace.robots.planar2 import DEFAULT as PLANAR2
-from opspace.scenario import DEFAULT_SCENARIO, load_scenario
+from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 from opspace.simulate import simulate
 
 CONTROLLERS = {  # label: (scenario, floor)
-    "default": (DEFAULT_SCENARIO, "one RNEA + one Jacobian and Jd qd + one bare daqp solve"),
+    "default": (REFERENCE_SCENARIO, "one RNEA + one Jacobian and Jd qd + one bare daqp solve"),
     "joint_smc": ("fig2_9_smc_sta", "one RNEA + one bare daqp solve of its joint-limit QP"),
     "smpc3": ("fig5_13_smpc3", "one RNEA + one RNEA-derivatives + the exact jerk "
               "kinematics + one bare daqp solve"),
@@ -198,7 +198,7 @@ def mujoco_period(timestep: float, Ts: float, reps: int) -> dict:
 def own_period(friction: bool, reps: int) -> dict:
     """One ``Plant.advance`` of the default scenario's plant on the free fall."""
     q0 = "robot.q0=[" + ", ".join(repr(float(x)) for x in Q0) + "]"
-    plant = load_scenario(DEFAULT_SCENARIO, [f"plant.friction={str(friction).lower()}", q0,
+    plant = load_scenario(REFERENCE_SCENARIO, [f"plant.friction={str(friction).lower()}", q0,
                                              "robot.qd0=0.5"]).build().plant
     zero = np.zeros(plant.n)
     return stats(time_periods(lambda: plant.advance(zero), plant.reset, reps))
@@ -214,7 +214,7 @@ def replayed_period(built, res, reps: int) -> dict:
 
 
 def plant_step(reps: int, built, res) -> dict:
-    sc = load_scenario(DEFAULT_SCENARIO)
+    sc = load_scenario(REFERENCE_SCENARIO)
     out = {"Ts_s": sc.data["Ts"], "substeps": sc.data["substeps"],
            "motion": "free fall (zero torque command through the default plant's 2-step "
                      "delay and F2 filter) from tests/test_plant_mujoco.py's Q0 at 0.5 rad/s, "
@@ -348,11 +348,11 @@ def main(argv=None) -> None:
             built, default_res = b, res
     out["control_step"] = steps
     out["plant_step"] = plant_step(reps, built, default_res)
-    progress(f"(c) whole loop: {DEFAULT_SCENARIO} at 250 Hz, {duration} s")
-    b250, res250 = run(DEFAULT_SCENARIO, ["Ts=0.004"], duration)
-    out["loop"] = {"default_1000hz": {"scenario": DEFAULT_SCENARIO,
+    progress(f"(c) whole loop: {REFERENCE_SCENARIO} at 250 Hz, {duration} s")
+    b250, res250 = run(REFERENCE_SCENARIO, ["Ts=0.004"], duration)
+    out["loop"] = {"default_1000hz": {"scenario": REFERENCE_SCENARIO,
                                       **loop_speed(default_res, built.plant.Ts)},
-                   "default_250hz": {"scenario": DEFAULT_SCENARIO, "overrides": ["Ts=0.004"],
+                   "default_250hz": {"scenario": REFERENCE_SCENARIO, "overrides": ["Ts=0.004"],
                                      **loop_speed(res250, b250.plant.Ts)}}
     out["two_dof"] = two_dof(duration, repeats)
     out["machine"]["load_average_1min_end"] = os.getloadavg()[0]

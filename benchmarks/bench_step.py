@@ -18,13 +18,13 @@ import numpy as np
 import pinocchio as pin
 from timing import report, stats, time_calls
 
-from opspace.scenario import DEFAULT_SCENARIO, load_scenario
+from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 from opspace.simulate import simulate
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    ap.add_argument("--scenario", default=REFERENCE_SCENARIO)
     ap.add_argument("--duration", type=float, default=4.0)
     ap.add_argument("--substeps", type=int, default=None)
     ap.add_argument("--json", default=None)

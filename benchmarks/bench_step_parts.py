@@ -19,7 +19,7 @@ import time
 import numpy as np
 from timing import report
 
-from opspace.scenario import DEFAULT_SCENARIO, load_scenario
+from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 from opspace.simulate import simulate
 
 SKIP = 200
@@ -80,7 +80,7 @@ def timed_parts(controller) -> dict[str, list[float]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    ap.add_argument("--scenario", default=REFERENCE_SCENARIO)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()

@@ -174,6 +174,17 @@ def test_default_f2():
 
 
 
+def test_showcase():
+    """Issue 13's targets on the showcase's default run, each below its bound (the claim's
+    required checks: every axis, every held angle, every wrist joint, the verdict)."""
+    c = claim("S")
+    assert_required(c)
+    f = c.figures
+    assert max(f["track_x"], f["track_y"], f["track_z"]) < claims.SHOWCASE_TARGETS[
+        "tracking"][0]
+    assert f["ok"] == 1.0
+
+
 def test_c15():
     """The experiment runs every state to DONE, hands over and back without a torque step
     beyond the torque-rate limit (an abrupt switch does exceed it), tracks x, y, z; the

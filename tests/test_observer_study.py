@@ -22,7 +22,7 @@ from opspace.observer_study import (
     step_run,
     study_position,
 )
-from opspace.scenario import load_scenario
+from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 
 TS = 1e-3
 
@@ -30,7 +30,7 @@ TS = 1e-3
 @pytest.fixture(scope="module")
 def models():
     """(truth, belief) of the default scenario without friction: ``N_hat = 0.9 N``."""
-    b = load_scenario("default", overrides("model_error", "observer")).build()
+    b = load_scenario(REFERENCE_SCENARIO, overrides("model_error", "observer")).build()
     return b.truth, b.belief
 
 
@@ -87,7 +87,7 @@ def test_the_phantom_stiffness_is_proportional_to_the_model_error(models):
 
 
 def test_the_study_runs_the_default_controller_at_the_study_pose():
-    b = load_scenario("default", overrides("model_error", "observer")).build()
+    b = load_scenario(REFERENCE_SCENARIO, overrides("model_error", "observer")).build()
     assert isinstance(b.controller, ObservedWrench)
     inner = b.controller.inner
     assert isinstance(inner, OpSpaceSMPC) and inner.channel is not None  # FL through F1
@@ -103,7 +103,7 @@ def test_the_study_runs_the_default_controller_at_the_study_pose():
 
 
 def test_a_unit_dc_filter_model_passes_a_held_torque_and_the_f1_model_does_not():
-    b = load_scenario("default", overrides("exact", "observer")).build()
+    b = load_scenario(REFERENCE_SCENARIO, overrides("exact", "observer")).build()
     F1 = b.controller.filter_model
     tau = np.linspace(-3.0, 3.0, 7)
     for dc, expected in (("model", 74.93 / 72.9), ("unit", 1.0)):

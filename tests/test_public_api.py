@@ -151,7 +151,7 @@ print(verdict["verdict"], f"max error {max(metrics['tracking']['max_abs']):.2g} 
 """
 
 
-def test_the_readme_example_runs_and_is_the_default_scenario(capsys):
+def test_the_readme_example_runs_and_is_the_reference_scenario(capsys):
     ns: dict = {}
     exec(EXAMPLE, ns)  # noqa: S102 - the README text, verbatim
     res, metrics, verdict = ns["res"], ns["metrics"], ns["verdict"]
@@ -159,11 +159,12 @@ def test_the_readme_example_runs_and_is_the_default_scenario(capsys):
     assert verdict == metrics["verdict"]
     assert capsys.readouterr().out.startswith("ok max error ")
     assert res.t.shape == (500,) and res.meta["success"]
-    # it is the default scenario built by hand (with the plant's default integrator
+    # it is the reference scenario (the default until the showcase) built by hand (with the
+    # plant's default integrator
     # sub-steps): the same run, bit for bit (the same operations on the same numbers; the
     # ideal response is an ODE solve with the same inputs, so it is identical too)
     ref, built = opspace.run_scenario(
-        "default", ["duration=0.5", f"substeps={ns['plant'].substeps}"])
+        "yumi_f2_smpc_fl", ["duration=0.5", f"substeps={ns['plant'].substeps}"])
     for key in ("q", "qd", "tau_cmd", "tau_m", "pose"):
         np.testing.assert_array_equal(getattr(res, key), getattr(ref, key), key)
     np.testing.assert_array_equal(res.reference["x_ref"], ref.reference["x_ref"])

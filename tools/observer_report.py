@@ -41,9 +41,9 @@ COLORS = {"observer": "tab:orange", "observer_f1": "tab:red", "exact": "tab:blue
 
 def closed_form() -> dict:
     """``K_ph`` [N/m] (3, 3) of the default's model error at the study pose."""
-    from opspace.scenario import load_scenario
+    from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 
-    b = load_scenario("default", overrides("model_error", "observer")).build()
+    b = load_scenario(REFERENCE_SCENARIO, overrides("model_error", "observer")).build()
     K_ph = phantom_stiffness(b.truth, b.belief, np.asarray(STUDY_Q0))
     return {"K_ph": K_ph.tolist(), "diag": np.diag(K_ph).tolist(),
             "eig_K_plus_K_ph": np.linalg.eigvalsh(8.0 * np.eye(3)

@@ -654,8 +654,52 @@ def default_f2() -> Claim:
             f"the linearisation (`fl_friction_rate = true`) the run "
             + ("diverges" if not f["rate_ok"] else f"tracks to {_g(f['rate_max'] * 1e3)} mm"))
     return Claim("F2", "beyond the thesis: the F1 design on an F2 plant with the default's "
-                 "delay, friction and model error (the default scenario)", f, checks, text,
+                 "delay, friction and model error (the reference scenario)", f, checks, text,
                  "test_claims.py::test_default_f2")
+
+
+#: issue 13's targets for the showcase's default run, each with its reason
+SHOWCASE_TARGETS = {
+    "tracking": (5e-3, "issue 13: max impedance tracking error <= 5 mm on each axis (of a "
+                       "22 cm move)"),
+    "held": (0.02, "issue 13: held Euler angles within 0.02 rad (1.1 degrees)"),
+    "wrist_hf": (0.10, "issue 13: wrist torque power above 10 Hz <= 10 % (no bang-bang "
+                       "chatter)"),
+}
+#: the wrist joints whose chatter the showcase's target counts (1-based)
+WRIST = (5, 6, 7)
+
+
+def showcase() -> Claim:
+    """The showcase's default run against issue 13's targets (the Monte-Carlo study of it
+    is ``tools/showcase_report.py``'s, too long for a test)."""
+    sc, m, _ = run("showcase")
+    err = np.abs(tracking_error(sc)).max(axis=0)
+    held = m["constraints"]["orientation_max_dev"]
+    hf = m["chattering"]["hf_share"]
+    f = {**{f"track_{a}": float(e) for a, e in zip("xyz", err, strict=True)},
+         **{f"held_{k}": float(v) for k, v in enumerate(held)},
+         **{f"hf_{j}": float(hf[j - 1]) for j in WRIST},
+         "ok": float(m["verdict"]["verdict"] == "ok")}
+    t_max, t_why = SHOWCASE_TARGETS["tracking"]
+    h_max, h_why = SHOWCASE_TARGETS["held"]
+    w_max, w_why = SHOWCASE_TARGETS["wrist_hf"]
+    checks = [Check("verdict ok", f["ok"], ">", 0.5, "the run is not lost"),
+              *(Check(f"tracking max {a} [m]", f[f"track_{a}"], "<", t_max, t_why)
+                for a in "xyz"),
+              *(Check(f"held angle {k} max [rad]", f[f"held_{k}"], "<", h_max, h_why)
+                for k in range(len(held))),
+              *(Check(f"torque power above 10 Hz, joint {j}", f[f"hf_{j}"], "<", w_max,
+                      w_why) for j in WRIST)]
+    mm = " / ".join(_g(f[f"track_{a}"] * 1e3) for a in "xyz")
+    text = (f"the default's plant (F2, delay 2, friction with its 5% error, `0.9 N`) under "
+            f"tuned gains: tracking max {mm} mm (target 5), held angles "
+            + " / ".join(_g(v) for v in held) + " rad (target 0.02), wrist torque power "
+            "above 10 Hz " + " / ".join(_g(f[f"hf_{j}"]) for j in WRIST) + " (target 0.10), "
+            + ("verdict ok" if f["ok"] else "verdict " + m["verdict"]["verdict"]))
+    return Claim("S", "beyond the thesis: the showcase, gains found by the tuner meet issue "
+                 "13's targets on the default's hard conditions", f, checks, text,
+                 "test_claims.py::test_showcase")
 
 
 # -- chapter 6 -----------------------------------------------------------------------------
@@ -755,7 +799,7 @@ def c15() -> Claim:
 CLAIMS: dict[str, Callable[[], Claim]] = {
     "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
     "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
-    "C11": c11, "C12": c12, "C13": c13, "C14": c14, "F2": default_f2,
+    "C11": c11, "C12": c12, "C13": c13, "C14": c14, "F2": default_f2, "S": showcase,
     "C15": c15,
 }
 

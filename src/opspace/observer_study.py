@@ -48,7 +48,8 @@ T_STEP = 0.5  # [s] after the observer's 0.1 s bias window
 DURATION = 6.5  # [s]: 6 s after the step, the slowest ideal pole (0.88 1/s) at e^-5.3
 TAIL = 0.25  # [s] averaging window of the steady values (the STA's chattering)
 
-#: the default scenario's effects, one at a time: name -> --set overrides on "default"
+#: the reference scenario's effects, one at a time: name -> --set overrides on
+#: :data:`~opspace.scenario.REFERENCE_SCENARIO`
 _NO_FRICTION = ("plant.friction=false", "model.friction='none'",
                 "controller.friction_compensation=false")
 _NO_EFFECTS = ("plant.delay=0", *_NO_FRICTION)
@@ -126,12 +127,12 @@ def step_run(condition: str, wrench: str, duration: float = DURATION, extra=(),
     (``rows``, ``filter_dc``) for the observer runs, over the wrench source's own."""
     from .control.observed_wrench import ObservedWrench
     from .metrics import compute_metrics
-    from .scenario import load_scenario
+    from .scenario import REFERENCE_SCENARIO, load_scenario
     from .simulate import simulate
     from .verdict import assess
 
     ov = overrides(condition, wrench, duration, extra)
-    sc = load_scenario("default", ov)
+    sc = load_scenario(REFERENCE_SCENARIO, ov)
     built = sc.build()
     ctrl = built.controller
     observer = {**_OBSERVER_OPTIONS.get(wrench, {}), **(observer or {})}

@@ -37,7 +37,12 @@ from .schema import (
 )
 
 CATALOGUE = Path(__file__).resolve().parent / "scenarios"
-DEFAULT_SCENARIO = "yumi_f2_smpc_fl"
+#: what ``opspace run`` (no name) and ``default`` run: issue 13's showcase, tuned gains on
+#: the thesis's hard conditions
+DEFAULT_SCENARIO = "showcase"
+#: the thesis's hard conditions with the thesis's gains (the default until the showcase):
+#: the scenario the benchmarks, the observer study and the runtime tables measure
+REFERENCE_SCENARIO = "yumi_f2_smpc_fl"
 
 TOP = (
     Field("name", "str", "unnamed", "scenario name"),

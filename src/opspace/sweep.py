@@ -558,6 +558,20 @@ def format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown_table(summary: dict, names: tuple[str, ...] | None = None) -> str:
+    """A study's percentiles as a markdown table (one row per metric of ``names``, default
+    every one in the summary) and its verdict counts: what the README shows of a study."""
+    rows = ["| metric | p5 | p50 | p95 | max | draws |", "|---|---|---|---|---|---|"]
+    for name in names or tuple(summary["metrics"]):
+        row = summary["metrics"][name]
+        cells = ["-" if row[k] is None else f"{row[k]:.3g}" for k in ("p5", "p50", "p95", "max")]
+        meaning = row["meaning"].replace("|", "\\|")  # a pipe inside a cell is escaped
+        rows.append(f"| `{name}` ({meaning}) | " + " | ".join(cells) + f" | {row['n']} |")
+    n = summary["draws"]
+    verdicts = ", ".join(f"`{k}` {v} ({100 * v / n:.1f} %)" for k, v in summary["verdicts"].items())
+    return "\n".join(rows) + f"\n\nverdicts of the {n} draws: {verdicts}"
+
+
 def _int_option(text, opt: str, lo: int, hi: int) -> int | None:
     if text is None:
         return None

@@ -11,9 +11,10 @@ gains, and the tuned gains are robust to a set of plants, not fitted to one.
 The search space is :func:`default_space` (per controller type and switching function: the
 switching gains and the constraint poles), or a ``--space FILE.toml`` with ``[space]`` and
 ``[weights]`` tables and an optional ``[targets]`` (thresholds: a part costs only its excess
-over its target, so targets met together cost nothing; the scenario schema is untouched). The impedance the controller is
-judged against (``M D K``, ``Bb Cb Gb``, ``P Q R T``, ``kp kv``) and the targets are never
-tunable: changing them would move the yardstick, not improve the controller.
+over its target, so targets met together cost nothing; the scenario schema is untouched).
+The impedance the controller is judged against (``M D K``, ``Bb Cb Gb``, ``P Q R T``,
+``kp kv``) and its target ``x_d`` are never tunable: changing them would move the yardstick,
+not improve the controller.
 
 Trial ``k`` is sampled by ``TPESampler(seed=f(SEED, k))``: the study is reproducible and a
 resumed study samples what an uninterrupted one would. Trial 0 is the scenario's own gains

@@ -1,0 +1,84 @@
+"""The showcase (issue 13, item 5): its stored 200-draw Monte-Carlo study against the issue's
+targets, the README's part of it, and that the stored study is the current scenario's.
+
+The default run's targets are claim S (``tests/test_claims.py::test_showcase``); the study
+itself takes ~20 min on two cores, so it is stored by ``tools/showcase_report.py`` and checked
+here: that it ran the scenario as it is now, that two of its draws re-run to the same
+metrics, and that the README shows it.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from opspace.scenario import load_raw, load_scenario
+from opspace.sweep import run_draw, scalars
+
+ROOT = Path(__file__).resolve().parent.parent
+STORED = ROOT / "benchmarks" / "results" / "showcase" / "sweep.json"
+
+
+def _report():
+    spec = importlib.util.spec_from_file_location("showcase_report",
+                                                  ROOT / "tools" / "showcase_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def stored() -> dict:
+    return json.loads(STORED.read_text())
+
+
+def test_the_stored_study_ran_the_scenario_as_it_is(stored):
+    now = json.loads(json.dumps(load_scenario("showcase").data))
+    assert stored["scenario_data"] == now, ("the showcase changed since its study: re-run "
+                                            "`python tools/showcase_report.py --write-readme`")
+    assert stored["scenario_name"] == "showcase" and stored["base_overrides"] == []
+    assert stored["draws"] == 200
+
+
+def test_the_stored_study_meets_the_issues_monte_carlo_targets(stored):
+    t = _report().MC_TARGETS
+    assert stored["ok_share"] >= t["ok_share"], stored["verdicts"]
+    assert stored["metrics"]["tracking_max_abs"]["p95"] <= t["tracking_p95"]
+
+
+def test_two_stored_draws_re_run_to_their_metrics(stored):
+    """The stored study is reproducible: draw 0 and the worst draw, re-run alone, give their
+    stored verdicts and metrics (the simulation is deterministic; 1e-9 leaves room for
+    another summation order only)."""
+    from opspace.sweep import make_study
+
+    raw, src = load_raw("showcase")
+    with (ROOT / "benchmarks" / "results" / "showcase" / "draws.csv").open() as fh:
+        rows = {int(r["index"]): r for r in csv.DictReader(fh)}
+    st = make_study("showcase", stored["seed"], stored["draws"], [])
+    for i in sorted({0, stored["worst"]["index"]}):
+        r = run_draw(raw, src, st.draw(i)["drawn"])
+        s = scalars(r["metrics"])
+        assert r["verdict"] == rows[i]["verdict"]
+        for name in ("tracking_max_abs", "orientation_max_dev", "hf_share_max"):
+            assert math.isclose(s[name], float(rows[i][name]), rel_tol=1e-9), (i, name)
+
+
+def test_readme_shows_the_stored_study(stored):
+    rep = _report()
+    assert rep.readme_part((ROOT / "README.md").read_text()) == rep.mc_table(stored), (
+        "README's showcase table is stale: `python tools/showcase_report.py --write-readme`")
+
+
+def test_readme_shows_the_default_run():
+    from opspace.claims import showcase
+
+    rep = _report()
+    part = rep.readme_part((ROOT / "README.md").read_text(), rep.RUN_BEGIN, rep.RUN_END)
+    assert part == rep.run_part(showcase()), (
+        "README's showcase run is stale: `python tools/showcase_report.py --write-readme`")
