@@ -1,4 +1,5 @@
-"""Control step of the default scenario's controller vs the floor of unavoidable library calls.
+"""Control step of the reference scenario's controller (yumi_f2_smpc_fl) vs the floor of
+unavoidable library calls.
 
     .venv/bin/python benchmarks/bench_controller.py [--scenario NAME] [--json FILE]
 

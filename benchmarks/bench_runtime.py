@@ -40,7 +40,7 @@ def simulated(scenario, rate, duration) -> float | None:
 
 
 def measure(scenario, rate, gc_mode, deadline, duration):
-    name = scenario or REFERENCE_SCENARIO
+    name = scenario
     runner, server = run_over_link(scenario, rate=rate, duration=duration, gc_mode=gc_mode,
                                    limits=RuntimeLimits(deadline=deadline))
     r = runner.report

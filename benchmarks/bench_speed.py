@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_speed.py [--quick] [--json benchmarks/results/speed.json]
 
 All in one run, so each ratio compares two numbers measured minutes apart on the same
-machine state:
+machine state. "The default" here is the reference scenario ``yumi_f2_smpc_fl`` (the default
+until issue 13's showcase; the JSON keeps the label ``default``):
 
 (a) **control step vs its floor**: the default scenario (op-space SMPC through the F1
     filter by feedback linearisation), the joint-space SMC (``fig2_9_smc_sta``) and the

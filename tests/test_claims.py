@@ -10,10 +10,10 @@ README's status changes when the measurement does). The README's table must equa
 from __future__ import annotations
 
 import importlib.util
-import re
 from pathlib import Path
 
 import pytest
+from readme_numbers import agree
 
 from opspace import claims
 
@@ -175,14 +175,16 @@ def test_default_f2():
 
 
 def test_showcase():
-    """Issue 13's targets on the showcase's default run, each below its bound (the claim's
-    required checks: every axis, every held angle, every wrist joint, the verdict)."""
-    c = claim("S")
-    assert_required(c)
-    f = c.figures
-    assert max(f["track_x"], f["track_y"], f["track_z"]) < claims.SHOWCASE_TARGETS[
-        "tracking"][0]
-    assert f["ok"] == 1.0
+    """Issue 13's targets hold on the showcase's default run (its required checks, asserted
+    by the parametrised test above), and the tuned gains improve on the thesis's gains on
+    the same plant (the reference, yumi_f2_smpc_fl) in each target's metric."""
+    f = claim("S").figures
+    ref, m, _ = claims.run("yumi_f2_smpc_fl")
+    assert max(f["track_x"], f["track_y"], f["track_z"]) < claims.max_err(ref)
+    assert max(f[k] for k in f if k.startswith("held_")) < max(
+        m["constraints"]["orientation_max_dev"])
+    assert max(f[f"hf_{j}"] for j in claims.WRIST) < max(
+        m["chattering"]["hf_share"][j - 1] for j in claims.WRIST)
 
 
 def test_c15():
@@ -197,33 +199,6 @@ def test_c15():
 
 
 # -- the README ------------------------------------------------------------------------------
-_NUM = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
-
-
-def _ulp(token: str) -> float:
-    """One unit in the last printed digit of ``token`` (e.g. "0.031" -> 0.001, "2.8e4" -> 1e3)."""
-    mant, _, exp = token.lower().partition("e")
-    dec = len(mant.split(".")[1]) if "." in mant else 0
-    if dec == 0 and not exp:  # an integer: 1547 to 4 digits (ulp 1), 1500 to 2 (ulp 100)
-        digits = mant.lstrip("+-")
-        return 10.0 ** (len(digits) - len(digits.rstrip("0")))
-    return 10.0 ** (-dec + (int(exp) if exp else 0))
-
-
-def agree(readme: str, report: str) -> list[str]:
-    """Differences between two renderings beyond rounding: the text around the numbers must be
-    equal, and each pair of numbers within one unit of the last printed digit."""
-    a, b = _NUM.split(readme), _NUM.split(report)
-    if a != b:
-        return [f"text differs: {x!r} vs {y!r}" for x, y in zip(a, b, strict=False) if x != y][:3] \
-            or ["text differs in length"]
-    out = []
-    for x, y in zip(_NUM.findall(readme), _NUM.findall(report), strict=True):
-        if abs(float(x) - float(y)) > max(_ulp(x), _ulp(y)) * (1 + 1e-9):
-            out.append(f"{x} vs {y}")
-    return out
-
-
 def test_number_comparison_detects_a_change_beyond_rounding():
     assert agree("a 0.031 b 2.8e4 c", "a 0.032 b 2.9e4 c") == []
     assert agree("a 0.031 b", "a 0.034 b") == ["0.031 vs 0.034"]

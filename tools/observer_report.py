@@ -1,5 +1,5 @@
 """The stiffness a force step reveals with the momentum observer's wrench vs the exact sensor
-vs no wrench, on the default controller, the default scenario's effects added one at a time:
+vs no wrench, on the reference controller (yumi_f2_smpc_fl), its effects added one at a time:
 a markdown table, ``benchmarks/results/observer.json`` and ``docs/figures/
 observer_stiffness.png``.
 

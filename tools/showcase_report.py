@@ -45,18 +45,13 @@ RUN_PLOTS = {"errors.png": "showcase_errors.png", "torques.png": "showcase_torqu
 
 
 def wrist_row(draws: list[dict]) -> dict:
-    """The percentiles' row of :data:`WRIST_HF` over the stored draws (as the sweep's)."""
-    import numpy as np
+    """The summary row of :data:`WRIST_HF` over the stored draws (the sweep's rows' form)."""
+    from opspace.claims import WRIST
+    from opspace.sweep import metric_row
 
-    from opspace.sweep import PERCENTILES
-
-    v = np.array([max(d["metrics"]["chattering"]["hf_share"][4:7]) for d in draws
-                  if d.get("metrics")], dtype=float)
-    row = {"meaning": WRIST_HF[1], "n": int(v.size), "non_finite": 0}
-    for p in PERCENTILES:
-        row[f"p{p}"] = float(np.percentile(v, p)) if v.size else None
-    row["max"] = float(v.max()) if v.size else None
-    return row
+    return metric_row(WRIST_HF[1], [
+        max(float(d["metrics"]["chattering"]["hf_share"][j - 1]) for j in WRIST)
+        if d.get("metrics") else None for d in draws])
 
 
 def mc_table(summary: dict) -> str:
@@ -76,7 +71,7 @@ def mc_table(summary: dict) -> str:
     if t.get("ran"):
         targets += (f"\n\non {summary['engine']['workers']} Dask workers: {t['ran']} draws in "
                     f"{t['run_s']:.0f} s, {t['draw_wall_sum_s']:.0f} s of simulation "
-                    f"({t['draw_wall_sum_s'] / t['run_s']:.2f}x one worker's time), "
+                    f"(a {t['draw_wall_sum_s'] / t['run_s']:.2f}x speed-up over one worker), "
                     f"{t['draw_wall_mean_s']:.1f} s per draw, the cluster started in "
                     f"{t['engine_start_s']:.1f} s")
     return markdown_table(summary, MC_METRICS) + "\n\n" + targets

@@ -641,7 +641,7 @@ def default_f2() -> Claim:
     checks = [
         Check("verdict ok, both", f["ok_fl"] * f["ok_ig"], ">", 0.5, "neither run is lost"),
         Check("max error FL / unaware", f["max_fl"] / f["max_ig"], "<", 1.0,
-              "the filter-aware controller gives the better run (why it is the default)"),
+              "the filter-aware controller gives the better run (why the reference is it)"),
         Check("rms error FL / unaware", f["rms_fl"] / f["rms_ig"], "<", 1.0,
               "... over the whole run too"),
     ]
@@ -692,13 +692,13 @@ def showcase() -> Claim:
               *(Check(f"torque power above 10 Hz, joint {j}", f[f"hf_{j}"], "<", w_max,
                       w_why) for j in WRIST)]
     mm = " / ".join(_g(f[f"track_{a}"] * 1e3) for a in "xyz")
-    text = (f"the default's plant (F2, delay 2, friction with its 5% error, `0.9 N`) under "
+    text = (f"the reference's plant (F2, delay 2, friction with its 5% error, `0.9 N`) under "
             f"tuned gains: tracking max {mm} mm (target 5), held angles "
             + " / ".join(_g(v) for v in held) + " rad (target 0.02), wrist torque power "
             "above 10 Hz " + " / ".join(_g(f[f"hf_{j}"]) for j in WRIST) + " (target 0.10), "
             + ("verdict ok" if f["ok"] else "verdict " + m["verdict"]["verdict"]))
     return Claim("S", "beyond the thesis: the showcase, gains found by the tuner meet issue "
-                 "13's targets on the default's hard conditions", f, checks, text,
+                 "13's targets on the hard conditions of the reference (F2)", f, checks, text,
                  "test_claims.py::test_showcase")
 
 

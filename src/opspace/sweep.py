@@ -449,6 +449,18 @@ def _finite(v) -> bool:
     return v is not None and math.isfinite(v)
 
 
+def metric_row(meaning: str, vals: list) -> dict:
+    """A metric's row of a study's summary: percentiles and max over the draws' finite
+    values (``None``: a draw without it; non-finite ones counted apart)."""
+    have = np.array([v for v in vals if _finite(v)], dtype=float)
+    row = {"meaning": meaning, "n": int(have.size),
+           "non_finite": sum(1 for v in vals if v is not None and not _finite(v))}
+    for p in PERCENTILES:
+        row[f"p{p}"] = float(np.percentile(have, p)) if have.size else None
+    row["max"] = float(have.max()) if have.size else None
+    return row
+
+
 def summarize(st: Study, draws: list[dict]) -> dict:
     """Percentiles of every scalar metric, verdict counts, the worst draw."""
     from .verdict import VERDICTS
@@ -456,15 +468,8 @@ def summarize(st: Study, draws: list[dict]) -> dict:
     metrics = {}
     for name, meaning in SCALARS:
         vals = [d["scalars"].get(name) for d in draws]
-        have = np.array([v for v in vals if _finite(v)], dtype=float)
-        if not any(v is not None for v in vals):
-            continue
-        row = {"meaning": meaning, "n": int(have.size),
-               "non_finite": sum(1 for v in vals if v is not None and not _finite(v))}
-        for p in PERCENTILES:
-            row[f"p{p}"] = float(np.percentile(have, p)) if have.size else None
-        row["max"] = float(have.max()) if have.size else None
-        metrics[name] = row
+        if any(v is not None for v in vals):
+            metrics[name] = metric_row(meaning, vals)
     counts = {v: 0 for v in VERDICTS}
     for d in draws:
         counts[d["verdict"]] = counts.get(d["verdict"], 0) + 1

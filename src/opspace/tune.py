@@ -278,36 +278,42 @@ def _tunable(f) -> bool:
     return f.kind == "vector" and f.broadcast and f.length == "n"
 
 
+def _part_numbers(table, path: str, known, what: str) -> dict[str, float]:
+    """The numbers of a table keyed by cost parts (``known``); one-line errors naming the
+    entry for a non-table, an unknown name (``what``: "weight", "target") or a non-number."""
+    if not isinstance(table, dict):
+        raise ScenarioError(path, table, f"a table of {', '.join(known)}")
+    out = {}
+    for k, v in table.items():
+        if k not in known:
+            raise ScenarioError(f"{path}.{k}", v, f"unknown {what}; known: {', '.join(known)}")
+        out[k] = float(_number(f"{path}.{k}", v))
+    return out
+
+
 def parse_weights(table: dict, path: str = "weights") -> dict[str, float]:
     """The ``[weights]`` table over :data:`DEFAULT_WEIGHTS` (unknown names are errors)."""
     out = dict(DEFAULT_WEIGHTS)
-    if not isinstance(table, dict):
-        raise ScenarioError(path, table, f"a table of {', '.join(DEFAULT_WEIGHTS)}")
-    for k, v in table.items():
-        if k not in DEFAULT_WEIGHTS:
-            raise ScenarioError(f"{path}.{k}", v, f"unknown weight; known: "
-                                f"{', '.join(DEFAULT_WEIGHTS)}")
-        v = _number(f"{path}.{k}", v)
+    for k, v in _part_numbers(table, path, DEFAULT_WEIGHTS, "weight").items():
         if v < 0:
             raise ScenarioError(f"{path}.{k}", v, "must be >= 0")
-        out[k] = float(v)
+        out[k] = v
     return out
+
+
+#: what a target's number is, for its error message
+TARGET_UNITS = {"tracking": "m (the tracking part's unit: 5 mm is 0.005)",
+                "constraint": "rad", "chattering": "(a share of the torque's power)"}
 
 
 def parse_targets(table: dict, path: str = "targets") -> dict[str, float]:
     """The ``[targets]`` table: a threshold > 0 per part of :data:`TARGET_PARTS` (in that
-    part's unit; unknown names are errors)."""
-    if not isinstance(table, dict):
-        raise ScenarioError(path, table, f"a table of {', '.join(TARGET_PARTS)}")
-    out = {}
-    for k, v in table.items():
-        if k not in TARGET_PARTS:
-            raise ScenarioError(f"{path}.{k}", v, f"unknown target; known: "
-                                f"{', '.join(TARGET_PARTS)}")
-        v = _number(f"{path}.{k}", v)
+    part's unit, at most its cap; unknown names are errors)."""
+    out = _part_numbers(table, path, TARGET_PARTS, "target")
+    for k, v in out.items():
         if not 0 < v <= CAPS[k]:
-            raise ScenarioError(f"{path}.{k}", v, f"must be in (0, {CAPS[k]:g}]")
-        out[k] = float(v)
+            cap = "pi" if k == "constraint" else f"{CAPS[k]:g}"
+            raise ScenarioError(f"{path}.{k}", v, f"must be in (0, {cap}] {TARGET_UNITS[k]}")
     return out
 
 
