@@ -78,7 +78,8 @@ def test_two_stored_draws_re_run_to_their_metrics(stored):
 
 def test_readme_shows_the_stored_study(stored):
     rep = _report()
-    assert rep.readme_part((ROOT / "README.md").read_text()) == rep.mc_table(stored), (
+    part = rep.between((ROOT / "README.md").read_text(), rep.BEGIN, rep.END)
+    assert part == rep.mc_table(stored), (
         "README's showcase table is stale: `python tools/showcase_report.py --write-readme`")
 
 
@@ -86,7 +87,7 @@ def test_readme_shows_the_default_run():
     from opspace.claims import showcase
 
     rep = _report()
-    part = rep.readme_part((ROOT / "README.md").read_text(), rep.RUN_BEGIN, rep.RUN_END)
+    part = rep.between((ROOT / "README.md").read_text(), rep.RUN_BEGIN, rep.RUN_END)
     diffs = agree(part, rep.run_part(showcase()))  # up to the printed digits' rounding
     assert not diffs, ("README's showcase run is stale: `python tools/showcase_report.py "
                        f"--readme-only`: {diffs}")

@@ -16,19 +16,16 @@ from pathlib import Path
 
 from opspace.claims import CLAIMS, table
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
+from readme_blocks import between, replace_between  # noqa: E402
+
 README = Path(__file__).resolve().parent.parent / "README.md"
 BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
 
 
-def replace_table(text: str, new_table: str) -> str:
-    """``text`` with the part between the claims markers replaced by ``new_table``."""
-    i, j = text.index(BEGIN) + len(BEGIN), text.index(END)
-    return text[:i] + "\n" + new_table + "\n" + text[j:]
-
-
 def readme_table(text: str) -> str:
     """The claims table of a README text (between the markers)."""
-    return text[text.index(BEGIN) + len(BEGIN):text.index(END)].strip()
+    return between(text, BEGIN, END)
 
 
 def main(argv=None) -> int:
@@ -48,7 +45,7 @@ def main(argv=None) -> int:
         for ch in c.checks:
             print(f"  {'' if ch.required else '(thesis, not required) '}{ch}")
     if a.write_readme:
-        README.write_text(replace_table(README.read_text(), t))
+        README.write_text(replace_between(README.read_text(), BEGIN, END, t))
         print(f"wrote the claims table into {README}", file=sys.stderr)
     return 0
 

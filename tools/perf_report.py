@@ -20,6 +20,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
+from readme_blocks import replace_between  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "results" / "speed.json"
 README = ROOT / "README.md"
@@ -184,15 +187,6 @@ def table(data: dict) -> str:
     return text + ("\n\n" + extra if extra else "")
 
 
-def replace_block(text: str, block: str) -> str:
-    """``text`` with the part between the markers replaced by ``block``; ValueError if
-    the markers are missing or out of order."""
-    i, j = text.find(BEGIN), text.find(END)
-    if i < 0 or j < i:
-        raise ValueError(f"no {BEGIN} ... {END} markers")
-    return text[:i + len(BEGIN)] + "\n" + block + "\n" + text[j:]
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=JSON, help="the benchmark's JSON")
@@ -209,7 +203,7 @@ def main(argv=None) -> int:
     print(block)
     if a.write_readme:
         try:
-            a.readme.write_text(replace_block(a.readme.read_text(), block))
+            a.readme.write_text(replace_between(a.readme.read_text(), BEGIN, END, block))
         except (OSError, ValueError) as exc:
             print(f"perf_report: {a.readme}: {exc}", file=sys.stderr)
             return 1

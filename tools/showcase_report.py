@@ -22,6 +22,9 @@ import shutil
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
+from readme_blocks import between, replace_between  # noqa: E402, F401 (between: its test)
+
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 STORE = ROOT / "benchmarks" / "results" / "showcase"
@@ -82,15 +85,6 @@ def run_part(claim) -> str:
     return claim.text + "."
 
 
-def replace_part(text: str, part: str, begin: str = BEGIN, end: str = END) -> str:
-    i, j = text.index(begin) + len(begin), text.index(end)
-    return text[:i] + "\n" + part + "\n" + text[j:]
-
-
-def readme_part(text: str, begin: str = BEGIN, end: str = END) -> str:
-    return text[text.index(begin) + len(begin):text.index(end)].strip()
-
-
 def run_and_store(a) -> dict:
     """Run the default run's plots and the study (resumed in ``a.out``); store them."""
     from opspace.plots import plot_result
@@ -140,8 +134,8 @@ def main(argv=None) -> int:
     run_text = run_part(showcase())
     print(run_text)
     if a.write_readme or a.readme_only:
-        README.write_text(replace_part(replace_part(README.read_text(), part), run_text,
-                                       RUN_BEGIN, RUN_END))
+        text = replace_between(README.read_text(), BEGIN, END, part)
+        README.write_text(replace_between(text, RUN_BEGIN, RUN_END, run_text))
         print(f"wrote the showcase's parts into {README}", file=sys.stderr)
     return 0
 
