@@ -196,13 +196,17 @@ def mujoco_period(timestep: float, Ts: float, reps: int) -> dict:
     return stats(time_periods(advance, restart, reps))
 
 
-def own_period(friction: bool, reps: int) -> dict:
-    """One ``Plant.advance`` of the default scenario's plant on the free fall."""
+def own_period(friction: bool, reps: int, native: bool = True) -> dict:
+    """One ``Plant.advance`` of the default scenario's plant on the free fall; ``native``
+    False: the Python period (the reference the compiled one is tested against)."""
     q0 = "robot.q0=[" + ", ".join(repr(float(x)) for x in Q0) + "]"
     plant = load_scenario(REFERENCE_SCENARIO, [f"plant.friction={str(friction).lower()}", q0,
                                              "robot.qd0=0.5"]).build().plant
+    plant.native = native
     zero = np.zeros(plant.n)
-    return stats(time_periods(lambda: plant.advance(zero), plant.reset, reps))
+    out = stats(time_periods(lambda: plant.advance(zero), plant.reset, reps))
+    out["compiled_share"] = plant.native_periods / max(plant.k, 1)  # since the last restart
+    return out
 
 
 def replayed_period(built, res, reps: int) -> dict:
@@ -221,7 +225,8 @@ def plant_step(reps: int, built, res) -> dict:
                      "delay and F2 filter) from tests/test_plant_mujoco.py's Q0 at 0.5 rad/s, "
                      f"restarted every {RESTART} periods", "periods": reps}
     progress("(b) plant step: the default plant, friction on and off")
-    own = {"own_default": own_period(True, reps), "own_no_friction": own_period(False, reps)}
+    own = {"own_default": own_period(True, reps), "own_no_friction": own_period(False, reps),
+           "own_default_python": own_period(True, reps, native=False)}
     out["own_default_closed_loop"] = replayed_period(built, res, reps)
     if importlib.util.find_spec("mujoco") is None:
         out.update(own, mujoco=None, mujoco_absent="mujoco is not installed")

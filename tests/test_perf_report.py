@@ -51,7 +51,9 @@ DATA = {
                    "mujoco": {"integrator": "RK4", "timestep_s": 5e-4, "median_us": 20.0,
                               "why": "equal accuracy"},
                    "own_default": {"median_us": 80.0, "ratio_median_to_mujoco": 4.0},
-                   "own_no_friction": {"median_us": 50.0, "ratio_median_to_mujoco": 2.5}},
+                   "own_no_friction": {"median_us": 50.0, "ratio_median_to_mujoco": 2.5},
+                   "own_default_python": {"median_us": 900.0,
+                                          "ratio_median_to_mujoco": 45.0}},
     "loop": {"default_1000hz": {"scenario": "yumi_f2_smpc_fl", **_speed(6.0)},
              "default_250hz": {"scenario": "yumi_f2_smpc_fl", **_speed(20.0)}},
     "two_dof": {"duration_s": 3.0, "Ts_s": 0.001, "repeats": 3,
@@ -79,7 +81,8 @@ def test_targets_are_evaluated_on_the_json_numbers():
     assert _find(met, "joint-space", "p99") is False     # 2.25x
     assert _find(met, "3rd-order", "median") is False    # 4x
     assert _find(met, "3rd-order", "p99") is True        # 1.75x
-    assert _find(met, "plant", "with friction") is False  # 4x MuJoCo
+    assert _find(met, "plant", "with friction (") is False  # 4x MuJoCo
+    assert _find(met, "plant", "Python period") is None     # the reference: no target
     assert _find(met, "plant", "no friction") is True     # 2.5x
     assert _find(met, "1 kHz") is True                    # 6 >= 5
     assert _find(met, "250 Hz") is None                   # no target
@@ -173,6 +176,7 @@ def test_bench_speed_quick_writes_every_figure(tmp_path):
     p = data["plant_step"]
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_default"])
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_no_friction"])
+    assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_default_python"])
     assert {"timestep_s", "median_us", "why"} <= set(p["mujoco"])
     assert set(data["loop"]) == {"default_1000hz", "default_250hz"}
     assert all("sim_s_per_wall_s" in v for v in data["loop"].values())

@@ -89,11 +89,16 @@ def plant_rows(data: dict) -> list[Row]:
         return []
     mj = p.get("mujoco")
     rows = []
-    for key, label in (("own_default", "with friction"), ("own_no_friction", "no friction")):
-        own = p[key]
+    labels = (("own_default", "with friction", True), ("own_no_friction", "no friction", True),
+              ("own_default_python", "with friction, its Python period (the reference)",
+               False))
+    for key, label, targeted in labels:
+        own = p.get(key)
+        if own is None:  # a JSON from before the compiled period
+            continue
         name = (f"plant step, the default's own plant {label} (one {p['Ts_s'] * 1e3:g} ms "
                 f"period, {p['substeps']} sub-steps)")
-        target = f"<= {PLANT_TO_MUJOCO_MAX:g}x MuJoCo"
+        target = f"<= {PLANT_TO_MUJOCO_MAX:g}x MuJoCo" if targeted else NONE
         if mj is None:
             rows.append(Row(name, us(own["median_us"]),
                             f"MuJoCo absent ({p.get('mujoco_absent', 'not installed')})",
@@ -103,7 +108,7 @@ def plant_rows(data: dict) -> list[Row]:
         rows.append(Row(name, us(own["median_us"]),
                         f"MuJoCo {mj['integrator']} at {mj['timestep_s']:g} s (equal "
                         f"accuracy): {us(mj['median_us'])}", f"{r:.1f}x", target,
-                        r <= PLANT_TO_MUJOCO_MAX))
+                        r <= PLANT_TO_MUJOCO_MAX if targeted else None))
     return rows
 
 

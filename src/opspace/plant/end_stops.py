@@ -149,6 +149,11 @@ class EndStops:
         ``0.5 |qdd| h^2``: 0.01 rad is |qdd| up to 2e4 rad/s^2 at h = 1 ms, 8e4 at 0.5 ms."""
         return self.penetration(q) > -(self.zone + 2.0 * h * np.abs(qd))
 
+    @property
+    def in_contact(self) -> bool:
+        """Some contact episode is open (a joint touched its stop and has not left it)."""
+        return bool(self._in_contact.any())
+
     def quiet(self, q: np.ndarray, qd: np.ndarray, T: float) -> bool:
         """No joint touches a stop now or can within ``T`` (:meth:`near`), and no contact
         episode is open: the stops can be left out over ``T``."""

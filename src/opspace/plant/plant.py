@@ -127,6 +127,10 @@ class Plant(PlantOutputs):
         controller held the arm before the run); False: it starts at zero torque.
     end_stops : mechanical end stops past the position limits (True: sized for the model by
         :meth:`EndStops.for_model`; an :class:`EndStops` to choose them; False: none).
+    native : run the period compiled (:mod:`opspace.plant.native_plant`, the same
+        integration in C++) where it is on its quiet path (no wrench acting, no end stop
+        within reach); False: always in Python (the reference). Ignored without the
+        extension or for joint types it does not rebuild.
     robot_controller : the robot's own joint controller (chapter 6), or None: anything with
         ``torque(t, q, qd) -> (n,)`` [N m], evaluated on the true state once per period at
         its start (the robot's internal loop, no external delay); its torque adds to the
@@ -149,7 +153,8 @@ class Plant(PlantOutputs):
                  saturate: bool = True, wrench: Wrench | None = None,
                  sensor: MeasurementOptions | None = None, q0=None, qd0=None,
                  friction: bool = True, hold_initial: bool = True,
-                 end_stops: bool | EndStops = True, robot_controller=None):
+                 end_stops: bool | EndStops = True, robot_controller=None,
+                 native: bool = True):
         if Ts <= 0 or substeps < 1:
             raise ValueError(f"Ts = {Ts}, substeps = {substeps}: need Ts > 0, substeps >= 1")
         self.model, self.Ts, self.substeps = model, Ts, substeps
@@ -184,6 +189,12 @@ class Plant(PlantOutputs):
         self._sub: tuple | None = None
         self.robot_controller = robot_controller
         self._direct: np.ndarray | None = None  # the robot controller's torque this period
+        self.native = native
+        self._core = None          # the compiled period (built on first use)
+        self._core_key = None      # what it was built for
+        self.native_periods = 0    # periods run compiled since the last reset
+        self._no_filter_state = np.zeros((n, 0))
+        self._no_direct = np.zeros(0)
         self.reset()
 
     def reset(self) -> None:
@@ -204,6 +215,7 @@ class Plant(PlantOutputs):
         if self.end_stops is not None:
             self.end_stops.reset()
         self.kink_steps = 0  # ROS34PW2 steps redone with ROS2 (friction band edge crossed)
+        self.native_periods = 0
 
 
     def _motor_torque(self, u: np.ndarray, s: float | None = None) -> np.ndarray:
@@ -281,12 +293,20 @@ class Plant(PlantOutputs):
         h = self.h
         self._no_wrench = self.wrench.never_acts
         q, qd = self.q, self.qd
-        tau_sum = np.zeros(self.n)
-        self.saturated[:] = False
         stops = self.end_stops
+        if self._no_wrench and self.native:
+            core = self._native_core()
+            # quiet: no stop touched and none within reach this period (EndStops.quiet,
+            # its near() test compiled)
+            if core is not None and (stops is None or not (stops.in_contact or
+                                                           core.stops_near(q, qd, self.Ts))):
+                self._advance_native(core, u)
+                return
         # no joint can reach a stop this period and none is touching one: skip them
         if stops is not None and stops.quiet(q, qd, self.Ts):
             stops = None
+        tau_sum = np.zeros(self.n)
+        self.saturated[:] = False
         stiff = self.friction is not None
         tau_b = self._motor_torque(u)
         for _ in range(self.substeps):
@@ -317,6 +337,38 @@ class Plant(PlantOutputs):
         self.k += 1
         self.t = self.k * self.Ts  # no drift from summing sub-steps
         self.tau_m = tau_sum / self.substeps
+
+    def _native_core(self):
+        """The compiled period for this plant's present parts, or None (no extension, a
+        joint type it does not rebuild, a filter of order 0)."""
+        filt = self.filter
+        if filt is not None and filt.order == 0:
+            return None
+        key = (id(filt), self.h, id(self.friction), self.saturate, id(self.end_stops),
+               id(self.model))
+        if self._core_key != key:
+            from .native_plant import plant_core
+            nodes = _FilterNodes(filt, self.h) if filt is not None else None
+            self._core = plant_core(self, nodes._row if nodes is not None else None)
+            self._core_key = key
+        return self._core
+
+    def _advance_native(self, core, u: np.ndarray) -> None:
+        """:meth:`advance`'s quiet path, compiled (the same steps; see native_plant)."""
+        filt, n = self.filter, self.n
+        x = filt.x if filt is not None else self._no_filter_state
+        direct = self._direct if self._direct is not None else self._no_direct
+        # fresh output arrays: whoever kept the previous q, qd, x or tau_m keeps them intact
+        q, qd, tau_m, xn = np.empty(n), np.empty(n), np.empty(n), np.empty_like(x)
+        self.kink_steps += core.advance(self.q, self.qd, u, direct, x, q, qd, xn, tau_m,
+                                        self.saturated, self.h, self.substeps)
+        if filt is not None:
+            filt.x = xn
+        self.q, self.qd = q, qd
+        self.native_periods += 1
+        self.k += 1
+        self.t = self.k * self.Ts
+        self.tau_m = tau_m
 
     def _torques(self, s0: float, s1: float, nodes) -> list[np.ndarray]:
         """Motor torque at the fractions ``s0 + a (s1 - s0)`` (``a`` in ``nodes``) of the

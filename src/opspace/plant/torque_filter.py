@@ -59,6 +59,13 @@ class TorqueFilter:
         E = expm(M * h)
         self._Ad, self._Bd, self._h = E[:k, :k], E[:k, k], h
 
+    def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """The exact zero-order-hold step over ``h`` [s]: ``(Ad, Bd)``, (order, order) and
+        (order,), with ``x(t + h) = Ad x(t) + Bd u`` per joint (what :meth:`advance` applies)."""
+        if self._h != h:
+            self._discretise(h)
+        return self._Ad, self._Bd
+
     def output(self, u: np.ndarray) -> np.ndarray:
         """Filter output y = C x + D u for input u (n,)."""
         return self.x @ self.C + self.D * u

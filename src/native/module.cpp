@@ -1,0 +1,94 @@
+// opspace._native: the compiled parts of opspace (nanobind). The Python modules that use
+// them (opspace.native) hold the reference implementations the tests compare against.
+#include <nanobind/nanobind.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include "plant_core.hpp"
+
+namespace nb = nanobind;
+using namespace opspace_native;
+
+NB_MODULE(_native, m) {
+  m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
+            "the plant's control period.";
+  m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+
+  nb::class_<Dynamics>(m, "Dynamics")
+      .def(nb::init<const std::vector<int> &, const std::vector<std::string> &,
+                    const std::vector<Eigen::Vector3d> &, const std::vector<Eigen::Matrix3d> &,
+                    const std::vector<Eigen::Vector3d> &, const std::vector<double> &,
+                    const std::vector<Eigen::Vector3d> &, const std::vector<Eigen::Matrix3d> &,
+                    const Eigen::Vector3d &, const Vec &>(),
+           nb::arg("parents"), nb::arg("kinds"), nb::arg("axes"), nb::arg("rotations"),
+           nb::arg("translations"), nb::arg("masses"), nb::arg("levers"), nb::arg("inertias"),
+           nb::arg("gravity"), nb::arg("armature"))
+      .def_ro("n", &Dynamics::n)
+      .def("aba", [](Dynamics &d, const Vec &q, const Vec &v, const Vec &tau) -> Vec {
+             return d.aba(q, v, tau);
+           }, nb::arg("q"), nb::arg("v"), nb::arg("tau"), "Forward dynamics qdd [rad/s^2] (n,).")
+      .def("mass_matrix", &Dynamics::mass_matrix, nb::arg("q"),
+           "B(q) [kg m^2] (n, n), symmetric.")
+      .def("rnea", &Dynamics::rnea, "Inverse dynamics tau [N m] (n,).");
+
+  nb::class_<Tableau>(m, "Tableau")
+      .def(nb::init<>())
+      .def_rw("stages", &Tableau::stages)
+      .def_rw("gamma", &Tableau::gamma)
+      .def_rw("a", &Tableau::a)
+      .def_rw("c", &Tableau::c)
+      .def_rw("m", &Tableau::m)
+      .def_rw("alpha", &Tableau::alpha);
+
+  nb::class_<Friction>(m, "Friction")
+      .def(nb::init<>())
+      .def_rw("qd_th", &Friction::qd_th)
+      .def_rw("band_slope", &Friction::band_slope)
+      .def_rw("tc", &Friction::tc)
+      .def_rw("dts", &Friction::dts)
+      .def_rw("kv", &Friction::kv)
+      .def_rw("eta", &Friction::eta)
+      .def_rw("q0", &Friction::q0)
+      .def_rw("neg_a", &Friction::neg_a)
+      .def_rw("dslope", &Friction::dslope)
+      .def("torque", &Friction::torque)
+      .def("dtorque_dqd", &Friction::dtorque_dqd);
+
+  nb::class_<FilterChannel>(m, "FilterChannel")
+      .def(nb::init<>())
+      .def_rw("order", &FilterChannel::order)
+      .def_rw("Ad", &FilterChannel::Ad)
+      .def_rw("Bd", &FilterChannel::Bd)
+      .def_rw("C", &FilterChannel::C)
+      .def_rw("D", &FilterChannel::D)
+      .def_rw("node_s", &FilterChannel::node_s)
+      .def_rw("node_cA", &FilterChannel::node_cA)
+      .def_rw("node_gB", &FilterChannel::node_gB);
+
+  nb::class_<StopSurfaces>(m, "StopSurfaces")
+      .def(nb::init<>())
+      .def_rw("present", &StopSurfaces::present)
+      .def_rw("lower", &StopSurfaces::lower)
+      .def_rw("upper", &StopSurfaces::upper)
+      .def_rw("zone", &StopSurfaces::zone)
+      .def("near_any", &StopSurfaces::near_any, nb::arg("q"), nb::arg("qd"), nb::arg("T"));
+
+  nb::class_<PlantCore>(m, "PlantCore")
+      .def(nb::init<Dynamics, Tableau, Tableau, bool, Friction, FilterChannel, bool, Vec,
+                    StopSurfaces>(),
+           nb::arg("dynamics"), nb::arg("ros34"), nb::arg("ros2"), nb::arg("friction_on"),
+           nb::arg("friction"), nb::arg("filter"), nb::arg("saturate"), nb::arg("effort_max"),
+           nb::arg("stops"))
+      .def("stops_near", [](const PlantCore &c, const Vec &q, const Vec &qd, double T) {
+             return c.stops.near_any(q, qd, T);
+           }, nb::arg("q"), nb::arg("qd"), nb::arg("T"),
+           "EndStops.near(q, qd, T).any() on the stop surfaces it was given.")
+      .def("advance", &PlantCore::advance, nb::arg("q"), nb::arg("qd"), nb::arg("u"),
+           nb::arg("direct"), nb::arg("x"), nb::arg("q_out"), nb::arg("qd_out"),
+           nb::arg("x_out"), nb::arg("tau_out"), nb::arg("saturated_out"), nb::arg("h"),
+           nb::arg("substeps"),
+           "One control period on the quiet path into the *_out arrays; returns the "
+           "ROS34PW2 steps redone.");
+}

@@ -1,0 +1,59 @@
+"""The compiled parts of opspace (``opspace._native``, C++ built at install) and the hand-over
+of Python objects to them.
+
+``opspace._native`` runs Pinocchio's own C++ algorithms (its header-only templates) on a
+model rebuilt joint by joint from the Python model (:func:`dynamics`), so both sides compute
+with the same joint types, placements, inertias, armature and gravity; the Python code it
+stands in for stays the reference the tests compare against (``tests/test_native.py``).
+Without the extension (:data:`AVAILABLE` False) everything runs in Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+try:
+    from . import _native
+except ImportError:  # pragma: no cover - the extension is built at install
+    _native = None
+
+#: whether the compiled extension was built and imports
+AVAILABLE = _native is not None
+
+#: the joint types the compiled side rebuilds (Pinocchio's short names)
+JOINT_KINDS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+               "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+
+
+def supports(model: pin.Model) -> bool:
+    """True if the extension is there and every joint of ``model`` is one it rebuilds."""
+    if not AVAILABLE or model.nq != model.nv:
+        return False
+    return all(model.joints[i].shortname() in JOINT_KINDS for i in range(1, model.njoints))
+
+
+def dynamics(model: pin.Model):
+    """The compiled twin of a Pinocchio model: ``_native.Dynamics`` with ``aba``,
+    ``mass_matrix`` (both triangles) and ``rnea``. Raises ValueError for joint types it does
+    not rebuild (see :func:`supports`)."""
+    if not supports(model):
+        raise ValueError("native dynamics: the extension is missing or the model has joints "
+                         f"other than {', '.join(JOINT_KINDS)}")
+    parents, kinds, axes, rots, trans, masses, levers, inertias = ([] for _ in range(8))
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        kind = jm.shortname()
+        axis = np.asarray(jm.extract().axis, dtype=float) if kind.endswith("Unaligned") \
+            else np.zeros(3)
+        place, Y = model.jointPlacements[i], model.inertias[i]
+        parents.append(int(model.parents[i]))
+        kinds.append(kind)
+        axes.append(axis)
+        rots.append(np.array(place.rotation))
+        trans.append(np.array(place.translation))
+        masses.append(float(Y.mass))
+        levers.append(np.array(Y.lever))
+        inertias.append(np.array(Y.inertia))
+    return _native.Dynamics(parents, kinds, axes, rots, trans, masses, levers, inertias,
+                            np.array(model.gravity.linear), np.array(model.armature, float))
