@@ -58,3 +58,44 @@ def test_joints_it_does_not_rebuild_are_refused():
     assert not native.supports(m)
     with pytest.raises(ValueError, match="JointModelRX"):
         native.dynamics(m)
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_the_kinematics_pass_matches_pinocchios_python_pass(name, rng):
+    fast, ref = load_robot(name), load_robot(name)
+    ref.native_kinematics = False
+    assert fast._native_twin() is not None and ref._native_twin() is None
+    for _ in range(20):
+        q = rng.uniform(np.maximum(ref.q_min, -2.0), np.minimum(ref.q_max, 2.0))
+        qd = rng.normal(size=ref.n)
+        for a, b in zip(fast.frame_pass(q, qd), ref.frame_pass(q, qd), strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+        kf, kr = fast.kinematics(q, qd), ref.kinematics(q, qd)
+        for field in ("p", "R", "theta", "J", "Jd_qd", "JA", "JdA_qd", "E"):
+            a, b = getattr(kf, field), getattr(kr, field)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * max(1.0, np.abs(b).max()),
+                                       err_msg=field)
+        np.testing.assert_allclose(fast.pose(q), ref.pose(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast.position(q), ref.position(q), rtol=0, atol=1e-12)
+
+
+def test_a_model_with_its_twin_still_pickles(yumi):
+    import pickle
+
+    yumi.kinematics(np.zeros(yumi.n))
+    back = pickle.loads(pickle.dumps(yumi))
+    np.testing.assert_allclose(back.pose(np.full(yumi.n, 0.1)), yumi.pose(np.full(yumi.n, 0.1)))
+
+
+def test_model_changed_rebuilds_the_twin_from_the_changed_model():
+    robot = load_robot("yumi_left")
+    q = np.full(robot.n, 0.3)
+    before = robot.pose(q)
+    robot.model.jointPlacements[2] = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    np.testing.assert_array_equal(robot.pose(q), before)  # the twin is a copy ...
+    robot.model_changed()
+    ref = load_robot("yumi_left")
+    ref.native_kinematics = False
+    ref.model.jointPlacements[2] = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    np.testing.assert_allclose(robot.pose(q), ref.pose(q), atol=1e-12)  # ... until told
+    assert np.abs(robot.pose(q) - before).max() > 0.01

@@ -190,6 +190,7 @@ def poison(model: RobotModel) -> None:
         if a.dtype.kind == "f" and a.flags.writeable:
             a[...] = nan
     model.n_scale = nan
+    model.model_changed()  # the compiled twin is a copy: rebuilt from the poisoned model
 
 
 def _assert_poisoned(model: RobotModel, q: np.ndarray) -> None:

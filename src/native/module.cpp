@@ -31,7 +31,19 @@ NB_MODULE(_native, m) {
            }, nb::arg("q"), nb::arg("v"), nb::arg("tau"), "Forward dynamics qdd [rad/s^2] (n,).")
       .def("mass_matrix", &Dynamics::mass_matrix, nb::arg("q"),
            "B(q) [kg m^2] (n, n), symmetric.")
-      .def("rnea", &Dynamics::rnea, "Inverse dynamics tau [N m] (n,).");
+      .def("rnea", &Dynamics::rnea, "Inverse dynamics tau [N m] (n,).")
+      .def("set_frame", &Dynamics::set_frame, nb::arg("parent_joint"), nb::arg("rotation"),
+           nb::arg("translation"), "Add the end-effector frame; returns its index.")
+      .def_ro("frame", &Dynamics::frame)
+      .def("kinematics", &Dynamics::kinematics, nb::arg("q"), nb::arg("qd"), nb::arg("p"),
+           nb::arg("R"), nb::arg("J"), nb::arg("Jd_qd"),
+           "The frame's p, R, J (6, n) and Jd qd (6,), LOCAL_WORLD_ALIGNED, into the arrays.")
+      .def("task_kinematics", &Dynamics::task_kinematics, nb::arg("q"), nb::arg("qd"),
+           nb::arg("R_ref"), nb::arg("p"), nb::arg("R"), nb::arg("theta"), nb::arg("J"),
+           nb::arg("Jd_qd"), nb::arg("JA"), nb::arg("JdA_qd"), nb::arg("E"),
+           "RobotModel.kinematics whole (the pass and the Euler maps) into the arrays.")
+      .def("placement", &Dynamics::placement, nb::arg("q"), nb::arg("p"), nb::arg("R"),
+           "The frame's p and R into the arrays.");
 
   nb::class_<Tableau>(m, "Tableau")
       .def(nb::init<>())

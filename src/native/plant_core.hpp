@@ -11,7 +11,6 @@
 
 namespace opspace_native {
 
-using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using BoolVec = Eigen::Matrix<bool, Eigen::Dynamic, 1>;
 
 /// A Rosenbrock-W tableau in the transformed form (opspace.plant.integrators.RosenbrockW).

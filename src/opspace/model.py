@@ -158,6 +158,7 @@ class RobotModel:
         if self.R_ref.shape != (3, 3):
             raise ModelError(f"R_ref: expected a (3, 3) rotation, got shape {self.R_ref.shape}")
         self._zero = np.zeros(self.n)
+        self._twin = None  # the compiled kinematics (opspace.native), built on first use
         # Pinocchio >= 3.? fills the whole CRBA matrix; older ones only its upper triangle
         M = pin.crba(self.model, self.data, pin.neutral(self.model) + 0.1)
         self._crba_upper_only = self.n > 1 and not np.any(np.tril(M, -1))
@@ -306,10 +307,52 @@ class RobotModel:
         return list(self.model.names)[1:]
 
     # -- kinematics -----------------------------------------------------------------------
-    def kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> Kinematics:
-        """Everything about the end-effector at (q, qd) in one pass of the library."""
-        m, d, f = self.model, self.data, self.frame_id
+    #: compute the library pass of :meth:`kinematics`, :meth:`pose` and :meth:`position`
+    #: compiled (:mod:`opspace.native`: Pinocchio's C++ templates on a twin of this model)
+    #: where the extension supports the model; False: through Pinocchio's Python bindings
+    #: (the reference, ``tests/test_native.py``)
+    native_kinematics = True
+
+    def _native_twin(self):
+        """The compiled twin with the end-effector frame, or None (no extension, a joint
+        type it does not rebuild, or :attr:`native_kinematics` off). Built on first use from
+        the Pinocchio model as it is then (see :meth:`model_changed`)."""
+        if not self.native_kinematics:
+            return None
+        twin = self._twin
+        if twin is None:
+            from . import native
+            if not native.supports(self.model):
+                self._twin = False
+                return None
+            twin = native.dynamics(self.model)
+            fr = self.model.frames[self.frame_id]
+            twin.set_frame(int(fr.parentJoint), np.array(fr.placement.rotation),
+                           np.array(fr.placement.translation))
+            self._twin = twin
+        return twin or None
+
+    def model_changed(self) -> None:
+        """Call after changing :attr:`model` (the Pinocchio model) in place: the compiled
+        twin, a copy made on first use, is rebuilt from it on the next call."""
+        self._twin = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_twin"] = None  # a compiled object does not pickle; rebuilt on first use
+        return state
+
+    def frame_pass(self, q: np.ndarray, qd: np.ndarray | None = None):
+        """The library's pass at (q, qd): the end-effector's position [m] (3,), rotation
+        (3, 3), Jacobian (6, n) and classical acceleration ``Jd qd`` (6,), both
+        LOCAL_WORLD_ALIGNED [linear; angular]."""
         qd = self._zero if qd is None else qd
+        twin = self._native_twin()
+        if twin is not None:
+            p, R, J, Jd_qd = np.empty(3), np.empty((3, 3)), np.empty((6, self.n)), np.empty(6)
+            twin.kinematics(q, qd, p, R, J, Jd_qd)
+            return p, R, J, Jd_qd
+        m, d, f = self.model, self.data, self.frame_id
         pin.forwardKinematics(m, d, q, qd, self._zero)
         pin.computeJointJacobians(m, d)  # on the placements just computed
         pin.updateFramePlacement(m, d, f)
@@ -317,7 +360,32 @@ class RobotModel:
         acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
         Jd_qd = np.concatenate([acc.linear, acc.angular])
         M = d.oMf[f]
-        R = M.rotation
+        return M.translation.copy(), M.rotation.copy(), J, Jd_qd
+
+    def _placement(self, q: np.ndarray):
+        """The end-effector's position [m] (3,) and rotation (3, 3)."""
+        twin = self._native_twin()
+        if twin is not None:
+            p, R = np.empty(3), np.empty((3, 3))
+            twin.placement(q, p, R)
+            return p, R
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self.frame_id]
+        return M.translation.copy(), M.rotation.copy()
+
+    def kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> Kinematics:
+        """Everything about the end-effector at (q, qd) in one pass of the library."""
+        qd = self._zero if qd is None else qd
+        twin = self._native_twin()
+        if twin is not None:  # the same formulas, compiled (tests/test_native.py)
+            n = self.n
+            p, R, theta, J, Jd_qd = (np.empty(3), np.empty((3, 3)), np.empty(3),
+                                     np.empty((6, n)), np.empty(6))
+            JA, JdA_qd, E = np.empty((3, n)), np.empty(3), np.empty((3, 3))
+            twin.task_kinematics(q, qd, self.R_ref, p, R, theta, J, Jd_qd, JA, JdA_qd, E)
+            return Kinematics(p=p, R=R, theta=theta, J=J, Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd,
+                              E=E)
+        p, R, J, Jd_qd = self.frame_pass(q, qd)
         Rref_T = self.R_ref.T
         theta = euler_zyx(Rref_T @ R)
         E = euler_rate_matrix(theta)
@@ -327,19 +395,16 @@ class RobotModel:
         theta_dot = JA @ qd
         Ed = euler_rate_matrix_dot(theta, theta_dot)
         JdA_qd = Einv_R @ Jd_qd[3:] - Einv @ (Ed @ theta_dot)
-        return Kinematics(p=M.translation.copy(), R=R.copy(), theta=theta, J=J,
-                          Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd, E=E)
+        return Kinematics(p=p, R=R, theta=theta, J=J, Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd, E=E)
 
     def pose(self, q: np.ndarray) -> np.ndarray:
         """End-effector ``(x, y, z, roll, pitch, yaw)`` [m, rad] (6,)."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        M = self.data.oMf[self.frame_id]
-        return np.concatenate([M.translation, euler_zyx(self.R_ref.T @ M.rotation)])
+        p, R = self._placement(q)
+        return np.concatenate([p, euler_zyx(self.R_ref.T @ R)])
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """End-effector position [m] (3,)."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.frame_id].translation.copy()
+        return self._placement(q)[0]
 
     def inverse_kinematics(self, p_target: np.ndarray, q0: np.ndarray, tol: float = 1e-6,
                            iters: int = 200, restarts: int = 8,

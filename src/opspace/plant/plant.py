@@ -338,6 +338,11 @@ class Plant(PlantOutputs):
         self.t = self.k * self.Ts  # no drift from summing sub-steps
         self.tau_m = tau_sum / self.substeps
 
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_core"] = state["_core_key"] = None  # compiled: rebuilt on first use
+        return state
+
     def _native_core(self):
         """The compiled period for this plant's present parts, or None (no extension, a
         joint type it does not rebuild, a filter of order 0)."""
