@@ -155,3 +155,19 @@ def test_the_compiled_stop_test_is_end_stops_near(yumi, rng):
         assert core.stops_near(q, qd, T) == ref
         hits += ref
     assert 200 < hits < 1990  # both answers occur
+
+
+def test_the_compiled_friction_is_the_friction_model(yumi, rng):
+    from opspace.plant.native_plant import friction
+
+    fm = yumi.friction
+    fr = friction(fm)
+    th = fm.p.qd_th
+    for _ in range(500):
+        q = rng.uniform(-2.0, 2.0, yumi.n)
+        # inside the band, at and around its edges, in the Stribeck region, at rest
+        qd = rng.choice([-1.0, 1.0], yumi.n) * th * rng.choice([0.0, 0.5, 1.0, 1.0 + 1e-12,
+                                                                 3.0, 300.0], yumi.n)
+        np.testing.assert_allclose(fr.torque(q, qd), fm.torque(q, qd), rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(fr.dtorque_dqd(qd), fm.dtorque_dqd(q, qd), rtol=1e-14,
+                                   atol=1e-15)

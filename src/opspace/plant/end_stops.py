@@ -149,15 +149,13 @@ class EndStops:
         ``0.5 |qdd| h^2``: 0.01 rad is |qdd| up to 2e4 rad/s^2 at h = 1 ms, 8e4 at 0.5 ms."""
         return self.penetration(q) > -(self.zone + 2.0 * h * np.abs(qd))
 
-    @property
-    def in_contact(self) -> bool:
-        """Some contact episode is open (a joint touched its stop and has not left it)."""
-        return bool(self._in_contact.any())
-
-    def quiet(self, q: np.ndarray, qd: np.ndarray, T: float) -> bool:
+    def quiet(self, q: np.ndarray, qd: np.ndarray, T: float, near_any=None) -> bool:
         """No joint touches a stop now or can within ``T`` (:meth:`near`), and no contact
-        episode is open: the stops can be left out over ``T``."""
-        return not (self._in_contact.any() or self.near(q, qd, T).any())
+        episode is open: the stops can be left out over ``T``. ``near_any(q, qd, T)``: a
+        compiled ``near(q, qd, T).any()`` to use instead (the plant's, on these surfaces)."""
+        if self._in_contact.any():
+            return False
+        return not (near_any(q, qd, T) if near_any is not None else self.near(q, qd, T).any())
 
     def subcycles(self, B: np.ndarray, near: np.ndarray, h: float,
                   slope: np.ndarray | None = None, resolution: float = 1.0,

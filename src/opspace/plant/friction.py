@@ -80,6 +80,11 @@ class FrictionModel:
         self._drows = list(zip(p.qd_th.tolist(), self._band_slope.tolist(),
                                (-(p.ts - p.tc) * p.a).tolist(), p.kv.tolist(), strict=True))
 
+    @property
+    def band_slope(self) -> np.ndarray:
+        """Slope of the linear band ``|qd| < qd_th`` [N m s/rad] (n,)."""
+        return self._band_slope
+
     def _outer(self, qd: np.ndarray) -> np.ndarray:
         p = self.p
         aqd = np.abs(qd)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import native
+from .friction import FrictionModel
 from .integrators import ROS2, ROS34PW2, RosenbrockW
 
 if TYPE_CHECKING:
@@ -38,6 +39,16 @@ def stage_fractions(friction: bool) -> list[float]:
     return sorted(out)
 
 
+def friction(model: FrictionModel):
+    """The compiled twin of a friction model (``_native.Friction``: ``torque``,
+    ``dtorque_dqd`` of one state, as :meth:`FrictionModel.torque` computes them)."""
+    p, fr = model.p, native._native.Friction()
+    fr.qd_th, fr.band_slope, fr.tc = p.qd_th, model.band_slope, p.tc
+    fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
+    fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
+    return fr
+
+
 def plant_core(plant: Plant, node_row):
     """The ``_native.PlantCore`` of ``plant``, or None if the extension is missing or the
     model has joints it does not rebuild. ``node_row(s)`` gives the filter's output row
@@ -46,14 +57,8 @@ def plant_core(plant: Plant, node_row):
     if not native.supports(model.model):
         return None
     nat = native._native
-    fr = nat.Friction()
     on = plant.friction is not None
-    if on:
-        f = plant.friction
-        p = f.p
-        fr.qd_th, fr.band_slope, fr.tc = p.qd_th, f._band_slope, p.tc
-        fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
-        fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
+    fr = friction(plant.friction) if on else nat.Friction()
     fc = nat.FilterChannel()
     filt = plant.filter
     if filt is not None:

@@ -296,10 +296,9 @@ class Plant(PlantOutputs):
         stops = self.end_stops
         if self._no_wrench and self.native:
             core = self._native_core()
-            # quiet: no stop touched and none within reach this period (EndStops.quiet,
-            # its near() test compiled)
-            if core is not None and (stops is None or not (stops.in_contact or
-                                                           core.stops_near(q, qd, self.Ts))):
+            # quiet: no stop touched and none within reach this period (near() compiled)
+            if core is not None and (stops is None or
+                                     stops.quiet(q, qd, self.Ts, core.stops_near)):
                 self._advance_native(core, u)
                 return
         # no joint can reach a stop this period and none is touching one: skip them
