@@ -26,7 +26,10 @@ if(NOT OPSPACE_FIND_HEADERS EQUAL 0)
 endif()
 message(STATUS "opspace: native headers from ${OPSPACE_NATIVE_INCLUDES}")
 
-nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/module.cpp)
+nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/module.cpp src/native/bind_stack.cpp
+                    src/native/bind_channel.cpp src/native/bind_smpc.cpp)
+# no fused multiply-add contraction: the compiled paths keep the Python references' rounding
+target_compile_options(_native PRIVATE -ffp-contract=off)
 target_include_directories(_native SYSTEM PRIVATE ${OPSPACE_NATIVE_INCLUDES})
 # what pinocchio's own CMake target defines for its users (boost's variant of 25 joints)
 target_compile_definitions(_native PRIVATE BOOST_MPL_LIMIT_LIST_SIZE=30

@@ -9,6 +9,10 @@ it each task's and constraint's rows, the bounds and the closed-form step 1), th
 variable, the torque (and inside it the filtered channel's state, jerk and torque). Medians
 per step [us] and each part's share of the step's median; the first 200 steps are left out
 (start transients, first calls). Timers add ~1 us per wrapped call.
+
+The parts are the Python step's (``native_step = False``: the reference, and the path of the
+steps the compiled step hands back); the compiled whole step (``OpSpaceSMPC._step_compiled``,
+where it applies) is timed first on the same measurements as ``compiled_step_median_us``.
 """
 
 from __future__ import annotations
@@ -85,9 +89,18 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     meas = recorded(a.scenario, a.steps)
+    fast = load_scenario(a.scenario, []).build().controller
+    fast_times = []
+    fast.reset(meas[0])
+    for m in meas[1:]:
+        t0 = time.perf_counter()
+        fast.step(m)
+        fast_times.append(time.perf_counter() - t0)
+    compiled = float(np.median(fast_times[SKIP:])) * 1e6
     c = load_scenario(a.scenario, []).build().controller
     if not hasattr(c, "stack"):
         raise SystemExit(f"bench_step_parts: {a.scenario}'s controller has no task stack")
+    c.native_step = False  # the Python step's parts (an instance switch)
     times = timed_parts(c)
     c.reset(meas[0])
     for m in meas[1:]:
@@ -104,6 +117,8 @@ def main() -> None:
         parts[label] = {"calls_per_step": calls, "median_us_per_step": float(np.median(sums)),
                         "share_of_step_median": float(np.median(sums)) / step}
     report({"scenario": a.scenario, "controller": c.name, "steps": n,
+            "compiled_step_median_us": compiled,
+            "compiled_steps": int(getattr(fast, "compiled_steps", 0)),
             "step_median_us": step, "parts": parts}, a.json)
 
 

@@ -40,7 +40,9 @@ PARTLY = {"C2": {"sigmoid / saturation steady TV",
           "C11": {"rms error FL / no FL (evidently)"},
           "C12": {"torque TV 4-step / 2-step"},
           "C13": {"3rd-order rms / 2nd-order through FL"},
-          "C15": {"locked joints 5-7, max deviation"}}
+          "C15": {"locked joints 5-7, max deviation"},
+          # the wrist's chatter share moves with round-off (claims.showcase's docstring)
+          "S": {"torque power above 10 Hz, joint 6"}}
 # (C10's "smoothed / plain < 1" is within 1% of its bound here: marginal, not pinned)
 
 

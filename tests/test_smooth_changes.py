@@ -293,9 +293,12 @@ def test_step_api_refuses_bad_values():
 def test_scenario_schedule_is_the_step_api():
     """controller.schedule = [{type = "ramp", t = 0.05, K = 600, ramp = 0.05}] and
     set_impedance(K=600, ramp=0.05) at t = 0.05 s, after a 1 cm set_target: the same K(t)
-    (bit for bit: one interpolator) and the same torques up to rounding (the scheduled
-    controller runs the integral surface from the start, the other switches to it at the
-    set_target; 1e-6 N m: rounding, far below the torques' own steps)."""
+    (one interpolator; to 1e-12 relative: the energy tank paces it by the state, and the API
+    run takes the compiled constant-gain step until its set_target, the scheduled one the
+    Python step throughout, so their states differ by rounding) and the same torques up to
+    rounding (the scheduled controller runs the integral surface from the start, the other
+    switches to it at the set_target; 1e-6 N m: rounding, far below the torques' own
+    steps)."""
     from opspace.simulate import simulate
 
     runs = {}
@@ -318,7 +321,7 @@ def test_scenario_schedule_is_the_step_api():
         runs[how] = (simulate(built.plant, ctrl, 0.12), ctrl.impedance_history())
     (ra, ha), (rb, hb) = runs["schedule"], runs["api"]
     ka = ha[2][np.searchsorted(ha[0], hb[0])]
-    np.testing.assert_array_equal(ka, hb[2])
+    np.testing.assert_allclose(ka, hb[2], rtol=1e-12, atol=0)
     assert np.all(hb[2][-1] > 300.0)  # the change is under way (the tank sets its pace)
     np.testing.assert_allclose(ra.tau_cmd, rb.tau_cmd, rtol=0, atol=1e-6)
 

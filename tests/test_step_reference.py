@@ -1,9 +1,11 @@
 """The fast control step against the reference step (issue 12), on the states of every
 scenario in the catalogue.
 
-The fast paths all live in the task stack's solve (``TaskStack.closed_form``): the clip that
-answers an identity task under bounds only, and the null-space (QR) solution of the
-lexicographic step 1 with its active bounds (or its proof that step 1 is infeasible).
+The fast paths of the task stack's solve (``TaskStack.closed_form``): the clip that answers an
+identity task under bounds only, and the null-space (QR) solution of the lexicographic step 1
+with its active bounds (or its proof that step 1 is infeasible), compiled
+(``opspace._native.step_one``) by default. The op-space SMPC's compiled whole step, which
+does step 1 itself, is switched off here (it is compared in tests/test_native_step.py).
 Everything else in a step is shared code, a function of the stack's ``v``. So the
 comparison is made where the paths differ, on the same state: at every step of a
 scenario's run (150 periods) each stack's solve is evaluated both ways on the same rows, and
@@ -34,9 +36,20 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
+from opspace.control.opspace_smpc import OpSpaceSMPC
 from opspace.control.stack import TaskStack
 from opspace.scenario import catalogue, load_scenario
 from opspace.simulate import simulate
+
+
+@pytest.fixture(autouse=True)
+def _through_the_stack(monkeypatch):
+    """The op-space SMPC's compiled whole step bypasses ``TaskStack.solve`` (it has its own
+    comparison, tests/test_native_step.py): off here, so every step goes through the solve
+    compared below (whose step 1 is the compiled ``step_one`` unless ``TaskStack.native`` is
+    off)."""
+    monkeypatch.setattr(OpSpaceSMPC, "native_step", False)
+
 
 STEPS = 150  # control periods per scenario (0.15 s at 1 ms): past the start transients
 TOL = 1e-10  # fast vs the accurate reference (issue 12)

@@ -178,6 +178,20 @@ struct Dynamics {
     R = data.oMf[f].rotation();
   }
 
+  /// RobotModel.pose: the frame's position [m] and the Z-Y-X Euler angles [rad] of
+  /// ``Rref^T R`` (opspace.rotations.euler_zyx) into ``x`` (6,).
+  void pose(const Eigen::Ref<const Vec> &q, const Eigen::Ref<const RowMat3> &Rref,
+            Eigen::Ref<Eigen::Matrix<double, 6, 1>> x) {
+    Eigen::Vector3d p;
+    RowMat3 R;
+    placement(q, p, R);
+    const Eigen::Matrix3d Rr = Rref.transpose() * R;
+    x.head<3>() = p;
+    x[3] = std::atan2(Rr(2, 1), Rr(2, 2));
+    x[4] = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
+    x[5] = std::atan2(Rr(1, 0), Rr(0, 0));
+  }
+
   /// Inverse dynamics tau = B qdd + C qd + g [N m], (n,).
   Vec rnea(const Vec &q, const Vec &v, const Vec &a) {
     return pinocchio::rnea(model, data, q, v, a);

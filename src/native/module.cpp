@@ -11,10 +11,17 @@
 namespace nb = nanobind;
 using namespace opspace_native;
 
+void bind_stack(nb::module_ &m);    // bind_stack.cpp
+void bind_channel(nb::module_ &m);  // bind_channel.cpp
+void bind_smpc(nb::module_ &m);     // bind_smpc.cpp
+
 NB_MODULE(_native, m) {
   m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
             "the plant's control period.";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  bind_stack(m);
+  bind_channel(m);
+  bind_smpc(m);
 
   nb::class_<Dynamics>(m, "Dynamics")
       .def(nb::init<const std::vector<int> &, const std::vector<std::string> &,
@@ -43,7 +50,9 @@ NB_MODULE(_native, m) {
            nb::arg("Jd_qd"), nb::arg("JA"), nb::arg("JdA_qd"), nb::arg("E"),
            "RobotModel.kinematics whole (the pass and the Euler maps) into the arrays.")
       .def("placement", &Dynamics::placement, nb::arg("q"), nb::arg("p"), nb::arg("R"),
-           "The frame's p and R into the arrays.");
+           "The frame's p and R into the arrays.")
+      .def("pose", &Dynamics::pose, nb::arg("q"), nb::arg("R_ref"), nb::arg("x"),
+           "RobotModel.pose (position, Z-Y-X Euler angles of R_ref^T R) into x (6,).");
 
   nb::class_<Tableau>(m, "Tableau")
       .def(nb::init<>())

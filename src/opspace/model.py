@@ -399,6 +399,11 @@ class RobotModel:
 
     def pose(self, q: np.ndarray) -> np.ndarray:
         """End-effector ``(x, y, z, roll, pitch, yaw)`` [m, rad] (6,)."""
+        twin = self._native_twin()
+        if twin is not None:
+            x = np.empty(6)
+            twin.pose(q, self.R_ref, x)
+            return x
         p, R = self._placement(q)
         return np.concatenate([p, euler_zyx(self.R_ref.T @ R)])
 

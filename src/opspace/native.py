@@ -10,6 +10,8 @@ Without the extension (:data:`AVAILABLE` False) everything runs in Python.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pinocchio as pin
 
@@ -57,3 +59,30 @@ def dynamics(model: pin.Model):
         inertias.append(np.array(Y.inertia))
     return _native.Dynamics(parents, kinds, axes, rots, trans, masses, levers, inertias,
                             np.array(model.gravity.linear), np.array(model.armature, float))
+
+
+@contextlib.contextmanager
+def disabled():
+    """Inside the block every compiled path of the control step is off: the op-space SMPC's
+    whole step (``OpSpaceSMPC.native_step``), the kinematics pass
+    (``RobotModel.native_kinematics``), the task stack's step 1 (``TaskStack.native``), the
+    joint-limit bounds (``JointLimits.native``) and the filtered channel's step
+    (``FilteredTorqueChannel.native``) run their Python references (the class defaults are
+    restored after). The plant's period has its own switch, ``Plant(native=False)``."""
+    from .control.filtered_channel import FilteredTorqueChannel
+    from .control.joint_limits import JointLimits
+    from .control.opspace_smpc import OpSpaceSMPC
+    from .control.stack import TaskStack
+    from .model import RobotModel
+
+    switches = ((RobotModel, "native_kinematics"), (TaskStack, "native"),
+                (JointLimits, "native"), (FilteredTorqueChannel, "native"),
+                (OpSpaceSMPC, "native_step"))
+    saved = [getattr(cls, name) for cls, name in switches]
+    try:
+        for cls, name in switches:
+            setattr(cls, name, False)
+        yield
+    finally:
+        for (cls, name), value in zip(switches, saved, strict=True):
+            setattr(cls, name, value)

@@ -123,6 +123,15 @@ class Entry(dict):
 
     __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _read_only
 
+    def __reduce__(self):  # pickled and copied by its items (not item by item)
+        return (Entry, (dict(self),))
+
+    def __copy__(self):
+        return self  # read-only: a copy is the entry itself
+
+    def __deepcopy__(self, memo):
+        return self
+
 
 def _entry_fields(spec: Field, e: dict) -> dict[str, Field]:
     return {f.name: f for f in dict(spec.items)[e["type"]]}

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import native
 from ..model import RobotModel
 from .feedback_linearization import FeedbackLinearization
 from .filter_estimate import FilterEstimate
@@ -90,6 +91,8 @@ class FilteredTorqueChannel:
                                         friction=self.friction,
                                         friction_rate=friction_rate)
         self.loop = LinearOuterLoop(*gains)
+        self._core = self._core_twin = None
+        self._no_ext = np.zeros(0)
         self.reset(np.zeros(n), np.zeros(n))
 
     def hold_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -181,6 +184,71 @@ class FilteredTorqueChannel:
         self._a_prev = a
         self._first = False
         return v
+
+    #: :meth:`step` compiled (``opspace._native.ChannelCore``) where it applies: the
+    #: extension there, the belief's compiled twin (``RobotModel._native_twin``), the
+    #: analytic rate terms and the "acceleration" reference. False: its Python methods
+    #: (the reference, ``tests/test_native_channel.py``)
+    native = True
+
+    def step(self, q, qd, meas_q, meas_qd, dt: float, a,
+             ext: np.ndarray | None = None) -> np.ndarray:
+        """The command [N m] (n,) that makes ``qdd`` follow the desired acceleration ``a``
+        (n,) at the (predicted) state ``(q, qd)``: :meth:`state`, then
+        :meth:`jerk_for_acceleration`, :meth:`torque_for_jerk` and :meth:`push`, in one
+        call (compiled where :attr:`native` applies)."""
+        core = self._native_core() if self.native else None
+        if core is None:
+            qdd, x3 = self.state(q, qd, meas_q, meas_qd, dt, ext=ext)
+            v = self.jerk_for_acceleration(q, qd, qdd, a, dt)
+            tau = self.torque_for_jerk(q, qd, qdd, x3, v)
+            self.push(tau)
+            return tau
+        est, n = self.estimate, self.n
+        a = np.asarray(a, dtype=float)
+        tau, qdd, x3 = np.empty(n), np.empty(n), np.empty(n)
+        if est.filter.x.dtype != np.float64 or not est.filter.x.flags.c_contiguous:
+            est.filter.x = np.ascontiguousarray(est.filter.x, dtype=float)
+        core.step(q, qd, meas_q, meas_qd, dt, self._no_ext if ext is None else ext, a,
+                  self._first, est.filter.x, est._line, est._u_last, self._qd_prev, tau,
+                  qdd, x3)
+        self._a_prev = a
+        self._first = False
+        return tau
+
+    def _native_core(self):
+        """The compiled step for this channel, or None where it does not apply; rebuilt
+        when the belief's twin is (``RobotModel.model_changed``)."""
+        if self.reference != "acceleration" or self.fl.method != "analytic":
+            return None
+        twin_of = getattr(self.model, "_native_twin", None)
+        twin = twin_of() if twin_of is not None else None
+        if twin is None:
+            return None
+        if self._core is not None and self._core_twin is twin:
+            return self._core
+        from ..plant.native_plant import friction
+        c = native._native.ChannelCore(twin)
+        m, fl, est = self.model, self.fl, self.estimate
+        c.n_scale = float(m.n_scale)
+        c.friction, c.friction_rate = fl.friction, fl._friction_rate
+        if fl.friction:
+            c.fr = friction(m.friction)
+        c.inv_alpha_v, c.beta_v = fl._inv_alpha, fl.beta
+        c.alpha, c.beta, c.Ts = self.alpha, self.beta, self.Ts
+        c.one_minus_a, c.b, c.discrete = self._one_minus_a, self._b, self.discrete
+        c.difference = self.acceleration_source == "difference"
+        c.k2, c.d = float(self.loop.k2), est.d
+        f = est.filter
+        c.Ad, c.Bd = np.asarray(f._Ad, dtype=float), np.asarray(f._Bd, dtype=float)
+        c.C, c.D = np.asarray(f.C, dtype=float), float(f.D)
+        self._core, self._core_twin = c, twin
+        return c
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_core"] = state["_core_twin"] = None  # compiled objects do not pickle
+        return state
 
     def push(self, tau_cmd: np.ndarray) -> None:
         """Record the command sent this step."""

@@ -48,6 +48,8 @@ import math
 
 import numpy as np
 
+from .. import native
+
 
 class JointLimits:
     """Acceleration bounds [rad/s^2] from position [rad], velocity [rad/s] and acceleration
@@ -57,6 +59,9 @@ class JointLimits:
 
     #: the default ``qddd_max`` [rad/s^3] is ``qdd_max`` divided by this [s]
     JERK_RAMP_TIME = 0.02
+
+    #: :meth:`bounds` compiled when the extension is there (False: its Python float path)
+    native = True
 
     def __init__(self, q_min, q_max, qd_max, qdd_max, Ts: float, margin: float = 0.0,
                  qddd_max=None):
@@ -101,11 +106,18 @@ class JointLimits:
         One state (float (n,) arrays) takes a per-joint float path with the same IEEE
         operations in the same order as the array expressions of :meth:`bounds_array` (the
         reference: any other input; bit for bit the same, ``tests/test_joint_limits.py``),
-        about a quarter of their cost on 7 joints (numpy's ~1 us per call is most of it)."""
+        about a quarter of their cost on 7 joints (numpy's ~1 us per call is most of it);
+        compiled (``opspace._native.joint_limit_bounds``, the same operations, no FMA
+        contraction) when :attr:`native` and the extension is there."""
         n = self.q_min.shape[0]
         if not (type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == (n,)
                 and qd.shape == (n,) and q.dtype == np.float64 and qd.dtype == np.float64):
             return self.bounds_array(q, qd)
+        if self.native and native.AVAILABLE:
+            lb, ub = np.empty(n), np.empty(n)
+            native._native.joint_limit_bounds(self.q_min, self.q_max, self.qd_max,
+                                              self.qdd_max, self.Ts, q, qd, lb, ub)
+            return lb, ub
         Ts = self.Ts
         a = Ts * Ts
         Ts2, a4, a2 = 2 * Ts, 4 * a, 2 * a

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import native
 from ..errors import ConfigError
 from ..measurement import Measurement
 from ..model import RobotModel
@@ -185,6 +186,14 @@ class OpSpaceSMPC(Controller):
             self.limiter = TargetLimiter(target_v_max, target_a_max, m, self._angle_rows)
         #: the controller's gains or target change during a run (the generalized surface)
         self.configured_varying = bool(schedule) or self.limiter is not None
+        self._core = self._core_key = None  # the compiled step (_step_core)
+        #: steps answered by the compiled step (since construction)
+        self.compiled_steps = 0
+        self._scratch_n, self._zero_n, self._zero3 = np.zeros(self.n), np.zeros(self.n), \
+            np.zeros(3)
+        self._no_h = np.zeros(6)
+        self._scratch_channel = (np.zeros((self.n, 1)), np.zeros((1, self.n)),
+                                 np.zeros(self.n), np.zeros(self.n), False)
         self._reset_state()
 
     @property
@@ -301,7 +310,188 @@ class OpSpaceSMPC(Controller):
         return np.concatenate([w[:3], self._E.T @ self.model.R_ref.T @ w[3:]])
 
     # -- the control law ------------------------------------------------------------------
+    #: the whole step compiled (``opspace._native.SMPCCore``) where it applies (see
+    #: :meth:`_step_core`); False: the Python step below, the reference
+    #: (``tests/test_native_step.py``)
+    native_step = True
+
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
+        if self.native_step and not self._varying:
+            core = self._step_core()
+            if core is not None:
+                tau = self._step_compiled(core, meas, dt)
+                if tau is not None:
+                    return tau
+        return self._step_python(meas, dt)
+
+    def _step_core(self):
+        """The compiled step of this controller, or None where it does not apply: it takes
+        this class's order-2 law with constant gains and target, the impedance and
+        joint-velocity tasks alone, locked joints and the orientation hold, joint-limit
+        bounds, the lexicographic closed-form step 1, the six switching functions, and the
+        torque by inverse dynamics (with friction at the predicted velocity) or the filtered
+        channel's compiled step; with every compiled part it uses switched on."""
+        st = self.stack
+        if not (st.closed_form and st.native and st.lexicographic and native.AVAILABLE):
+            return None
+        if self.limits is not None and not self.limits.native:
+            return None
+        ch = self.channel
+        ch_core = None
+        if ch is not None:
+            ch_core = ch._native_core() if ch.native else None
+            if ch_core is None:
+                return None
+        twin = self.model._native_twin()
+        if twin is None:
+            return None
+        key = (twin, ch_core)
+        if self._core_key is not None and self._core_key[0] is twin \
+                and self._core_key[1] is ch_core:
+            return self._core
+        self._core, self._core_key = self._build_core(twin, ch_core), key
+        return self._core
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_core"] = state["_core_key"] = None  # compiled objects do not pickle
+        return state
+
+    def _build_core(self, twin, ch_core):
+        """A ``_native.SMPCCore`` for this controller's structure, or None if it has a part
+        the compiled step does not take (then every step is the Python one)."""
+        from .constraints import LockedJoints as _Locked
+        from .constraints import OrientationHold as _Hold
+        from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting
+        n, st = self.n, self.stack
+        if type(self) is not OpSpaceSMPC or len(st.tasks) != 2:
+            return None
+        imp, vel = st.tasks
+        if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
+                and imp.priority < vel.priority and np.ndim(vel.weight) == 0
+                and imp.M is self.M and imp.D is self.D and imp.K is self.K):
+            return None
+        kinds = [type(c) for c in st.constraints]
+        if kinds not in ([], [_Locked], [_Hold], [_Locked, _Hold]):
+            return None
+        if any((c.l1, c.l2) != (self.l1, self.l2) for c in st.constraints):
+            return None
+        if any(c.priority != imp.priority for c in st.constraints if type(c) is _Hold):
+            return None
+        if len(st.bounds) > 1 or (st.bounds and st.bounds[0].limits is not self.limits):
+            return None
+        sw = self.switching
+        codes = {NoSwitching: 0, Sign: 1, Saturation: 2, Sigmoid: 3}
+        if type(sw) is SuperTwisting:
+            code = 5 if sw.smooth else 4
+            if np.shape(sw.w) != (n,):
+                return None
+        elif type(sw) in codes:
+            code = codes[type(sw)]
+        else:
+            return None
+        fc = self.friction_compensation
+        if ch_core is None and fc is not None and (fc.velocity != "model" or fc.params is None):
+            return None
+        c = native._native.SMPCCore(twin)
+        c.m, c.d, c.Ts = self.m, self.d, self.Ts
+        c.idx = self.idx.astype(np.int32)
+        c.position_only = self._position_only
+        c.Rref = np.asarray(self.model.R_ref, dtype=float)
+        c.Q2 = float(vel.weight)
+        c.pA, c.pBv = self.predictor.A, self.predictor.Bv
+        c.locked = self.locked.astype(np.int32)
+        c.hold = self.hold_idx.astype(np.int32)
+        c.l1, c.l2 = self.l1, self.l2
+        if self.limits is not None:
+            lim = self.limits
+            c.has_limits = True
+            c.q_min, c.q_max, c.qd_max = lim.q_min, lim.q_max, lim.qd_max
+            c.qdd_max, c.lim_Ts = lim.qdd_max, lim.Ts
+        c.passes, c.kkt_tol = st.ACTIVE_SET_PASSES, st.KKT_TOL
+        c.infeasible_margin = st.INFEASIBLE_MARGIN
+        c.null_space = NULL_SPACE_SURFACES.index(self.null_space)
+        c.ismc, c.use_wrench = self.ismc, self.use_wrench
+        c.switching = code
+
+        def per_joint(a):
+            return np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
+
+        if code in (1, 2, 3):
+            c.sw_K = per_joint(sw.K)
+            c.sw_delta = per_joint(getattr(sw, "delta", 1.0))
+        elif code in (4, 5):
+            c.sw_k1, c.sw_k2, c.sta_delta = per_joint(sw.k1), per_joint(sw.k2), sw.delta
+            if sw.Ts != self.Ts:
+                return None
+        c.n_scale = float(self.model.n_scale)
+        if ch_core is not None:
+            c.set_channel(ch_core)
+        elif fc is not None:
+            from ..plant.native_plant import friction
+            c.friction_comp, c.fc = True, friction(fc._model)
+        return c
+
+    def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
+        """One step by the compiled core; None (nothing changed) where it hands the step
+        back (step 1 needs the QP, or ``J J^T`` is singular)."""
+        n, m = self.n, self.m
+        first = self._first
+        if self._dx_prev is None:
+            self._dx_prev, self._h_prev = np.zeros(m), np.zeros(m)
+        sw, ch, pred = self.switching, self.channel, self.predictor
+        sta = getattr(sw, "_f_prev", False) is not False
+        if sta:
+            has_fprev = sw._f_prev is not None
+            fprev = sw._f_prev if has_fprev else np.zeros(n)
+            sw_w = sw.w
+        else:
+            has_fprev, fprev, sw_w = False, self._scratch_n, self._scratch_n
+        if ch is not None:
+            est = ch.estimate
+            ch_state = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first)
+        else:
+            ch_state = self._scratch_channel
+        st = self.stack
+        hold = st.constraints[-1] if len(self.hold_idx) else None
+        locked = st.constraints[0] if len(self.locked) else None
+        h = meas.h
+        sigma, S, v_eq, v_smc, x, tau = (np.empty(n), np.empty(m), np.empty(n), np.empty(n),
+                                          np.empty(m), np.empty(n))
+        E = np.empty((3, 3))
+        ok, na = core.step(
+            meas.q, meas.qd, dt, h is not None, self._no_h if h is None else h, self.x_d,
+            self.M, self.D, self.K, self._zero3 if hold is None else hold.theta0,
+            self._zero_n if locked is None else locked.q_lock, first,
+            self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
+            self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
+            *ch_state, sigma, S, v_eq, v_smc, x, tau, E, st._active_out)
+        if not ok:
+            return None
+        self.compiled_steps += 1
+        # the task stack's bookkeeping of a closed-form answer (TaskStack.solve, _done)
+        st.closed_hits += 1
+        st.active_hits += bool(na)
+        st.active = tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
+                          for a in st._active_out[:na])
+        st.relaxed, st.fallback = (), False
+        self._fallback = False
+        if sta:
+            sw._f_prev = fprev
+        if ch is not None:
+            ch._a_prev = v_eq + v_smc
+            ch._first = False
+        if self.d:
+            pred._i = (pred._i + 1) % self.d
+        self._E = E
+        self._first = False
+        self.v_eq_prev = v_eq
+        s = self.signals
+        s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
+        s["qp_fallback"] = np.zeros(1)
+        return tau
+
+    def _step_python(self, meas: Measurement, dt: float) -> np.ndarray:
         Ts, d, idx = self.Ts, self.d, self.idx
         x_meas = self._x_of(meas.q)
         if not self._first:  # the integrals over the measured interval since the last step
@@ -417,10 +607,7 @@ class OpSpaceSMPC(Controller):
             if self.friction_compensation is not None:
                 tau = tau + self.friction_compensation.torque(q, qd, self.qd_eq)
             return tau if ext is None else tau - ext
-        qdd, x3 = ch.state(q, qd, meas.q, meas.qd, dt, ext=ext)
-        tau = ch.torque_for_jerk(q, qd, qdd, x3, ch.jerk_for_acceleration(q, qd, qdd, v, dt))
-        ch.push(tau)
-        return tau
+        return ch.step(q, qd, meas.q, meas.qd, dt, v, ext=ext)
 
     def _dx(self, x: np.ndarray) -> np.ndarray:
         """``x - x_d`` (m,), with Euler-angle components wrapped to (-pi, pi]."""

@@ -41,6 +41,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
+from .. import native
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
 
@@ -92,6 +93,8 @@ class TaskStack:
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
         self.active: tuple = ()  # bounds the last closed-form step 1 held active
         self.fallback = False  # a constraint gave way or the last resort was used
+        self._empty, self._no_rows = np.zeros(0), np.zeros((0, n))
+        self._active_out = np.zeros(n, dtype=np.int32)
 
     # -- building -----------------------------------------------------------------------
     def reset(self, q, kin) -> None:
@@ -127,10 +130,9 @@ class TaskStack:
             n_rows = sum(len(b) for _, _, b in level) + sum(len(b) for _, _, b in cons)
             if n_rows <= self.n:
                 lower = [r for r in task_rows if r[0].priority != top]
-                cost = self._lower_cost(lower) if lower else None  # for both ways
                 infeasible = False
                 if self.closed_form:
-                    x = self._equality_optimum(cost, (*level, *cons), lb, ub)
+                    x = self._step_one(lower, (*level, *cons), lb, ub)
                     if isinstance(x, np.ndarray):
                         self.closed_hits += 1
                         self.active_hits += bool(self.active)
@@ -138,6 +140,7 @@ class TaskStack:
                     infeasible = x is self.INFEASIBLE
                     self.infeasible_hits += infeasible
                 if not infeasible:  # (a proved-infeasible step 1: no QP for it)
+                    cost = self._lower_cost(lower) if lower else None
                     qp.reset()
                     if cost is None:  # no lower level: a tiny regularisation
                         qp.add_regularisation(1.0)
@@ -202,6 +205,34 @@ class TaskStack:
                 out.append(t.name)
         return tuple(out)
 
+    def _step_one(self, lower, eq_rows, lb, ub) -> np.ndarray | str | None:
+        """Step 1 in closed form: :meth:`_equality_optimum` on the lower levels' cost
+        :meth:`_lower_cost`, compiled (``opspace._native.step_one``) when :attr:`native` and
+        the extension is there, else these Python methods (the reference)."""
+        if not (self.native and native.AVAILABLE):
+            cost = self._lower_cost(lower) if lower else None
+            return self._equality_optimum(cost, eq_rows, lb, ub)
+        n = self.n
+        if lower:
+            A_low = lower[0][1] if len(lower) == 1 else np.vstack([A for _, A, _ in lower])
+            b_low = lower[0][2] if len(lower) == 1 else np.concatenate([b for _, _, b in lower])
+            w_low = np.concatenate([np.broadcast_to(np.asarray(t.weight, dtype=float),
+                                                    (len(b),)) for t, _, b in lower])
+        else:
+            A_low, b_low, w_low = self._no_rows, self._empty, self._empty
+        E = np.vstack([A for _, A, _ in eq_rows])
+        e = np.concatenate([b for _, _, b in eq_rows])
+        v = np.empty(n)
+        status, na = native._native.step_one(
+            A_low, b_low, w_low, E, e, self._empty if lb is None else lb,
+            self._empty if ub is None else ub, self.ACTIVE_SET_PASSES, self.KKT_TOL,
+            self.INFEASIBLE_MARGIN, v, self._active_out)
+        if status == 1:
+            self.active = tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
+                                for a in self._active_out[:na])
+            return v
+        return self.INFEASIBLE if status == 2 else None
+
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
         (same minimiser, unit-scale Hessian); ``rows`` not empty."""
@@ -215,6 +246,10 @@ class TaskStack:
         if not (scale > 0.0 and np.isfinite(scale)):
             scale = 1.0
         return H / scale, g / scale
+
+    #: step 1's closed form compiled (``opspace._native.step_one``) when the extension is
+    #: there; False: the Python methods below, the reference (tests/test_native_stack.py)
+    native = True
 
     #: the closed-form equality optimum is accepted with row residuals up to this times
     #: ``1 + max|E| ||v||_inf`` (the exact layer's own primal tolerance)

@@ -162,10 +162,16 @@ class DaqpSolver(QPSolver):
     }
 
     def __init__(self, **options: Any):
-        import daqp
+        import daqp  # noqa: F401 - a missing daqp fails here, not at the first solve
 
         super().__init__(**options)
-        self._daqp = daqp
+
+    @property
+    def _daqp(self):
+        """The daqp module (looked up, not held: a solver copies and pickles)."""
+        import daqp
+
+        return daqp
 
     def _solve(self, H, g, lb, ub, A, lbA, ubA):
         n, m = g.shape[0], A.shape[0]

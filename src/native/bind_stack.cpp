@@ -1,0 +1,75 @@
+// Bindings of the task stack's closed forms (stack_core.hpp): their own translation unit,
+// so that a change here does not recompile Pinocchio's templates.
+#include <nanobind/nanobind.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/stl/pair.h>
+
+#include "stack_core.hpp"
+
+namespace nb = nanobind;
+using namespace opspace_native;
+
+using IVec = Eigen::Matrix<int, Eigen::Dynamic, 1>;
+
+void bind_stack(nb::module_ &m) {
+  m.def("step_one",
+        [](const SMat &A_low, const SVec &b_low, const SVec &w_low, const SMat &E,
+           const SVec &e, const SVec &lb, const SVec &ub, int passes, double kkt_tol,
+           double infeasible_margin, Eigen::Ref<SVec> v_out, Eigen::Ref<IVec> active_out) {
+          StackCore core;
+          core.n = static_cast<int>(E.cols());
+          core.passes = passes;
+          core.kkt_tol = kkt_tol;
+          core.infeasible_margin = infeasible_margin;
+          if (v_out.size() != core.n || active_out.size() < core.n)
+            throw std::invalid_argument("step_one: v_out (n,) and active_out (>= n,)");
+          const bool has_cost = A_low.rows() > 0, has_bounds = lb.size() > 0;
+          if (has_cost && (A_low.cols() != core.n || b_low.size() != A_low.rows() ||
+                           w_low.size() != A_low.rows()))
+            throw std::invalid_argument("step_one: A_low (r, n), b_low (r,), w_low (r,)");
+          if (has_bounds && (lb.size() != core.n || ub.size() != core.n))
+            throw std::invalid_argument("step_one: lb, ub (n,) or both empty");
+          SMat H;
+          SVec g, v;
+          if (has_cost) StackCore::lower_cost(A_low, b_low, w_low, H, g);
+          std::vector<int> active;
+          const int status = core.equality_optimum(has_cost ? &H : nullptr,
+                                                   has_cost ? &g : nullptr, E, e,
+                                                   has_bounds ? &lb : nullptr,
+                                                   has_bounds ? &ub : nullptr, v, active);
+          if (status == STEP1_SOLVED) v_out = v;
+          for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
+          return std::make_pair(status, static_cast<int>(active.size()));
+        },
+        nb::arg("A_low"), nb::arg("b_low"), nb::arg("w_low"), nb::arg("E"), nb::arg("e"),
+        nb::arg("lb"), nb::arg("ub"), nb::arg("passes"), nb::arg("kkt_tol"),
+        nb::arg("infeasible_margin"), nb::arg("v_out"), nb::arg("active_out"),
+        "TaskStack step 1 in closed form (the lower rows' cost, then _equality_optimum): "
+        "(status 0 QP / 1 solved / 2 infeasible, number of active bounds); v into v_out, the "
+        "active bounds as +-(joint + 1) (+ upper) into active_out. Empty A_low: no lower "
+        "level; empty lb, ub: no bounds.");
+  m.def("lower_cost", [](const SMat &A, const SVec &b, const SVec &w) {
+          SMat H;
+          SVec g;
+          StackCore::lower_cost(A, b, w, H, g);
+          return std::make_pair(H, g);
+        }, nb::arg("A"), nb::arg("b"), nb::arg("w"),
+        "TaskStack._lower_cost on stacked rows: (H, g) normalised by max diag H.");
+  m.def("joint_limit_bounds",
+        [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
+           double Ts, const SVec &q, const SVec &qd, Eigen::Ref<SVec> lb_out,
+           Eigen::Ref<SVec> ub_out) {
+          const auto n = q.size();
+          if (qd.size() != n || q_min.size() != n || q_max.size() != n ||
+              qd_max.size() != n || qdd_max.size() != n || lb_out.size() != n ||
+              ub_out.size() != n)
+            throw std::invalid_argument("joint_limit_bounds: every array (n,)");
+          SVec lb, ub;
+          joint_limit_bounds(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb, ub);
+          lb_out = lb;
+          ub_out = ub;
+        },
+        nb::arg("q_min"), nb::arg("q_max"), nb::arg("qd_max"), nb::arg("qdd_max"),
+        nb::arg("Ts"), nb::arg("q"), nb::arg("qd"), nb::arg("lb_out"), nb::arg("ub_out"),
+        "JointLimits.bounds (its float path, the same operations) into lb_out, ub_out.");
+}

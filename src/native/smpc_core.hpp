@@ -1,0 +1,288 @@
+// The op-space SMPC's whole control step, compiled (opspace.control.opspace_smpc.
+// OpSpaceSMPC._step, order 2, constant gains and target): the integrals over the measured
+// interval, the d-step prediction of the chain, the kinematics pass at the predicted state,
+// the QP's rows (impedance, joint velocity, locked joints, orientation hold) and the joint
+// limits' bounds, step 1 of the task stack in closed form (stack_core.hpp), the sliding
+// variable with its null-space surface, the switching function, and the torque (the belief's
+// inverse dynamics with its friction compensation, or the filtered channel's step,
+// channel_core.hpp). All or nothing: where step 1 needs the QP (or J J^T is singular) it
+// returns 0 having changed nothing, and the Python step runs instead. The state lives in
+// the caller's numpy arrays. OpSpaceSMPC._step with native_step = False (and every compiled
+// part off) is the reference (tests/test_native_step.py).
+#pragma once
+
+#include "channel_core.hpp"
+#include "stack_core.hpp"
+
+#include <cmath>
+#include <vector>
+
+namespace opspace_native {
+
+/// numpy's floored modulo of floats (np.mod) and opspace's wrap to (-pi, pi].
+inline double np_mod(double a, double b) {
+  double r = std::fmod(a, b);
+  if (r != 0.0) {
+    if ((b < 0) != (r < 0)) r += b;
+  } else {
+    r = std::copysign(0.0, b);
+  }
+  return r;
+}
+inline double wrap_angle(double a) { return M_PI - np_mod(M_PI - a, 2 * M_PI); }
+
+using IVec = Eigen::Matrix<int, Eigen::Dynamic, 1>;
+
+enum Switching { SW_NONE = 0, SW_SIGN, SW_SATURATION, SW_SIGMOID, SW_STA, SW_SMOOTH_STA };
+enum NullSpace { NS_VELOCITY = 0, NS_ONE_STEP, NS_SIMPLIFIED, NS_NONE };
+
+struct SMPCCore {
+  Dynamics *dyn = nullptr;       // the belief's twin (shared, kept alive)
+  ChannelCore *channel = nullptr;  // the filtered channel's step, or none
+  int n = 0, m = 0, d = 0;
+  double Ts = 0.0;
+  IVec idx;                 // task coordinates, indices into (x, y, z, roll, pitch, yaw)
+  bool position_only = true;
+  Eigen::Matrix3d Rref = Eigen::Matrix3d::Identity();
+  double Q2 = 1.0;          // the joint-velocity task's weight (the lower level)
+  Mat pA;                   // the predictor's chain (2, 2) and input column (2,)
+  Vec pBv;
+  IVec locked, hold;        // locked joints (priority 0), held Euler angles (priority 1)
+  double l1 = 3.0, l2 = 2.0;
+  bool has_limits = false;
+  Vec q_min, q_max, qd_max, qdd_max;
+  double lim_Ts = 0.0;
+  StackCore stack;
+  int null_space = NS_VELOCITY;
+  bool ismc = true, use_wrench = true;
+  int switching = SW_NONE;
+  Vec sw_K, sw_delta, sw_k1, sw_k2;  // (n,) each (the first-order gains, the STA's)
+  double sta_delta = 0.1;
+  bool friction_comp = false;  // the belief's friction at the predicted velocity (no channel)
+  Friction fc;
+  double n_scale = 1.0;
+
+  explicit SMPCCore(Dynamics &dynamics) : dyn(&dynamics) { n = dyn->n; }
+
+  void set_channel(ChannelCore &ch) { channel = &ch; }
+  void clear_channel() { channel = nullptr; }
+
+  /// The selected task coordinates of the pose (p, Euler angles of Rref^T R) (m,).
+  Vec select(const Eigen::Vector3d &p, const Eigen::Vector3d &theta) const {
+    Vec x(m);
+    for (int j = 0; j < m; ++j) x[j] = idx[j] < 3 ? p[idx[j]] : theta[idx[j] - 3];
+    return x;
+  }
+
+  static Eigen::Vector3d euler(const Eigen::Matrix3d &Rr) {
+    const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
+    return Eigen::Vector3d(std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0)));
+  }
+
+  /// OpSpaceSMPC._x_of: the task coordinates at q (m,).
+  Vec x_of(const Vec &q) {
+    Eigen::Vector3d p;
+    RowMat3 R;
+    dyn->placement(q, p, R);
+    if (position_only) return select(p, Eigen::Vector3d::Zero());
+    return select(p, euler(Rref.transpose() * Eigen::Matrix3d(R)));
+  }
+
+  /// OpSpaceSMPC._dx: x - x_d with the angle rows wrapped.
+  Vec dx_of(const Vec &x, const Vec &x_d) const {
+    Vec dx = x - x_d;
+    if (!position_only)
+      for (int j = 0; j < m; ++j)
+        if (idx[j] >= 3) dx[j] = wrap_angle(dx[j]);
+    return dx;
+  }
+
+  /// One step. Returns (1, number of active bounds) when it answered (the state arrays
+  /// advanced, the outputs written), (0, 0) when the Python step must (nothing changed).
+  std::pair<int, int> step(
+      const Vec &meas_q, const Vec &meas_qd, double dt, bool has_h, const Vec &h6,
+      const Vec &x_d, const Vec &M, const Vec &D, const Vec &K, const Vec &theta0,
+      const Vec &q_lock, bool first,
+      // the controller's state: in place
+      Eigen::Ref<Vec> Ix_io, Eigen::Ref<Vec> Ih_io, Eigen::Ref<Vec> c_io,
+      Eigen::Ref<Vec> qd_eq_io, Eigen::Ref<Vec> qd_prev_io, const Vec &v_eq_prev,
+      Eigen::Ref<Vec> dx_prev_io, Eigen::Ref<Vec> h_prev_io, Eigen::Ref<RowMat> pbuf,
+      int p_i, Eigen::Ref<Vec> sw_w, Eigen::Ref<Vec> sw_fprev, bool has_fprev,
+      // the channel's state (ignored without a channel)
+      Eigen::Ref<RowMat> ch_x, Eigen::Ref<RowMat> ch_line, Eigen::Ref<Vec> ch_u_last,
+      Eigen::Ref<Vec> ch_qd_prev, bool ch_first,
+      // outputs
+      Eigen::Ref<Vec> sigma_out, Eigen::Ref<Vec> S_out, Eigen::Ref<Vec> v_eq_out,
+      Eigen::Ref<Vec> v_smc_out, Eigen::Ref<Vec> x_out, Eigen::Ref<Vec> tau_out,
+      Eigen::Ref<RowMat3> E_out, Eigen::Ref<IVec> active_out) {
+    // -- the pure part: nothing of the state changes until step 1 has answered
+    const Vec x_meas = x_of(meas_q);
+    Vec Ix = Ix_io, Ih = Ih_io, qd_eq = qd_eq_io;
+    if (!first) {
+      Ix += dt * Vec(dx_prev_io);
+      Ih += dt * Vec(h_prev_io);
+      qd_eq = qd_eq + dt * v_eq_prev;
+    }
+    // the chain's states k .. k + d (ChainPredictor.predict, trajectory)
+    std::vector<Mat> traj;
+    Mat z(2, n);
+    z.row(0) = meas_q.transpose();
+    z.row(1) = meas_qd.transpose();
+    traj.push_back(z);
+    for (int j = 0; j < d; ++j) {
+      z = pA * z + pBv * pbuf.row((p_i + j) % d);
+      traj.push_back(z);
+    }
+    const Vec q = traj.back().row(0).transpose(), qd = traj.back().row(1).transpose();
+    // the kinematics pass at the predicted state
+    Eigen::Vector3d p, theta, JdA_qd;
+    RowMat3 R, E;
+    RowMat J6(6, n), JA(3, n);
+    Eigen::Matrix<double, 6, 1> Jd6;
+    dyn->task_kinematics(q, qd, RowMat3(Rref), p, R, theta, J6, Jd6, JA, JdA_qd, E);
+    Vec x(m), Jd_qd(m);
+    Mat J(m, n);
+    for (int j = 0; j < m; ++j) {
+      const int i = idx[j];
+      x[j] = i < 3 ? p[i] : theta[i - 3];
+      Jd_qd[j] = i < 3 ? Jd6[i] : JdA_qd[i - 3];
+      J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
+    }
+    const Vec xd = J * qd;
+    Vec h = Vec::Zero(m);
+    if (use_wrench && has_h) {
+      Vec hf(6);
+      hf.head<3>() = h6.head<3>();
+      hf.tail<3>() = Eigen::Matrix3d(E).transpose() * Rref.transpose() * h6.tail<3>();
+      for (int j = 0; j < m; ++j) h[j] = hf[idx[j]];
+    }
+    // the integrals at the predicted time
+    Vec Ixp = Ix, Ihp = Ih + (d * Ts) * h;
+    for (int j = 0; j < d; ++j)
+      Ixp += Ts * dx_of(j ? x_of(Vec(traj[j].row(0).transpose())) : x_meas, x_d);
+    const Vec dx = dx_of(x, x_d);
+    // the QP's rows: impedance (the top level), then the constraints by priority
+    const int nl = static_cast<int>(locked.size()), nh = static_cast<int>(hold.size());
+    const int k0 = m + nl + nh;
+    if (k0 > n) return {0, 0};
+    Mat Eq(k0, n);
+    Vec e(k0);
+    Eq.topRows(m) = M.asDiagonal() * J;
+    e.head(m) = h - M.cwiseProduct(Jd_qd) - D.cwiseProduct(xd) - K.cwiseProduct(dx);
+    for (int j = 0; j < nl; ++j) {
+      const int i = locked[j];
+      Eq.row(m + j).setZero();
+      Eq(m + j, i) = 1.0;
+      e[m + j] = -(l1 + l2) * qd[i] - l1 * l2 * (q[i] - q_lock[i]);
+    }
+    for (int j = 0; j < nh; ++j) {
+      const int a = hold[j];
+      Eq.row(m + nl + j) = JA.row(a);
+      e[m + nl + j] = -JdA_qd[a] - (l1 + l2) * JA.row(a).dot(qd) -
+                      l1 * l2 * wrap_angle(theta[a] - theta0[a]);
+    }
+    // the lower level: the joint-velocity task Ts I, -qd with weight Q2
+    Mat A_low = Ts * Mat::Identity(n, n);
+    SMat H;
+    SVec g;
+    StackCore::lower_cost(A_low, Vec(-qd), Vec::Constant(n, Q2), H, g);
+    Vec lb, ub;
+    if (has_limits) joint_limit_bounds(q_min, q_max, qd_max, qdd_max, lim_Ts, q, qd, lb, ub);
+    SVec v_eq;
+    std::vector<int> active;
+    stack.n = n;
+    const int status = stack.equality_optimum(&H, &g, Eq, e, has_limits ? &lb : nullptr,
+                                              has_limits ? &ub : nullptr, v_eq, active);
+    if (status != STEP1_SOLVED) return {0, 0};
+    // the sliding variable
+    Vec S = M.cwiseProduct(xd) + D.cwiseProduct(dx) + K.cwiseProduct(Ixp) - Ihp;
+    const Vec &w = qd;
+    Vec c = c_io, qd_prev = qd_prev_io, v_eq_prev_now = v_eq_prev;
+    if (first) {
+      qd_eq = w;
+      qd_prev = w;
+      v_eq_prev_now.setZero();
+      if (ismc) c = -S;
+    }
+    S += c;
+    Vec sigma0 = null_space == NS_ONE_STEP ? Vec(w - (qd_prev + dt * v_eq_prev_now))
+                                           : Vec(w - qd_eq);
+    Vec sigma;
+    if (null_space == NS_SIMPLIFIED) {
+      sigma = sigma0;
+    } else {
+      sigma = J.transpose() * S;
+      if (null_space != NS_NONE) {
+        const Mat JJt = J * J.transpose();
+        Eigen::PartialPivLU<Mat> lu(JJt);
+        const Mat &LU = lu.matrixLU();
+        for (int i = 0; i < LU.rows(); ++i)
+          if (LU(i, i) == 0.0) return {0, 0};  // singular: the Python step's least squares
+        const Vec y = lu.solve(J * sigma0);
+        sigma += sigma0 - J.transpose() * y;
+      }
+    }
+    // -- committed: the switching function, the torque, the state
+    Vec v_smc(n);
+    switch (switching) {
+      case SW_NONE: v_smc.setZero(); break;
+      case SW_SIGN:
+        for (int i = 0; i < n; ++i)
+          v_smc[i] = -sw_K[i] * (sigma[i] > 0 ? 1.0 : (sigma[i] < 0 ? -1.0 : sigma[i]));
+        break;
+      case SW_SATURATION:
+        for (int i = 0; i < n; ++i)
+          v_smc[i] = -sw_K[i] * std::min(std::max(sigma[i] / sw_delta[i], -1.0), 1.0);
+        break;
+      case SW_SIGMOID:
+        for (int i = 0; i < n; ++i)
+          v_smc[i] = -sw_K[i] * sigma[i] / (sw_delta[i] + std::abs(sigma[i]));
+        break;
+      default: {  // super-twisting, smoothed or not
+        if (has_fprev && dt != Ts) sw_w = Vec(sw_w) - (dt - Ts) * sw_k2.cwiseProduct(Vec(sw_fprev));
+        Vec f(n);
+        for (int i = 0; i < n; ++i)
+          f[i] = switching == SW_SMOOTH_STA
+                     ? sigma[i] / (sta_delta + std::abs(sigma[i]))
+                     : (sigma[i] > 0 ? 1.0 : (sigma[i] < 0 ? -1.0 : sigma[i]));
+        for (int i = 0; i < n; ++i) v_smc[i] = -sw_k1[i] * std::sqrt(std::abs(sigma[i])) * f[i] + sw_w[i];
+        sw_w = Vec(sw_w) - Ts * sw_k2.cwiseProduct(f);
+        sw_fprev = f;
+      }
+    }
+    const Vec v = v_eq + v_smc;
+    Vec ext;
+    if (use_wrench && has_h) ext = J6.transpose() * h6;
+    Vec tau(n);
+    if (channel == nullptr) {
+      tau = pinocchio::rnea(dyn->model, dyn->data, q, qd, v);
+      if (n_scale != 1.0)
+        tau -= (1.0 - n_scale) * pinocchio::nonLinearEffects(dyn->model, dyn->data, q, qd);
+      if (friction_comp) tau += fc.torque(q, qd);
+      if (ext.size()) tau -= ext;
+    } else {
+      Vec qdd_tmp(n), x3_tmp(n);
+      channel->step(q, qd, meas_q, meas_qd, dt, ext, v, ch_first, ch_x, ch_line, ch_u_last,
+                    ch_qd_prev, tau, qdd_tmp, x3_tmp);
+    }
+    if (d) pbuf.row(p_i) = v.transpose();
+    Ix_io = Ix;
+    Ih_io = Ih;
+    c_io = c;
+    qd_eq_io = qd_eq;
+    qd_prev_io = w;
+    dx_prev_io = dx_of(x_meas, x_d);
+    h_prev_io = h;
+    sigma_out = sigma;
+    S_out = S;
+    v_eq_out = v_eq;
+    v_smc_out = v_smc;
+    x_out = x;
+    tau_out = tau;
+    E_out = E;
+    for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
+    return {1, static_cast<int>(active.size())};
+  }
+};
+
+}  // namespace opspace_native

@@ -1,0 +1,197 @@
+// The task stack's closed forms, compiled (opspace.control.stack.TaskStack): step 1's
+// equality-constrained least squares under bounds by the null-space method with its primal
+// active-set passes (TaskStack._equality_optimum, _null_space_solve, _line_infeasible), the
+// lower levels' normalised cost (TaskStack._lower_cost) and the joint limits' acceleration
+// bounds (JointLimits.bounds, its float path, in its operation order). The Python methods are
+// the reference (tests/test_native_stack.py). Eigen only: no Pinocchio here.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <utility>
+#include <vector>
+
+namespace opspace_native {
+
+using SVec = Eigen::VectorXd;
+using SMat = Eigen::MatrixXd;
+
+/// Step 1's outcome, as TaskStack._equality_optimum returns it.
+enum StepOneStatus { STEP1_QP = 0, STEP1_SOLVED = 1, STEP1_INFEASIBLE = 2 };
+
+struct StackCore {
+  int n = 0;
+  int passes = 4;               // TaskStack.ACTIVE_SET_PASSES
+  double kkt_tol = 1e-9;        // TaskStack.KKT_TOL
+  double infeasible_margin = 1e-6;  // TaskStack.INFEASIBLE_MARGIN
+
+  /// The lower levels' cost (H, g) = (sum w A^T A, -sum w A^T b) / max diag (TaskStack.
+  /// _lower_cost); A (r, n), b (r,), w (r,) the rows' weights.
+  static void lower_cost(const SMat &A, const SVec &b, const SVec &w, SMat &H, SVec &g) {
+    const SMat wA = w.asDiagonal() * A;
+    H.noalias() = A.transpose() * wA;
+    g.noalias() = -(wA.transpose() * b);
+    double scale = H.diagonal().maxCoeff();
+    if (!(scale > 0.0 && std::isfinite(scale))) scale = 1.0;
+    H /= scale;
+    g /= scale;
+  }
+
+  /// _null_space_solve: the minimiser of 1/2 v^T H v + g^T v (no H: 1/2 ||v||^2) subject to
+  /// E v = e on E^T = Q [R; 0]; false where TaskStack returns None.
+  bool null_space_solve(const SMat *H, const SVec *g, const SMat &E, const SVec &e, SVec &v,
+                        SMat &Q, SMat &R) const {
+    const int k = static_cast<int>(e.size());
+    if (k > n) return false;
+    Eigen::HouseholderQR<SMat> qr(E.transpose());
+    R = qr.matrixQR().topLeftCorner(k, k).triangularView<Eigen::Upper>();
+    const SVec d = R.diagonal().cwiseAbs();
+    if (k > 0 && d.minCoeff() <= 1e-12 * d.maxCoeff()) return false;
+    Q = qr.householderQ() * SMat::Identity(n, n);
+    // R^T y = e, v_p = Q1 y
+    const SVec y = R.transpose().triangularView<Eigen::Lower>().solve(e);
+    SVec vp = Q.leftCols(k) * y;
+    if (k < n && H != nullptr) {
+      const auto Q2 = Q.rightCols(n - k);
+      const SMat Hr = Q2.transpose() * (*H) * Q2;
+      const SVec rhs = -(Q2.transpose() * ((*H) * vp + *g));
+      Eigen::PartialPivLU<SMat> lu(Hr);
+      // dgesv's info != 0: an exactly singular pivot
+      const SMat &LU = lu.matrixLU();
+      for (int i = 0; i < LU.rows(); ++i)
+        if (LU(i, i) == 0.0) return false;
+      v = vp + Q2 * lu.solve(rhs);
+    } else {
+      v = vp;
+    }
+    return v.allFinite();
+  }
+
+  /// _line_infeasible: no point v + t z of the equalities' line meets the bounds.
+  bool line_infeasible(const SVec &v, const SVec &z, const SVec &lb, const SVec &ub) const {
+    const double margin = infeasible_margin * (1.0 + v.cwiseAbs().maxCoeff());
+    double lo = -std::numeric_limits<double>::infinity();
+    double hi = std::numeric_limits<double>::infinity();
+    double z_lo = 1.0, z_hi = 1.0;
+    for (int i = 0; i < n; ++i) {
+      const double zi = z[i];
+      if (std::abs(zi) <= 1e-12) {
+        if (lb[i] - v[i] > margin || v[i] - ub[i] > margin) return true;
+        continue;
+      }
+      double a = (lb[i] - v[i]) / zi, b = (ub[i] - v[i]) / zi;
+      if (zi < 0) std::swap(a, b);
+      if (a > lo) { lo = a; z_lo = std::abs(zi); }
+      if (b < hi) { hi = b; z_hi = std::abs(zi); }
+    }
+    return lo > hi && (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin;
+  }
+
+  /// _equality_optimum. ``active`` gets the bounds held at the answer as +-(joint + 1)
+  /// (+ upper, - lower), in the order they became active.
+  int equality_optimum(const SMat *H, const SVec *g, const SMat &E, const SVec &e,
+                       const SVec *lb, const SVec *ub, SVec &v, std::vector<int> &active) const {
+    active.clear();
+    const int k0 = static_cast<int>(e.size());
+    if (k0 > n || !E.allFinite() || !e.allFinite()) return STEP1_QP;
+    if (lb != nullptr) {
+      for (int i = 0; i < n; ++i)
+        if (!((*lb)[i] <= (*ub)[i])) return STEP1_QP;  // also for a NaN bound
+    }
+    const double Emax = k0 ? E.cwiseAbs().maxCoeff() : 0.0;
+    SMat Q, R, Ea;
+    SVec ea, val;
+    for (int pass = 0; pass <= passes; ++pass) {
+      const int na = static_cast<int>(active.size());
+      Ea.resize(k0 + na, n);
+      ea.resize(k0 + na);
+      Ea.topRows(k0) = E;
+      ea.head(k0) = e;
+      val.resize(na);
+      for (int j = 0; j < na; ++j) {
+        const int i = std::abs(active[j]) - 1;
+        val[j] = active[j] < 0 ? (*lb)[i] : (*ub)[i];
+        Ea.row(k0 + j).setZero();
+        Ea(k0 + j, i) = 1.0;
+        ea[k0 + j] = val[j];
+      }
+      if (!null_space_solve(H, g, Ea, ea, v, Q, R)) return STEP1_QP;
+      for (int j = 0; j < na; ++j) v[std::abs(active[j]) - 1] = val[j];
+      const double scale = 1.0 + Emax * v.cwiseAbs().maxCoeff();
+      if (k0 && (E * v - e).cwiseAbs().maxCoeff() > kkt_tol * scale) return STEP1_QP;
+      if (lb == nullptr) { active.clear(); return STEP1_SOLVED; }
+      // the worst violated bound (np.argmax: the first of equal maxima)
+      int worst = 0;
+      double wv = -std::numeric_limits<double>::infinity();
+      bool below_worst = false;
+      for (int i = 0; i < n; ++i) {
+        const double below = (*lb)[i] - v[i], above = v[i] - (*ub)[i];
+        const double m = std::max(below, above);
+        if (m > wv) { wv = m; worst = i; below_worst = below > 0.0; }
+      }
+      if (wv > 0.0) {
+        if (na == 0 && n - k0 == 1 && line_infeasible(v, Q.col(k0), *lb, *ub))
+          return STEP1_INFEASIBLE;
+        active.push_back(below_worst ? -(worst + 1) : worst + 1);
+        continue;
+      }
+      if (na == 0) return STEP1_SOLVED;
+      // multipliers of Ea^T nu = -(H v + g): a lower bound's <= 0, an upper's >= 0
+      const SVec r = H == nullptr ? SVec(-v) : SVec(-((*H) * v + *g));
+      const int k = k0 + na;
+      const SVec rhs = Q.leftCols(k).transpose() * r;
+      const SVec nu = R.triangularView<Eigen::Upper>().solve(rhs);
+      if (!nu.allFinite()) return STEP1_QP;
+      const double tol = 1e-12 * (1.0 + r.cwiseAbs().maxCoeff());
+      int bad = 0;
+      double mu_bad = std::numeric_limits<double>::infinity();
+      for (int j = 0; j < na; ++j) {
+        const double mu = nu[k0 + j] * (active[j] < 0 ? -1.0 : 1.0);
+        if (mu < mu_bad) { mu_bad = mu; bad = j; }
+      }
+      if (mu_bad >= -tol) return STEP1_SOLVED;
+      active.erase(active.begin() + bad);
+    }
+    active.clear();
+    return STEP1_QP;
+  }
+};
+
+// -- JointLimits.bounds' float path, in its operation order ------------------------------------
+inline double np_max(double a, double b) { return (a > b || a != a) ? a : b; }
+inline double np_min(double a, double b) { return (a < b || a != a) ? a : b; }
+
+inline double upper2(double dist, double qd, double Ts, double a, double Ts2, double a4,
+                     double a2, double A) {
+  const double b = Ts2 * qd + A * a;
+  const double disc = b * b - a4 * (qd * qd - (2 * A) * (dist - Ts * qd));
+  const double root = (-b + std::sqrt(np_max(disc, 0.0))) / a2;
+  return disc >= 0 ? root : -A;
+}
+
+/// (lb, ub) on qdd [rad/s^2] from the position, velocity and acceleration limits (each (n,))
+/// at (q, qd), into lb, ub.
+inline void joint_limit_bounds(const SVec &q_min, const SVec &q_max, const SVec &qd_max,
+                               const SVec &qdd_max, double Ts, const SVec &q, const SVec &qd,
+                               SVec &lb, SVec &ub) {
+  const Eigen::Index n = q.size();
+  const double a = Ts * Ts, Ts2 = 2 * Ts, a4 = 4 * a, a2 = 2 * a;
+  lb.resize(n);
+  ub.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double lo = q_min[i], hi = q_max[i], vmax = qd_max[i], A = qdd_max[i];
+    const double x = q[i], v = qd[i];
+    const double ub_pos = upper2(hi - x, v, Ts, a, Ts2, a4, a2, A);
+    const double lb_pos = -upper2(x - lo, -v, Ts, a, Ts2, a4, a2, A);
+    double u = np_min(np_min(A, (vmax - v) / Ts), ub_pos);
+    double l = np_max(np_max(-A, (-vmax - v) / Ts), lb_pos);
+    if (l > u) l = u = np_min(np_max(v > 0 ? ub_pos : lb_pos, -A), A);
+    lb[i] = l;
+    ub[i] = u;
+  }
+}
+
+}  // namespace opspace_native

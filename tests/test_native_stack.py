@@ -1,0 +1,147 @@
+"""The task stack's compiled closed forms (``opspace._native.step_one``,
+``joint_limit_bounds``) against their Python methods, the reference (``TaskStack._lower_cost``
++ ``_equality_optimum``, ``JointLimits.bounds``' float path). Scenario states are covered by
+``tests/test_step_reference.py`` (the compiled step 1 against SciPy's SVD solution) and
+``tests/test_native_step.py`` (the whole step)."""
+
+import numpy as np
+import pytest
+
+from opspace import native
+from opspace.control.joint_limits import JointLimits
+from opspace.control.stack import TaskStack
+from opspace.control.tasks import ImpedanceTask, JointVelocityTask
+
+pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
+
+N = 7
+
+
+def _stack():
+    tasks = [ImpedanceTask(np.ones(3), np.ones(3), np.ones(3), priority=1, weight=1e10),
+             JointVelocityTask(N, 1e-3, priority=2, weight=1.0)]
+    return TaskStack(N, tasks, lexicographic=True)
+
+
+class _Rows:
+    """A stand-in task for the lower level: its rows and weight."""
+
+    def __init__(self, weight):
+        self.weight = weight
+
+
+def _both(st, lower, eq, lb, ub):
+    st.native = False
+    ref = st._step_one(lower, eq, lb, ub)
+    ref_active = st.active
+    st.native, st.active = True, ("stale",)
+    fast = st._step_one(lower, eq, lb, ub)
+    return ref, ref_active, fast, st.active
+
+
+def _problem(rng, k, bounded, cost_kind):
+    E = rng.normal(size=(k, N))
+    e = rng.normal(size=k) * rng.choice([0.1, 1.0, 10.0])
+    eq = [(None, E[:3], e[:3]), (None, E[3:], e[3:])] if k > 3 else [(None, E, e)]
+    if cost_kind == "none":
+        lower = []
+    elif cost_kind == "velocity":  # the joint-velocity task: Ts I, -qd
+        lower = [(_Rows(1.0), 1e-3 * np.eye(N), -rng.normal(size=N))]
+    else:  # two general tasks, per-row and scalar weights
+        lower = [(_Rows(rng.uniform(0.5, 2.0, 4)), rng.normal(size=(4, N)), rng.normal(size=4)),
+                 (_Rows(3.0), rng.normal(size=(N, N)), rng.normal(size=N))]
+    if not bounded:
+        return lower, eq, None, None
+    width = rng.choice([0.05, 0.5, 5.0])
+    lb = -width * rng.uniform(0.2, 1.0, N)
+    return lower, eq, lb, lb + width * rng.uniform(0.2, 2.0, N)
+
+
+@pytest.mark.parametrize("cost_kind", ["none", "velocity", "general"])
+def test_step_one_matches_the_python_closed_form(cost_kind):
+    """Random step-1 problems (3 to 7 equality rows, with and without bounds, widths that
+    make zero to several bounds active): the same outcome (solved / QP / infeasible), the
+    same active set and v to 1e-10 relative; each outcome occurs."""
+    st, rng = _stack(), np.random.default_rng(7)
+    seen = {"solved": 0, "qp": 0, "infeasible": 0, "active": 0}
+    for trial in range(1500):
+        k = int(rng.integers(3, N + 1))
+        lower, eq, lb, ub = _problem(rng, k, trial % 4 != 0, cost_kind)
+        ref, ref_active, fast, fast_active = _both(st, lower, eq, lb, ub)
+        if isinstance(ref, np.ndarray):
+            assert isinstance(fast, np.ndarray), (trial, fast)
+            scale = max(1.0, float(np.abs(ref).max()))
+            assert np.abs(fast - ref).max() <= 1e-10 * scale, trial
+            assert fast_active == ref_active, trial
+            seen["solved"] += 1
+            seen["active"] += bool(ref_active)
+        else:
+            assert fast is ref or fast == ref, (trial, ref, fast)
+            seen["qp" if ref is None else "infeasible"] += 1
+    # each path exercised (coverage, not a claim)
+    assert seen["solved"] > 200 and seen["active"] > 20 and seen["qp"] > 20, seen
+    if cost_kind != "general":  # one degree of freedom left: the line test
+        assert seen["infeasible"] > 5, seen
+
+
+def test_step_one_refuses_what_the_python_form_refuses():
+    """Rank-deficient rows, rows not finite, lb > ub and NaN bounds: the QP decides (None)
+    both ways."""
+    st, rng = _stack(), np.random.default_rng(3)
+    E = rng.normal(size=(4, N))
+    E[3] = E[0]  # dependent rows
+    lower = [(_Rows(1.0), 1e-3 * np.eye(N), np.zeros(N))]
+    cases = [([(None, E, np.arange(4.0))], None, None)]
+    Ef = rng.normal(size=(3, N))
+    Ef[1, 2] = np.nan
+    cases.append(([(None, Ef, np.ones(3))], None, None))
+    lb, ub = -np.ones(N), np.ones(N)
+    lb[4] = 2.0
+    cases.append(([(None, rng.normal(size=(3, N)), np.ones(3))], lb, ub))
+    lb = -np.ones(N)
+    lb[1] = np.nan
+    cases.append(([(None, rng.normal(size=(3, N)), np.ones(3))], lb, ub))
+    for eq, lb, ub in cases:
+        ref, _, fast, _ = _both(st, lower, eq, lb, ub)
+        assert ref is None and fast is None
+
+
+def test_lower_cost_matches_the_python_method():
+    rng = np.random.default_rng(5)
+    st = _stack()
+    for _ in range(50):
+        rows = [(_Rows(rng.uniform(0.1, 3.0, 5)), rng.normal(size=(5, N)), rng.normal(size=5)),
+                (_Rows(2.0), rng.normal(size=(2, N)), rng.normal(size=2))]
+        H, g = st._lower_cost(rows)
+        A = np.vstack([r[1] for r in rows])
+        b = np.concatenate([r[2] for r in rows])
+        w = np.concatenate([np.broadcast_to(r[0].weight, (len(r[2]),)) for r in rows])
+        Hn, gn = native._native.lower_cost(A, b, w)
+        np.testing.assert_allclose(Hn, H, rtol=0, atol=1e-14 * np.abs(H).max())
+        np.testing.assert_allclose(gn, g, rtol=0, atol=1e-14 * max(1.0, np.abs(g).max()))
+
+
+def test_compiled_joint_limit_bounds_are_bit_for_bit_the_float_path(yumi):
+    """The same IEEE operations in the same order, compiled without FMA contraction: equal
+    to the last bit (signs of zero included) on the states of test_joint_limits' float-path
+    test, NaN and infinities included."""
+    L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
+    ref = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
+    ref.native = False
+    rng = np.random.default_rng(11)
+    states = []
+    for k in range(3000):
+        q = rng.uniform(yumi.q_min - 0.2, yumi.q_max + 0.2)
+        qd = rng.uniform(-1, 1, 7) * rng.choice([0.01, 1.0, 3.0, 10.0])
+        if k % 5 == 0:
+            q = np.where(rng.random(7) < 0.5, L.q_max, L.q_min) + rng.choice(
+                [0.0, 1e-12, -1e-12], 7)
+        states.append((q, qd))
+    for v in (np.nan, np.inf, -np.inf):
+        x = np.array([v, 0.0, 0.1, -0.1, v, 1.0, -1.0])
+        states += [(np.zeros(7), x), (x, np.zeros(7))]
+    with np.errstate(invalid="ignore"):
+        for q, qd in states:
+            for fast, slow in zip(L.bounds(q, qd), ref.bounds(q, qd), strict=True):
+                np.testing.assert_array_equal(fast, slow)
+                np.testing.assert_array_equal(np.signbit(fast), np.signbit(slow))
