@@ -6,7 +6,7 @@ A closed-loop run of the scenario records the plant's measurements; a fresh cont
 the same scenario then steps on them alone (no plant in between), with its main parts
 wrapped by timers: the prediction, the kinematics pass, the task stack's solve (and inside
 it each task's and constraint's rows, the bounds and the closed-form step 1), the sliding
-variable, the torque (and inside it the filtered channel's state, jerk and torque). Medians
+variable, the torque (and inside it the filtered channel's step). Medians
 per step [us] and each part's share of the step's median; the first 200 steps are left out
 (start transients, first calls). Timers add ~1 us per wrapped call.
 
@@ -73,12 +73,10 @@ def timed_parts(controller) -> dict[str, list[float]]:
         wrap(t, "rows", f"stack.solve: rows {t.name}")
     for bd in st.bounds:
         wrap(bd, "bounds", f"stack.solve: bounds {type(bd).__name__}")
-    wrap(st, "_equality_optimum", "stack.solve: closed-form step 1")
+    wrap(st, "_step_one", "stack.solve: closed-form step 1")
     ch = getattr(c, "channel", None)
     if ch is not None:
-        wrap(ch, "state", "torque: channel state")
-        wrap(ch, "jerk_for_acceleration", "torque: channel jerk")
-        wrap(ch, "torque_for_jerk", "torque: channel torque")
+        wrap(ch, "step", "torque: the channel's step")
     return times
 
 

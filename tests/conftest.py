@@ -32,3 +32,23 @@ def run_cached(name, *overrides):
     from opspace.claims import run
 
     return run(name, *overrides)
+
+
+def joint_limit_states(L, q_min, q_max, seed: int = 11):
+    """States (q, qd) for the joint-limit bounds' bit-for-bit tests: 3000 random ones inside
+    and up to 0.2 rad beyond the limits, at the limits to 1e-12 every fifth, speeds over
+    three decades; then nan and +-inf in q or qd (``L``: the JointLimits tested)."""
+    rng = np.random.default_rng(seed)
+    n = len(q_min)
+    states = []
+    for k in range(3000):
+        q = rng.uniform(q_min - 0.2, q_max + 0.2)
+        qd = rng.uniform(-1, 1, n) * rng.choice([0.01, 1.0, 3.0, 10.0])
+        if k % 5 == 0:
+            q = np.where(rng.random(n) < 0.5, L.q_max, L.q_min) + rng.choice(
+                [0.0, 1e-12, -1e-12], n)
+        states.append((q, qd))
+    for v in (np.nan, np.inf, -np.inf):
+        x = np.array([v, 0.0, 0.1, -0.1, v, 1.0, -1.0])[:n]
+        states += [(np.zeros(n), x), (x, np.zeros(n))]
+    return states

@@ -1,6 +1,7 @@
 """Joint limits as acceleration bounds: each bound's closed form and its promise."""
 
 import numpy as np
+from conftest import joint_limit_states
 
 from opspace.control.joint_limits import JointLimits
 
@@ -59,19 +60,9 @@ def test_float_path_is_bit_for_bit_the_array_expressions(yumi):
     signs of zero included: random states inside and up to 0.2 rad beyond the limits, at
     the limits to 1e-12, speeds over three decades, nan and +-inf in q or qd."""
     L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
-    rng = np.random.default_rng(11)
-    for k in range(3000):
-        q = rng.uniform(yumi.q_min - 0.2, yumi.q_max + 0.2)
-        qd = rng.uniform(-1, 1, 7) * rng.choice([0.01, 1.0, 3.0, 10.0])
-        if k % 5 == 0:
-            q = np.where(rng.random(7) < 0.5, L.q_max, L.q_min) + rng.choice(
-                [0.0, 1e-12, -1e-12], 7)
-        for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
-            np.testing.assert_array_equal(fast, ref)
-            np.testing.assert_array_equal(np.signbit(fast), np.signbit(ref))
+    L.native = False  # the Python float path (the compiled one: tests/test_native_stack.py)
     with np.errstate(invalid="ignore"):
-        for v in (np.nan, np.inf, -np.inf):
-            x = np.array([v, 0.0, 0.1, -0.1, v, 1.0, -1.0])
-            for q, qd in ((np.zeros(7), x), (x, np.zeros(7))):
-                for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
-                    np.testing.assert_array_equal(fast, ref)
+        for q, qd in joint_limit_states(L, yumi.q_min, yumi.q_max):
+            for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
+                np.testing.assert_array_equal(fast, ref)
+                np.testing.assert_array_equal(np.signbit(fast), np.signbit(ref))

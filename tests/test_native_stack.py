@@ -6,6 +6,7 @@
 
 import numpy as np
 import pytest
+from conftest import joint_limit_states
 
 from opspace import native
 from opspace.control.joint_limits import JointLimits
@@ -128,20 +129,8 @@ def test_compiled_joint_limit_bounds_are_bit_for_bit_the_float_path(yumi):
     L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
     ref = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
     ref.native = False
-    rng = np.random.default_rng(11)
-    states = []
-    for k in range(3000):
-        q = rng.uniform(yumi.q_min - 0.2, yumi.q_max + 0.2)
-        qd = rng.uniform(-1, 1, 7) * rng.choice([0.01, 1.0, 3.0, 10.0])
-        if k % 5 == 0:
-            q = np.where(rng.random(7) < 0.5, L.q_max, L.q_min) + rng.choice(
-                [0.0, 1e-12, -1e-12], 7)
-        states.append((q, qd))
-    for v in (np.nan, np.inf, -np.inf):
-        x = np.array([v, 0.0, 0.1, -0.1, v, 1.0, -1.0])
-        states += [(np.zeros(7), x), (x, np.zeros(7))]
     with np.errstate(invalid="ignore"):
-        for q, qd in states:
+        for q, qd in joint_limit_states(L, yumi.q_min, yumi.q_max):
             for fast, slow in zip(L.bounds(q, qd), ref.bounds(q, qd), strict=True):
                 np.testing.assert_array_equal(fast, slow)
                 np.testing.assert_array_equal(np.signbit(fast), np.signbit(slow))

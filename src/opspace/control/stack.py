@@ -30,7 +30,9 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
   (a violated bound held, a wrong-signed one released); an answer is taken only when it is
   a KKT point, hence step 1's optimum (the cost is strictly convex on the equalities' null
   space), and the QP is skipped. Otherwise (dependent or unmet rows, no KKT point in
-  ``ACTIVE_SET_PASSES``) step 1 goes to the QP.
+  ``ACTIVE_SET_PASSES``) step 1 goes to the QP. Compiled (``opspace._native.step_one``,
+  the same algorithm on Eigen's QR) when :attr:`TaskStack.native`; the Python methods are
+  its reference (``tests/test_native_stack.py``).
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
