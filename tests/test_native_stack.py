@@ -86,8 +86,8 @@ def test_step_one_matches_the_python_closed_form(cost_kind):
 
 
 def test_step_one_refuses_what_the_python_form_refuses():
-    """Rank-deficient rows, rows not finite, lb > ub and NaN bounds: the QP decides (None)
-    both ways."""
+    """Rank-deficient rows, rows not finite, lb > ub, NaN bounds and a lower level without
+    rows: the QP decides (None) both ways."""
     st, rng = _stack(), np.random.default_rng(3)
     E = rng.normal(size=(4, N))
     E[3] = E[0]  # dependent rows
@@ -105,6 +105,10 @@ def test_step_one_refuses_what_the_python_form_refuses():
     for eq, lb, ub in cases:
         ref, _, fast, _ = _both(st, lower, eq, lb, ub)
         assert ref is None and fast is None
+    # a lower level without rows: a zero cost, which both refuse (the QP decides)
+    empty = [(_Rows(1.0), np.zeros((0, N)), np.zeros(0))]
+    ref, _, fast, _ = _both(st, empty, [(None, rng.normal(size=(3, N)), np.ones(3))], None, None)
+    assert ref is None and fast is None
 
 
 def test_lower_cost_matches_the_python_method():

@@ -113,3 +113,53 @@ def test_the_compiled_whole_step_answers_most_steps(name):
     smpc = [c for c in (ctrl, getattr(ctrl, "inner", None)) if isinstance(c, OpSpaceSMPC)]
     assert smpc, f"{name}: no op-space SMPC"
     assert smpc[0].compiled_steps >= STEPS // 5, (name, smpc[0].compiled_steps)
+
+
+def _panda_smpc(**kw):
+    """The panda_smpc scenario's plant with an op-space SMPC built here (position task)."""
+    from opspace.control.opspace_smpc import OpSpaceSMPC
+    from opspace.control.switching import Saturation
+
+    b = load_scenario("panda_smpc", []).build()
+    c = b.controller
+    x_d = c.model.position(b.plant.q) + np.array([0.05, 0.0, -0.03])
+    ctrl = OpSpaceSMPC(c.model, c.Ts, [0, 1, 2], 1.0, 20.0, 100.0, x_d,
+                       Saturation(np.full(c.n, 5.0), 0.1), **kw)
+    return b.plant, ctrl
+
+
+def test_extra_constraints_take_the_python_step():
+    """A constraint given as an extra (not by ``locked`` / ``hold_orientation``) is composed
+    by the Python step: the compiled one takes only the constraints its constructor made."""
+    from opspace.control.constraints import LockedJoints
+
+    plant, ctrl = _panda_smpc(extra_constraints=(LockedJoints([6], 7, 3.0, 2.0, priority=0),))
+    res = simulate(plant, ctrl, 0.05)
+    assert res.meta["success"] and ctrl.compiled_steps == 0
+    plant, ctrl = _panda_smpc()
+    simulate(plant, ctrl, 0.05)
+    assert ctrl.compiled_steps > 0  # the same controller without the extra: compiled
+
+
+def test_a_replaced_part_is_followed_by_the_compiled_step():
+    """The compiled core copies the switching function's gains, the null-space surface, ...:
+    a part replaced between steps rebuilds it, so the torques still equal the reference's."""
+    from opspace.control.switching import Sign
+
+    plant, ctrl = _panda_smpc()
+    log: list = []
+    fast_step = ctrl.step
+
+    def step(meas):
+        if abs(meas.t - 0.02) < 1e-9:
+            ctrl.switching, ctrl.null_space = Sign(np.full(7, 5.0)), "none"
+        ref = copy.deepcopy(ctrl)
+        tau = fast_step(meas)
+        with native.disabled():
+            tau_ref = type(ref).step(ref, meas)
+        log.append(float(np.abs(tau - tau_ref).max()) / max(1.0, float(np.abs(tau_ref).max())))
+        return tau
+
+    ctrl.step = step
+    simulate(plant, ctrl, 0.04)
+    assert ctrl.compiled_steps >= 30 and max(log) <= TOL, (ctrl.compiled_steps, max(log))

@@ -156,6 +156,9 @@ class OpSpaceSMPC(Controller):
             constraints.append(LockedJoints(self.locked, self.n, self.l1, self.l2, priority=0))
         if len(self.hold_idx):
             constraints.append(OrientationHold(self.hold_idx, self.l1, self.l2, priority=1))
+        #: the constraints this constructor made (the compiled step takes these alone)
+        self._own_constraints = tuple(constraints[len(extra_constraints):])
+        self._extra_parts = bool(extra_tasks) or bool(extra_constraints)
         bounds = [JointLimitBounds(limits)] if limits is not None else []
         # the lexicographic shortcut is the weighted optimum only if Q1 dominates Q2 Ts^2 by
         # far; otherwise, and for "factored" / "normal", the thesis's weighted problem
@@ -345,12 +348,28 @@ class OpSpaceSMPC(Controller):
         twin = self.model._native_twin()
         if twin is None:
             return None
-        key = (twin, ch_core)
-        if self._core_key is not None and self._core_key[0] is twin \
-                and self._core_key[1] is ch_core:
-            return self._core
-        self._core, self._core_key = self._build_core(twin, ch_core), key
+        key = self._core_signature(twin, ch_core)
+        if key != self._core_key:  # first use, or a part the core copied has changed
+            self._core, self._core_key = self._build_core(twin, ch_core), key
         return self._core
+
+    def _core_signature(self, twin, ch_core) -> tuple:
+        """What :meth:`_build_core` copies, compared at every step: the compiled core is
+        rebuilt when any of it is replaced (another switching function or gain array, null
+        space surface, friction compensation, R_ref, limits, task or constraint, a changed
+        n_scale ...), so the compiled step follows the controller as the Python step does.
+        Arrays are compared by identity: change the switching function's gains, R_ref or the
+        limits by assigning new arrays, not in place (the gains, target and impedance the
+        step reads, ``M, D, K, x_d``, are passed at every step and may change in place)."""
+        sw, st = self.switching, self.stack
+        return (id(twin), id(ch_core), id(sw), id(getattr(sw, "K", None)),
+                id(getattr(sw, "delta", None)), id(getattr(sw, "k1", None)),
+                id(getattr(sw, "k2", None)), id(getattr(sw, "w", None)),
+                getattr(sw, "Ts", None), self.null_space, self.ismc, self.use_wrench,
+                id(self.friction_compensation), self.model.n_scale, id(self.model.R_ref),
+                id(self.limits), self.l1, self.l2, id(self.idx), id(self.locked),
+                id(self.hold_idx), self.d, *map(id, st.constraints), *map(id, st.tasks),
+                st.tasks[-1].weight)
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -371,9 +390,19 @@ class OpSpaceSMPC(Controller):
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
                 and imp.M is self.M and imp.D is self.D and imp.K is self.K):
             return None
+        if self._extra_parts or tuple(st.constraints) != self._own_constraints:
+            return None  # extra tasks or constraints: the Python step composes them
         kinds = [type(c) for c in st.constraints]
         if kinds not in ([], [_Locked], [_Hold], [_Locked, _Hold]):
             return None
+        for c in st.constraints:
+            mine = c.joints if type(c) is _Locked else c.angles
+            if not np.array_equal(mine, self.locked if type(c) is _Locked else self.hold_idx):
+                return None
+        if not (np.all((self.idx >= 0) & (self.idx < 6)) and np.all(self.locked >= 0)
+                and np.all(self.locked < n) and np.all(self.hold_idx >= 0)
+                and np.all(self.hold_idx < 3)):
+            return None  # (negative indices: numpy's, not the compiled step's)
         if any((c.l1, c.l2) != (self.l1, self.l2) for c in st.constraints):
             return None
         if any(c.priority != imp.priority for c in st.constraints if type(c) is _Hold):
@@ -436,6 +465,9 @@ class OpSpaceSMPC(Controller):
         """One step by the compiled core; None (nothing changed) where it hands the step
         back (step 1 needs the QP, or ``J J^T`` is singular)."""
         n, m = self.n, self.m
+        for a in (self.x_d, self.M, self.D, self.K):  # what the Python step would broadcast
+            if type(a) is not np.ndarray or a.shape != (m,) or a.dtype != np.float64:
+                return None
         first = self._first
         if self._dx_prev is None:
             self._dx_prev, self._h_prev = np.zeros(m), np.zeros(m)

@@ -215,6 +215,10 @@ class TaskStack:
             cost = self._lower_cost(lower) if lower else None
             return self._equality_optimum(cost, eq_rows, lb, ub)
         n = self.n
+        if lower and not sum(len(b) for _, _, b in lower):
+            # lower levels without rows: a zero cost, which the Python form's solve refuses
+            cost = self._lower_cost(lower)
+            return self._equality_optimum(cost, eq_rows, lb, ub)
         if lower:
             A_low = lower[0][1] if len(lower) == 1 else np.vstack([A for _, A, _ in lower])
             b_low = lower[0][2] if len(lower) == 1 else np.concatenate([b for _, _, b in lower])
