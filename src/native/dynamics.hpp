@@ -37,6 +37,12 @@ inline pinocchio::JointModel joint_of(const std::string &kind, const Eigen::Vect
                               "or prismatic joints only");
 }
 
+/// The Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation (opspace.rotations.euler_zyx).
+inline Eigen::Vector3d euler_zyx(const Eigen::Matrix3d &Rr) {
+  const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
+  return Eigen::Vector3d(std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0)));
+}
+
 /// Pinocchio model and data of the arm; n = nq = nv.
 struct Dynamics {
   pinocchio::Model model;
@@ -150,9 +156,7 @@ struct Dynamics {
     if (JA.rows() != 3 || JA.cols() != n)
       throw std::invalid_argument("Dynamics.task_kinematics: JA (3, n)");
     kinematics(q, v, p, R, J, Jd_qd);
-    const Eigen::Matrix3d Rr = Rref.transpose() * R;
-    const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
-    theta << std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0));
+    theta = euler_zyx(Rref.transpose() * R);
     const double cp = std::cos(theta[1]), sp = std::sin(theta[1]);
     const double cy = std::cos(theta[2]), sy = std::sin(theta[2]);
     E << cy * cp, -sy, 0.0, sy * cp, cy, 0.0, -sp, 0.0, 1.0;
@@ -185,11 +189,8 @@ struct Dynamics {
     Eigen::Vector3d p;
     RowMat3 R;
     placement(q, p, R);
-    const Eigen::Matrix3d Rr = Rref.transpose() * R;
     x.head<3>() = p;
-    x[3] = std::atan2(Rr(2, 1), Rr(2, 2));
-    x[4] = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
-    x[5] = std::atan2(Rr(1, 0), Rr(0, 0));
+    x.tail<3>() = euler_zyx(Rref.transpose() * R);
   }
 
   /// Inverse dynamics tau = B qdd + C qd + g [N m], (n,).

@@ -21,6 +21,9 @@ struct Tableau {
   Vec m, alpha;  // (stages,)
 };
 
+/// np.sign of a float: -1, 0 (of its sign) or 1; NaN stays NaN.
+inline double np_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : v); }
+
 /// Joint friction, eq. (4.20), per joint (opspace.plant.friction.FrictionModel).
 struct Friction {
   Vec qd_th, band_slope, tc, dts, kv, eta, q0, neg_a, dslope;  // dslope = -(ts - tc) a
@@ -40,8 +43,7 @@ struct Friction {
         t = band_slope[i] * v;
       } else {
         const double e = std::exp(neg_a[i] * std::abs(v));
-        const double sgn = v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : v);
-        t = (tc[i] + dts[i] * e) * sgn + kv[i] * v;
+        t = (tc[i] + dts[i] * e) * np_sign(v) + kv[i] * v;
       }
       out[i] = t + eta[i] * (q[i] + q0[i]);
     }

@@ -67,25 +67,25 @@ struct SMPCCore {
   void set_channel(ChannelCore &ch) { channel = &ch; }
   void clear_channel() { channel = nullptr; }
 
-  /// The selected task coordinates of the pose (p, Euler angles of Rref^T R) (m,).
-  Vec select(const Eigen::Vector3d &p, const Eigen::Vector3d &theta) const {
+  /// The selected task coordinates (m,) of a pose (x, y, z, roll, pitch, yaw) (6,).
+  Vec select(const Eigen::Matrix<double, 6, 1> &pose) const {
     Vec x(m);
-    for (int j = 0; j < m; ++j) x[j] = idx[j] < 3 ? p[idx[j]] : theta[idx[j] - 3];
+    for (int j = 0; j < m; ++j) x[j] = pose[idx[j]];
     return x;
   }
 
-  static Eigen::Vector3d euler(const Eigen::Matrix3d &Rr) {
-    const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
-    return Eigen::Vector3d(std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0)));
-  }
-
-  /// OpSpaceSMPC._x_of: the task coordinates at q (m,).
+  /// OpSpaceSMPC._x_of: the task coordinates at q (m,) (RobotModel.position or .pose).
   Vec x_of(const Vec &q) {
-    Eigen::Vector3d p;
-    RowMat3 R;
-    dyn->placement(q, p, R);
-    if (position_only) return select(p, Eigen::Vector3d::Zero());
-    return select(p, euler(Rref.transpose() * Eigen::Matrix3d(R)));
+    Eigen::Matrix<double, 6, 1> pose = Eigen::Matrix<double, 6, 1>::Zero();
+    if (position_only) {
+      Eigen::Vector3d p;
+      RowMat3 R;
+      dyn->placement(q, p, R);
+      pose.head<3>() = p;
+    } else {
+      dyn->pose(q, RowMat3(Rref), pose);
+    }
+    return select(pose);
   }
 
   /// OpSpaceSMPC._dx: x - x_d with the angle rows wrapped.
@@ -140,11 +140,13 @@ struct SMPCCore {
     RowMat J6(6, n), JA(3, n);
     Eigen::Matrix<double, 6, 1> Jd6;
     dyn->task_kinematics(q, qd, RowMat3(Rref), p, R, theta, J6, Jd6, JA, JdA_qd, E);
-    Vec x(m), Jd_qd(m);
+    Eigen::Matrix<double, 6, 1> pose;
+    pose << p, theta;
+    const Vec x = select(pose);
+    Vec Jd_qd(m);
     Mat J(m, n);
     for (int j = 0; j < m; ++j) {
       const int i = idx[j];
-      x[j] = i < 3 ? p[i] : theta[i - 3];
       Jd_qd[j] = i < 3 ? Jd6[i] : JdA_qd[i - 3];
       J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
     }
@@ -227,8 +229,7 @@ struct SMPCCore {
     switch (switching) {
       case SW_NONE: v_smc.setZero(); break;
       case SW_SIGN:
-        for (int i = 0; i < n; ++i)
-          v_smc[i] = -sw_K[i] * (sigma[i] > 0 ? 1.0 : (sigma[i] < 0 ? -1.0 : sigma[i]));
+        for (int i = 0; i < n; ++i) v_smc[i] = -sw_K[i] * np_sign(sigma[i]);
         break;
       case SW_SATURATION:
         for (int i = 0; i < n; ++i)
@@ -242,9 +243,8 @@ struct SMPCCore {
         if (has_fprev && dt != Ts) sw_w = Vec(sw_w) - (dt - Ts) * sw_k2.cwiseProduct(Vec(sw_fprev));
         Vec f(n);
         for (int i = 0; i < n; ++i)
-          f[i] = switching == SW_SMOOTH_STA
-                     ? sigma[i] / (sta_delta + std::abs(sigma[i]))
-                     : (sigma[i] > 0 ? 1.0 : (sigma[i] < 0 ? -1.0 : sigma[i]));
+          f[i] = switching == SW_SMOOTH_STA ? sigma[i] / (sta_delta + std::abs(sigma[i]))
+                                            : np_sign(sigma[i]);
         for (int i = 0; i < n; ++i) v_smc[i] = -sw_k1[i] * std::sqrt(std::abs(sigma[i])) * f[i] + sw_w[i];
         sw_w = Vec(sw_w) - Ts * sw_k2.cwiseProduct(f);
         sw_fprev = f;

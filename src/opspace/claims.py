@@ -674,17 +674,13 @@ def reference_path_run(name: str):
     """``(result, metrics)`` of a catalogue scenario with every compiled part of the control
     step off (:func:`opspace.native.disabled`: the Python reference), cached."""
     from . import native
-    from .metrics import compute_metrics
-    from .scenario import load_scenario
-    from .simulate import simulate
+    from .simulate import run_scenario
 
     key = ("python-reference", name)
     if key not in _RUNS:
-        sc = load_scenario(name, [])
-        b = sc.build()
         with native.disabled():
-            res = simulate(b.plant, b.controller, sc.data["duration"], impedance=b.impedance)
-        _RUNS[key] = (res, compute_metrics(res))
+            res, _ = run_scenario(name)
+        _RUNS[key] = (res, res.meta["metrics"])
     return _RUNS[key]
 
 

@@ -158,7 +158,6 @@ class OpSpaceSMPC(Controller):
             constraints.append(OrientationHold(self.hold_idx, self.l1, self.l2, priority=1))
         #: the constraints this constructor made (the compiled step takes these alone)
         self._own_constraints = tuple(constraints[len(extra_constraints):])
-        self._extra_parts = bool(extra_tasks) or bool(extra_constraints)
         bounds = [JointLimitBounds(limits)] if limits is not None else []
         # the lexicographic shortcut is the weighted optimum only if Q1 dominates Q2 Ts^2 by
         # far; otherwise, and for "factored" / "normal", the thesis's weighted problem
@@ -390,12 +389,9 @@ class OpSpaceSMPC(Controller):
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
                 and imp.M is self.M and imp.D is self.D and imp.K is self.K):
             return None
-        if self._extra_parts or tuple(st.constraints) != self._own_constraints:
-            return None  # extra tasks or constraints: the Python step composes them
-        kinds = [type(c) for c in st.constraints]
-        if kinds not in ([], [_Locked], [_Hold], [_Locked, _Hold]):
-            return None
-        for c in st.constraints:
+        if tuple(st.constraints) != self._own_constraints:
+            return None  # extra constraints (extra tasks: above): the Python step composes them
+        for c in st.constraints:  # (its own LockedJoints, OrientationHold: changed since?)
             mine = c.joints if type(c) is _Locked else c.angles
             if not np.array_equal(mine, self.locked if type(c) is _Locked else self.hold_idx):
                 return None
@@ -501,12 +497,7 @@ class OpSpaceSMPC(Controller):
         if not ok:
             return None
         self.compiled_steps += 1
-        # the task stack's bookkeeping of a closed-form answer (TaskStack.solve, _done)
-        st.closed_hits += 1
-        st.active_hits += bool(na)
-        st.active = tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
-                          for a in st._active_out[:na])
-        st.relaxed, st.fallback = (), False
+        st.closed_form_answered(meas.t, v_eq, na)
         self._fallback = False
         if sta:
             sw._f_prev = fprev

@@ -234,10 +234,24 @@ class TaskStack:
             self._empty if ub is None else ub, self.ACTIVE_SET_PASSES, self.KKT_TOL,
             self.INFEASIBLE_MARGIN, v, self._active_out)
         if status == 1:
-            self.active = tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
-                                for a in self._active_out[:na])
+            self.active = self._active_bounds(na)
             return v
         return self.INFEASIBLE if status == 2 else None
+
+    def _active_bounds(self, na: int) -> tuple:
+        """The compiled step 1's active bounds (``_active_out``, +-(joint + 1), + upper) as
+        ``self.active`` holds them: ``((joint, "lower"|"upper"), ...)``."""
+        return tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
+                     for a in self._active_out[:na])
+
+    def closed_form_answered(self, t: float, x: np.ndarray, na: int) -> np.ndarray:
+        """The bookkeeping of :meth:`solve` for a step 1 answered in closed form outside it
+        (the op-space SMPC's compiled step): the counters, the ``na`` active bounds in
+        ``_active_out``, and :meth:`_done` with no row given way. Returns ``x``."""
+        self.closed_hits += 1
+        self.active_hits += bool(na)
+        self.active = self._active_bounds(na)
+        return self._done(t, x, (), False)
 
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
