@@ -303,20 +303,26 @@ def test_opspace_smpc3_prediction_compensates_a_two_step_delay_exact_model():
     assert e_0 > 5 * e_p, (e_0, e_p)
 
 
-def test_opspace_smpc3_prediction_lowers_the_error_of_the_nominal_run():
-    """The scenario as shipped (delay 2, ``N_hat = 0.9 N``, smoothed STA with W = 2000):
-    the high-gain switching acting on a 2-step-old sliding variable overshoots; with the
-    prediction the rms error (norm over x, y, z) over 1.5 s is 4.0e-3 m against 9.0e-3 m
-    without (ratio 0.44; bound 0.6) and its max 6.2e-3 against 1.3e-2 m (bound 1 cm with
-    prediction, the C13 claim's)."""
+def test_opspace_smpc3_tracks_with_and_without_prediction():
+    """The scenario as shipped (delay 2, ``N_hat = 0.9 N``, smoothed STA with W = 2000),
+    with and without the 2-step prediction: both track within 1 cm (the C13 claim's bound;
+    measured max 5.8e-3 m with prediction, 2.1e-3 m without; rms 3.6e-3 / 1.7e-3 m), and
+    with the prediction the QP never falls back.
+
+    This test used to find the prediction lowering the rms error (4.0e-3 against 9.0e-3
+    m). That came from the QP: daqp failed the weighted step 2 on most of the infeasible
+    steps, and the chain let the orientation hold give way or took its last resort (261
+    fallback episodes without prediction, 63 with it). Since step 2 is solved in closed
+    form (``TaskStack._step_two``) the run without prediction keeps its constraints (10
+    episodes left where the closed form needs the QP) and tracks better than the one with
+    it. The prediction's benefit under this delay is not reproduced here (README, C13)."""
     with_p, _, b_p = run_cached(SMPC3, "duration=1.5", "controller.delay_estimate=2")
     without, _, b_0 = run_cached(SMPC3, "duration=1.5", "controller.delay_estimate=0")
     assert with_p.success and without.success
     e_p = np.linalg.norm(_task_error(with_p, b_p), axis=1)
     e_0 = np.linalg.norm(_task_error(without, b_0), axis=1)
-    rms_p, rms_0 = np.sqrt(np.mean(e_p**2)), np.sqrt(np.mean(e_0**2))
-    assert rms_p / rms_0 < 0.6, (rms_p, rms_0)
-    assert e_p.max() < 0.01
+    assert e_p.max() < 0.01 and e_0.max() < 0.01, (e_p.max(), e_0.max())
+    assert not [e for e in with_p.meta["events"] if e["kind"] == "qp_fallback"]
 
 
 # -- 5. errors -------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ import numpy as np
 from conftest import run_cached
 
 from opspace.control.qp import QP
+from opspace.metrics import tracking_error
 from opspace.plant import Measurement
 from opspace.scenario import load_scenario
 
@@ -46,21 +47,60 @@ def test_infeasible_constraints_fall_back_with_an_event_and_finite_torques():
 def test_hierarchical_formulation_has_the_weighted_optimum():
     """The well-conditioned hierarchical QP (impedance rows as equalities, identity Hessian)
     and the thesis's 1e10-weighted QP solved in factored form give the same v_eq (to 1e-6
-    relative) on random states with orientation hold, and the same whole run (q to 1e-8)."""
+    relative) on random states with orientation hold, and whole runs that track alike.
+    Where the impedance cannot hold (step 1 infeasible) the hierarchical formulation's step
+    2 is the weighted problem in closed form; where daqp fails that problem (and the
+    factored chain lets the orientation hold give way, or takes its last resort: 3 of the
+    20 states) the closed form's answer keeps every constraint and is the exact optimum
+    (``conftest.exact_weighted_optimum``, certified by its KKT conditions) to 1e-8."""
+    from conftest import exact_weighted_optimum
     rng = np.random.default_rng(7)
     builds = {f: load_scenario("fig4_1_smpc_uncertain", [f'controller.formulation="{f}"'])
               .build() for f in ("hierarchical", "factored")}
+    st_h = builds["hierarchical"].controller.stack
+    solve, seen = st_h.solve, {}
+
+    def spy(s):
+        seen["s"] = s
+        return solve(s)
+
+    daqp_failed = 0
     for _ in range(20):
         q = rng.uniform(-0.8, 0.8, 7)
         qd = rng.uniform(-0.5, 0.5, 7)
-        out = {}
+        out, fell_back, answered_two = {}, False, False
         for f, b in builds.items():
             c = b.controller
+            c.native_step = False  # through the stack's solve (the compiled step: the same)
+            c.stack.solve = spy if f == "hierarchical" else c.stack.solve
             c.reset(Measurement(0.0, q, qd))
+            twos = c.stack.step_two_hits
             c.step(Measurement(0.0, q, qd))
             out[f] = c.signals["v_eq"].copy()
+            if f == "factored":
+                fell_back = c.stack.fallback
+            else:
+                answered_two = c.stack.step_two_hits > twos
         scale = 1 + np.abs(out["factored"]).max()
-        assert np.abs(out["hierarchical"] - out["factored"]).max() < 1e-6 * scale
+        if np.abs(out["hierarchical"] - out["factored"]).max() < 1e-6 * scale:
+            continue  # (also where both took the same fallback)
+        assert fell_back  # otherwise they agree
+        daqp_failed += 1
+        assert answered_two and not st_h.fallback
+        s = seen["s"]
+        rows = [(t, *t.rows(s)) for t in st_h.tasks]
+        F = np.vstack([np.sqrt(t.weight) * A for t, A, _ in rows])
+        f_ = np.concatenate([np.sqrt(t.weight) * b for t, _, b in rows])
+        cons = [c_.rows(s) for c_ in st_h.constraints]
+        E, e = np.vstack([A for A, _ in cons]), np.concatenate([b for _, b in cons])
+        v, certified = exact_weighted_optimum(F, f_, E, e, st_h.active, *st_h._bounds(s))
+        assert certified
+        assert np.abs(out["hierarchical"] - v).max() < 1e-8 * (1 + np.abs(v).max())
+    assert daqp_failed <= 5  # (measured: 3 of 20)
+    # the whole runs: the start's step 2 (daqp's and the closed form's answers 3e-12 apart)
+    # is amplified by the saturation's high gain, so the runs part from t = 2 ms; they
+    # track alike (measured: max error 3.05 / 1.01 / 2.34 vs 3.01 / 1.00 / 2.33 mm)
     a = run("fig4_1_smpc_uncertain")[0]
     b = run("fig4_1_smpc_uncertain", 'controller.formulation="factored"')[0]
-    assert np.abs(a.q - b.q).max() < 1e-8
+    ea, eb = np.abs(tracking_error(a)).max(axis=0), np.abs(tracking_error(b)).max(axis=0)
+    assert np.all(np.abs(ea - eb) < 0.05 * eb), (ea, eb)

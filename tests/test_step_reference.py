@@ -14,7 +14,8 @@ scenario's run (150 periods) each stack's solve is evaluated both ways on the sa
   reference to 1e-10 (relative to ``max(1, |v|)``): for the clip, the QP chain through daqp
   (exact there); for step 1, the same equality-constrained problem solved by SciPy's SVD
   null space and least squares (``scipy.linalg.null_space``, ``lstsq``), a different
-  algorithm;
+  algorithm, and where the two part by more than 1e-10, in exact rational arithmetic
+  (:func:`_exact_step_one`), the arbiter;
 * the QP chain (``closed_form = False``, the code path the closed forms replace) must agree
   with it to daqp's own accuracy, 1e-8: daqp meets the rows to ~1e-11 absolute (measured:
   4e-12 to 7e-12 where the QR solution meets them to 2e-15), which through ``cond(E)`` up to
@@ -22,7 +23,14 @@ scenario's run (150 periods) each stack's solve is evaluated both ways on the sa
 * both give the same relaxation state (``relaxed``, ``fallback``);
 * where the closed form proved step 1 infeasible (its QP skipped), the QP chain's step 1
   failed as well: both answer by the later steps, with the impedance (or a constraint)
-  giving way, and agree.
+  giving way, and agree;
+* where step 2 then answered in closed form (``TaskStack._step_two``), its active set is
+  certified as the weighted optimum's by the KKT conditions in exact rational arithmetic;
+  where the problem is well conditioned in double precision (:func:`_exact_step_two`) its
+  ``v`` equals that exact optimum to 1e-10, and daqp's factored weighted QP to 1e-8 unless
+  daqp failed it (and let a constraint give way: the QP chain's fallback, not an answer of
+  the same problem). Ill-conditioned steps (a direction of the answer set by rounding)
+  must stay the exception.
 
 Why not compare the torques of two whole runs: a switching function (sign, super-twisting)
 turns a 1e-15 difference of ``sigma`` near zero into a different sign, so two runs of exactly
@@ -35,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from conftest import exact_weighted_optimum
 
 from opspace.control.opspace_smpc import OpSpaceSMPC
 from opspace.control.stack import TaskStack
@@ -111,18 +120,83 @@ def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
     return v
 
 
-def _compare(st: TaskStack, log: list):
+def _exact_step_one(st: TaskStack, s) -> np.ndarray:
+    """Step 1's minimiser in exact rational arithmetic (``conftest.exact_weighted_optimum``
+    on the lower levels' factor, the equalities plus the active bounds), certified by its
+    KKT conditions: the arbiter where the closed form and SciPy's SVD solution part by more
+    than 1e-10 (measured: SciPy's off by 1.9e-10 on fig5_13_smpc3 at cond(E) = 4.4e3, the
+    closed form by 4e-12)."""
+    rows = [(t, *t.rows(s)) for t in st.tasks]
+    top = st.tasks[0].priority
+    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
+    lower = [r for r in rows if r[0].priority != top]
+    if lower:
+        w = [np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),)))
+             for t, _, b in lower]
+        F = np.vstack([wi[:, None] * A for wi, (_, A, _) in zip(w, lower, strict=True)])
+        f = np.concatenate([wi * b for wi, (_, _, b) in zip(w, lower, strict=True)])
+    else:  # the regularisation 1/2 ||v||^2
+        F, f = np.eye(st.n), np.zeros(st.n)
+    E = np.vstack([A for _, A, _ in eq])
+    e = np.concatenate([b for _, _, b in eq])
+    lb, ub = st._bounds(s)
+    v, certified = exact_weighted_optimum(F, f, E, e, st.active, lb, ub)
+    assert certified, f"step 1's active set {st.active} is not the optimum's at t = {s.t}"
+    return v
+
+
+def _exact_step_two(st: TaskStack, s) -> tuple[np.ndarray, bool]:
+    """Step 2's weighted optimum on the active set the closed form found, in exact rational
+    arithmetic (``conftest.exact_weighted_optimum``), certified there by its KKT conditions;
+    and whether the problem is well conditioned in double precision: the exact optimum of
+    the rows rounded once more (each entry of ``F`` moved, in a fixed pattern of signs, by
+    one unit in the last place of its row's largest entry: the size of the rounding in
+    computing the rows) stays within 1e-12 of it. (Where the impedance gives way with a
+    residual of ~10 while its rows have a direction of almost no weight (a wrist joint that
+    does not move the point), the 1e10 weight couples the rounding of those rows, 1e-17,
+    into the light velocity task's decision: that direction of the weighted optimum is set
+    by rounding, and no two implementations agree on it.)"""
+    rows = [(t, *t.rows(s)) for t in st.tasks]
+    w = [np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),)))
+         for t, _, b in rows]
+    F = np.vstack([wi[:, None] * A for wi, (_, A, _) in zip(w, rows, strict=True)])
+    f = np.concatenate([wi * b for wi, (_, _, b) in zip(w, rows, strict=True)])
+    cons = [c.rows(s) for c in st.constraints]
+    E = np.vstack([A for A, _ in cons]) if cons else np.zeros((0, st.n))
+    e = np.concatenate([b for _, b in cons]) if cons else np.zeros(0)
+    lb, ub = st._bounds(s)
+    v, certified = exact_weighted_optimum(F, f, E, e, st.active, lb, ub)
+    assert certified, f"step 2's active set {st.active} is not the optimum's at t = {s.t}"
+    signs = np.where(np.arange(F.size).reshape(F.shape) % 3 == 0, 1.0, -1.0)
+    Fp = F + signs * np.spacing(np.abs(F).max(axis=1, keepdims=True))
+    vp, _ = exact_weighted_optimum(Fp, f, E, e, st.active, lb, ub)
+    scale = max(1.0, float(np.abs(v).max()))
+    return v, float(np.abs(vp - v).max()) <= 1e-12 * scale
+
+
+def _compare(st: TaskStack, log: list, ill: list | None = None):
     """Wrap ``st.solve``: both paths on the same rows, the fast one's answer returned."""
     solve = st.solve
+    ill = [] if ill is None else ill
 
     def both(s):
         st.closed_form = False
         x_qp = solve(s)
         ref_state = (st.relaxed, st.fallback)
         st.closed_form = True
-        hits, skips = st.closed_hits, st.infeasible_hits
+        hits, skips, twos = st.closed_hits, st.infeasible_hits, st.step_two_hits
         x = solve(s)
-        if st.infeasible_hits > skips:  # step 1 proved infeasible: its QP skipped
+        if st.step_two_hits > twos:  # step 1 proved infeasible, step 2 in closed form
+            exact, well = _exact_step_two(st, s)
+            scale = max(1.0, float(np.abs(exact).max()))
+            # daqp failed the weighted QP the closed form solved (certified above) and let
+            # a constraint give way: nothing of daqp's to compare with
+            qp_failed = ref_state[1] and not st.fallback
+            ill.append(not well)
+            log.append((float(np.abs(x - exact).max()) / scale if well else 0.0,
+                        0.0 if qp_failed or not well else float(np.abs(x - x_qp).max()) / scale,
+                        qp_failed or ref_state == (st.relaxed, st.fallback), s.t))
+        elif st.infeasible_hits > skips:  # step 1 proved infeasible: its QP skipped
             scale = max(1.0, float(np.abs(x_qp).max()))
             # the QP chain's step 1 failed too: it answered by step 2 or later, where the
             # impedance gives way (or a constraint does), and so did the fast path
@@ -132,6 +206,9 @@ def _compare(st: TaskStack, log: list):
         elif st.closed_hits > hits:
             exact = x_qp if st.clip_form else _svd_equality_optimum(st, s)
             scale = max(1.0, float(np.abs(exact).max()))
+            if not st.clip_form and float(np.abs(x - exact).max()) > TOL * scale:
+                exact = _exact_step_one(st, s)  # SciPy's SVD is off, or the closed form
+                scale = max(1.0, float(np.abs(exact).max()))
             log.append((float(np.abs(x - exact).max()) / scale,
                         float(np.abs(x - x_qp).max()) / scale,
                         ref_state == (st.relaxed, st.fallback), s.t))
@@ -145,8 +222,9 @@ def test_fast_step_matches_the_reference_step(name):
     sc = load_scenario(name, [])
     b = sc.build()
     log: list = []
+    ill: list = []  # per closed-form step 2: ill conditioned in double precision
     for st in _stacks(b.controller):
-        _compare(st, log)
+        _compare(st, log, ill)
     res = simulate(b.plant, b.controller, STEPS * sc.data["Ts"])
     assert res.meta["success"], res.meta.get("message")
     if not log:
@@ -155,6 +233,9 @@ def test_fast_step_matches_the_reference_step(name):
     assert err.max() <= TOL, f"{name}: fast vs reference {err.max():.3g} at t = {t[err.argmax()]}"
     assert err_qp.max() <= TOL_QP, f"{name}: fast vs the QP chain {err_qp.max():.3g}"
     assert same.all(), f"{name}: relaxation state differs at t = {t[~same][0]}"
+    # the steps set by rounding are the exception (measured: 1 of 34 on contact_collision,
+    # 1 of 20 on contact_wiping, none on the 16 other scenarios with a closed-form step 2)
+    assert sum(ill) <= max(2, len(ill) // 4), f"{name}: {sum(ill)} of {len(ill)} ill conditioned"
 
 
 @pytest.mark.parametrize("name", ["fig3_4_predictive_smc", "yumi_f2_smpc_fl", "panda_smpc",
@@ -174,13 +255,16 @@ def test_the_closed_forms_answer_in_the_runs_compared(name):
 def test_the_active_set_and_the_infeasibility_proof_answer_somewhere():
     """Bounds held active and step 1 proved infeasible both occur on the runs above (the
     comparison covers them, not only the free case): fig4_14_smpc_friction holds joint-limit
-    bounds active; the default proves step 1 infeasible on some steps."""
+    bounds active; the default proves step 1 infeasible on some steps, and answers step 2
+    in closed form there."""
     counts = {}
     for name in ("fig4_14_smpc_friction", "yumi_f2_smpc_fl"):
         sc = load_scenario(name, [])
         b = sc.build()
         simulate(b.plant, b.controller, 1.0)
         sts = _stacks(b.controller)
-        counts[name] = (sum(st.active_hits for st in sts), sum(st.infeasible_hits for st in sts))
+        counts[name] = (sum(st.active_hits for st in sts), sum(st.infeasible_hits for st in sts),
+                        sum(st.step_two_hits for st in sts))
     assert counts["fig4_14_smpc_friction"][0] >= 10, counts
     assert counts["yumi_f2_smpc_fl"][1] >= 10, counts
+    assert counts["yumi_f2_smpc_fl"][2] >= 10, counts  # ... and step 2 answered in closed form

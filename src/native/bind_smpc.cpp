@@ -22,6 +22,7 @@ void bind_smpc(nb::module_ &m) {
       .def_rw("idx", &SMPCCore::idx)
       .def_rw("position_only", &SMPCCore::position_only)
       .def_rw("Rref", &SMPCCore::Rref)
+      .def_rw("Q1", &SMPCCore::Q1)
       .def_rw("Q2", &SMPCCore::Q2)
       .def_rw("pA", &SMPCCore::pA)
       .def_rw("pBv", &SMPCCore::pBv)
@@ -55,6 +56,7 @@ void bind_smpc(nb::module_ &m) {
       .def_rw("fc", &SMPCCore::fc)
       .def_rw("n_scale", &SMPCCore::n_scale)
       .def("step", &SMPCCore::step,
-           "OpSpaceSMPC._step compiled: (1, active bounds) when it answered, (0, 0) when "
-           "the Python step must (nothing changed).");
+           "OpSpaceSMPC._step compiled: (code, active bounds) when it answered (code 1: "
+           "step 1; 2: step 2, the impedance gave way; 3: step 2, it held), (0, 0) when the "
+           "Python step must (nothing changed).");
 }

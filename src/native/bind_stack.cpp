@@ -48,6 +48,39 @@ void bind_stack(nb::module_ &m) {
         "(status 0 QP / 1 solved / 2 infeasible, number of active bounds); v into v_out, the "
         "active bounds as +-(joint + 1) (+ upper) into active_out. Empty A_low: no lower "
         "level; empty lb, ub: no bounds.");
+  m.def("step_two",
+        [](const SMat &F, const SVec &f, const SMat &E, const SVec &e, const SVec &lb,
+           const SVec &ub, int passes, double kkt_tol, double infeasible_margin,
+           Eigen::Ref<SVec> v_out, Eigen::Ref<IVec> active_out) {
+          StackCore core;
+          core.n = static_cast<int>(F.cols());
+          core.passes = passes;
+          core.kkt_tol = kkt_tol;
+          core.infeasible_margin = infeasible_margin;
+          if (v_out.size() != core.n || active_out.size() < core.n)
+            throw std::invalid_argument("step_two: v_out (n,) and active_out (>= n,)");
+          if (f.size() != F.rows() || (E.rows() > 0 && E.cols() != core.n) ||
+              e.size() != E.rows())
+            throw std::invalid_argument("step_two: F (p, n), f (p,), E (k, n), e (k,)");
+          const bool has_bounds = lb.size() > 0;
+          if (has_bounds && (lb.size() != core.n || ub.size() != core.n))
+            throw std::invalid_argument("step_two: lb, ub (n,) or both empty");
+          SVec v;
+          std::vector<int> active;
+          const SMat E_ = E.rows() > 0 ? E : SMat(0, core.n);
+          const int status = core.equality_optimum(nullptr, nullptr, E_, e,
+                                                   has_bounds ? &lb : nullptr,
+                                                   has_bounds ? &ub : nullptr, v, active, &F, &f);
+          if (status == STEP1_SOLVED) v_out = v;
+          for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
+          return std::make_pair(status, static_cast<int>(active.size()));
+        },
+        nb::arg("F"), nb::arg("f"), nb::arg("E"), nb::arg("e"), nb::arg("lb"), nb::arg("ub"),
+        nb::arg("passes"), nb::arg("kkt_tol"), nb::arg("infeasible_margin"), nb::arg("v_out"),
+        nb::arg("active_out"),
+        "TaskStack._step_two: the weighted problem min 1/2 ||F v - f||^2, E v = e, bounds, "
+        "by _equality_optimum on its factor: (status 0 QP / 1 solved / 2 infeasible, number "
+        "of active bounds); E may have no rows; empty lb, ub: no bounds.");
   m.def("lower_cost", [](const SMat &A, const SVec &b, const SVec &w) {
           SMat H;
           SVec g;

@@ -5,7 +5,8 @@
 // limits' bounds, step 1 of the task stack in closed form (stack_core.hpp), the sliding
 // variable with its null-space surface, the switching function, and the torque (the belief's
 // inverse dynamics with its friction compensation, or the filtered channel's step,
-// channel_core.hpp). All or nothing: where step 1 needs the QP (or J J^T is singular) it
+// channel_core.hpp). Where step 1 is proved infeasible, step 2 (the weighted problem) in
+// closed form too. All or nothing: where a step needs the QP (or J J^T is singular) it
 // returns 0 having changed nothing, and the Python step runs instead. The state lives in
 // the caller's numpy arrays. OpSpaceSMPC._step with native_step = False (and every compiled
 // part off) is the reference (tests/test_native_step.py).
@@ -44,6 +45,7 @@ struct SMPCCore {
   IVec idx;                 // task coordinates, indices into (x, y, z, roll, pitch, yaw)
   bool position_only = true;
   Eigen::Matrix3d Rref = Eigen::Matrix3d::Identity();
+  double Q1 = 1e10;         // the impedance task's weight (the top level; step 2)
   double Q2 = 1.0;          // the joint-velocity task's weight (the lower level)
   Mat pA;                   // the predictor's chain (2, 2) and input column (2,)
   Vec pBv;
@@ -97,8 +99,9 @@ struct SMPCCore {
     return dx;
   }
 
-  /// One step. Returns (1, number of active bounds) when it answered (the state arrays
-  /// advanced, the outputs written), (0, 0) when the Python step must (nothing changed).
+  /// One step. Returns (code, number of active bounds) when it answered (the state arrays
+  /// advanced, the outputs written): code 1 by step 1, 2 by step 2 with the impedance given
+  /// way, 3 by step 2 with it held; (0, 0) when the Python step must (nothing changed).
   std::pair<int, int> step(
       const Vec &meas_q, const Vec &meas_qd, double dt, bool has_h, const Vec &h6,
       const Vec &x_d, const Vec &M, const Vec &D, const Vec &K, const Vec &theta0,
@@ -193,9 +196,34 @@ struct SMPCCore {
     SVec v_eq;
     std::vector<int> active;
     stack.n = n;
-    const int status = stack.equality_optimum(&H, &g, Eq, e, has_limits ? &lb : nullptr,
-                                              has_limits ? &ub : nullptr, v_eq, active);
-    if (status != STEP1_SOLVED) return {0, 0};
+    int status = stack.equality_optimum(&H, &g, Eq, e, has_limits ? &lb : nullptr,
+                                        has_limits ? &ub : nullptr, v_eq, active);
+    int answered = 1;  // 1: step 1; 2: step 2, the impedance gave way; 3: step 2, it held
+    if (status == STEP1_INFEASIBLE) {
+      // step 2 (TaskStack._step_two): Q1 ||A_imp v - b_imp||^2 + Q2 ||Ts v + qd||^2 on its
+      // factor, the constraints hard, the bounds
+      const int kc = k0 - m;
+      SMat F(m + n, n);
+      SVec f(m + n);
+      const double s1 = std::sqrt(Q1), s2 = std::sqrt(Q2);
+      F.topRows(m) = s1 * Eq.topRows(m);
+      f.head(m) = s1 * e.head(m);
+      F.bottomRows(n) = s2 * A_low;
+      f.tail(n) = s2 * Vec(-qd);
+      const SMat Ec = Eq.bottomRows(kc);
+      const SVec ec = e.tail(kc);
+      if (!F.allFinite() || !f.allFinite()) return {0, 0};
+      status = stack.equality_optimum(nullptr, nullptr, Ec, ec, has_limits ? &lb : nullptr,
+                                      has_limits ? &ub : nullptr, v_eq, active, &F, &f);
+      if (status != STEP1_SOLVED) return {0, 0};
+      // TaskStack._gave_way on the top level: a residual above 1e-6 of the rows' scale
+      const double r = (Eq.topRows(m) * v_eq - e.head(m)).cwiseAbs().maxCoeff();
+      const double scale = 1.0 + e.head(m).cwiseAbs().maxCoeff() +
+                           Eq.topRows(m).cwiseAbs().maxCoeff() * v_eq.cwiseAbs().maxCoeff();
+      answered = r > 1e-6 * scale ? 2 : 3;
+    } else if (status != STEP1_SOLVED) {
+      return {0, 0};
+    }
     // the sliding variable
     Vec S = M.cwiseProduct(xd) + D.cwiseProduct(dx) + K.cwiseProduct(Ixp) - Ihp;
     const Vec &w = qd;
@@ -281,7 +309,7 @@ struct SMPCCore {
     tau_out = tau;
     E_out = E;
     for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
-    return {1, static_cast<int>(active.size())};
+    return {answered, static_cast<int>(active.size())};
   }
 };
 

@@ -40,12 +40,42 @@ struct StackCore {
     g /= scale;
   }
 
-  /// _null_space_solve: the minimiser of 1/2 v^T H v + g^T v (no H: 1/2 ||v||^2) subject to
-  /// E v = e on E^T = Q [R; 0]; false where TaskStack returns None.
-  bool null_space_solve(const SMat *H, const SVec *g, const SMat &E, const SVec &e, SVec &v,
-                        SMat &Q, SMat &R) const {
+  /// _factor_solve: v = vp + Q2 w, w the least-squares solution of F Q2 w = f - F vp by a
+  /// Householder QR of [F Q2, f - F vp]; false where TaskStack returns None.
+  static bool factor_solve(const SMat &F, const SVec &f, const SVec &vp,
+                           const Eigen::Ref<const SMat> &Q2, SVec &v) {
+    const Eigen::Index k2 = Q2.cols();
+    v = vp;
+    if (k2) {
+      if (F.rows() < k2) return false;
+      SMat aug(F.rows(), k2 + 1);
+      aug.leftCols(k2).noalias() = F * Q2;
+      aug.col(k2) = f - F * vp;
+      Eigen::HouseholderQR<SMat> qr(aug);
+      const SMat &Rf = qr.matrixQR();
+      if (!Rf.allFinite()) return false;
+      const SVec d = Rf.diagonal().head(k2).cwiseAbs();
+      if (d.minCoeff() <= 1e-14 * d.maxCoeff()) return false;
+      const SVec w = Rf.topLeftCorner(k2, k2).triangularView<Eigen::Upper>().solve(
+          SVec(Rf.col(k2).head(k2)));
+      v.noalias() += Q2 * w;
+    }
+    return v.allFinite();
+  }
+
+  /// _null_space_solve: the minimiser of 1/2 v^T H v + g^T v (no H: 1/2 ||v||^2; F: the
+  /// least squares 1/2 ||F v - f||^2 on its factor) subject to E v = e on E^T = Q [R; 0];
+  /// false where TaskStack returns None.
+  bool null_space_solve(const SMat *H, const SVec *g, const SMat *F, const SVec *f,
+                        const SMat &E, const SVec &e, SVec &v, SMat &Q, SMat &R) const {
     const int k = static_cast<int>(e.size());
     if (k > n) return false;
+    if (k == 0) {  // no equalities (step 2 without constraints or active bounds)
+      if (F == nullptr) return false;
+      Q = SMat::Identity(n, n);
+      R.resize(0, 0);
+      return factor_solve(*F, *f, SVec::Zero(n), Q, v);
+    }
     Eigen::HouseholderQR<SMat> qr(E.transpose());
     R = qr.matrixQR().topLeftCorner(k, k).triangularView<Eigen::Upper>();
     const SVec d = R.diagonal().cwiseAbs();
@@ -54,6 +84,7 @@ struct StackCore {
     // R^T y = e, v_p = Q1 y
     const SVec y = R.transpose().triangularView<Eigen::Lower>().solve(e);
     SVec vp = Q.leftCols(k) * y;
+    if (F != nullptr) return factor_solve(*F, *f, vp, Q.rightCols(n - k), v);
     if (k < n && H != nullptr) {
       const auto Q2 = Q.rightCols(n - k);
       const SMat Hr = Q2.transpose() * (*H) * Q2;
@@ -91,9 +122,11 @@ struct StackCore {
   }
 
   /// _equality_optimum. ``active`` gets the bounds held at the answer as +-(joint + 1)
-  /// (+ upper, - lower), in the order they became active.
+  /// (+ upper, - lower), in the order they became active. F, f (then H, g null): the
+  /// factored cost 1/2 ||F v - f||^2 of step 2 (TaskStack._step_two); E may have no rows.
   int equality_optimum(const SMat *H, const SVec *g, const SMat &E, const SVec &e,
-                       const SVec *lb, const SVec *ub, SVec &v, std::vector<int> &active) const {
+                       const SVec *lb, const SVec *ub, SVec &v, std::vector<int> &active,
+                       const SMat *F = nullptr, const SVec *f = nullptr) const {
     active.clear();
     const int k0 = static_cast<int>(e.size());
     if (k0 > n || !E.allFinite() || !e.allFinite()) return STEP1_QP;
@@ -118,7 +151,7 @@ struct StackCore {
         Ea(k0 + j, i) = 1.0;
         ea[k0 + j] = val[j];
       }
-      if (!null_space_solve(H, g, Ea, ea, v, Q, R)) return STEP1_QP;
+      if (!null_space_solve(H, g, F, f, Ea, ea, v, Q, R)) return STEP1_QP;
       for (int j = 0; j < na; ++j) v[std::abs(active[j]) - 1] = val[j];
       const double scale = 1.0 + Emax * v.cwiseAbs().maxCoeff();
       if (k0 && (E * v - e).cwiseAbs().maxCoeff() > kkt_tol * scale) return STEP1_QP;
@@ -140,7 +173,8 @@ struct StackCore {
       }
       if (na == 0) return STEP1_SOLVED;
       // multipliers of Ea^T nu = -(H v + g): a lower bound's <= 0, an upper's >= 0
-      const SVec r = H == nullptr ? SVec(-v) : SVec(-((*H) * v + *g));
+      const SVec r = F != nullptr ? SVec(-(F->transpose() * ((*F) * v - *f)))
+                     : H == nullptr ? SVec(-v) : SVec(-((*H) * v + *g));
       const int k = k0 + na;
       const SVec rhs = Q.leftCols(k).transpose() * r;
       const SVec nu = R.triangularView<Eigen::Upper>().solve(rhs);

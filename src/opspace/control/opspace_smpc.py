@@ -330,7 +330,8 @@ class OpSpaceSMPC(Controller):
         """The compiled step of this controller, or None where it does not apply: it takes
         this class's order-2 law with constant gains and target, the impedance and
         joint-velocity tasks alone, locked joints and the orientation hold, joint-limit
-        bounds, the lexicographic closed-form step 1, the six switching functions, and the
+        bounds, the lexicographic closed-form step 1 (and step 2 where step 1 is proved
+        infeasible), the six switching functions, and the
         torque by inverse dynamics (with friction at the predicted velocity) or the filtered
         channel's compiled step; with every compiled part it uses switched on."""
         st = self.stack
@@ -368,7 +369,7 @@ class OpSpaceSMPC(Controller):
                 id(self.friction_compensation), self.model.n_scale, id(self.model.R_ref),
                 id(self.limits), self.l1, self.l2, id(self.idx), id(self.locked),
                 id(self.hold_idx), self.d, *map(id, st.constraints), *map(id, st.tasks),
-                st.tasks[-1].weight)
+                st.tasks[0].weight, st.tasks[-1].weight)
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -387,6 +388,7 @@ class OpSpaceSMPC(Controller):
         imp, vel = st.tasks
         if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
+                and np.ndim(imp.weight) == 0
                 and imp.M is self.M and imp.D is self.D and imp.K is self.K):
             return None
         if tuple(st.constraints) != self._own_constraints:
@@ -423,7 +425,7 @@ class OpSpaceSMPC(Controller):
         c.idx = self.idx.astype(np.int32)
         c.position_only = self._position_only
         c.Rref = np.asarray(self.model.R_ref, dtype=float)
-        c.Q2 = float(vel.weight)
+        c.Q1, c.Q2 = float(imp.weight), float(vel.weight)
         c.pA, c.pBv = self.predictor.A, self.predictor.Bv
         c.locked = self.locked.astype(np.int32)
         c.hold = self.hold_idx.astype(np.int32)
@@ -459,7 +461,7 @@ class OpSpaceSMPC(Controller):
 
     def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
         """One step by the compiled core; None (nothing changed) where it hands the step
-        back (step 1 needs the QP, or ``J J^T`` is singular)."""
+        back (step 1 or step 2 needs the QP, or ``J J^T`` is singular)."""
         n, m = self.n, self.m
         for a in (self.x_d, self.M, self.D, self.K):  # what the Python step would broadcast
             if type(a) is not np.ndarray or a.shape != (m,) or a.dtype != np.float64:
@@ -497,7 +499,10 @@ class OpSpaceSMPC(Controller):
         if not ok:
             return None
         self.compiled_steps += 1
-        st.closed_form_answered(meas.t, v_eq, na)
+        if ok == 1:
+            st.closed_form_answered(meas.t, v_eq, na)
+        else:  # step 1 proved infeasible, step 2 answered
+            st.step_two_answered(meas.t, v_eq, na, gave_way=ok == 2)
         self._fallback = False
         if sta:
             sw._f_prev = fprev

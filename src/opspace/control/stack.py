@@ -32,7 +32,13 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
   space), and the QP is skipped. Otherwise (dependent or unmet rows, no KKT point in
   ``ACTIVE_SET_PASSES``) step 1 goes to the QP. Compiled (``opspace._native.step_one``,
   the same algorithm on Eigen's QR) when :attr:`TaskStack.native`; the Python methods are
-  its reference (``tests/test_native_stack.py``).
+  its reference (``tests/test_native_stack.py``);
+* step 2, where step 1 was proved infeasible: the same null-space method and active-set
+  passes on the weighted problem, its cost kept as its factor ``F = [sqrt(w_t) A_t]`` (a
+  Householder QR of ``F Z``, heavy rows first, never ``F^T F``, whose 1e16 spread of weights
+  rounds the light ones away), the constraints as equalities (:meth:`TaskStack._step_two`,
+  compiled as ``opspace._native.step_two``). A KKT point is the weighted QP's unique
+  optimum; where none is found step 2 goes to the QP as before.
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
@@ -92,6 +98,8 @@ class TaskStack:
         self.active_hits = 0  # ... of them with a bound held active
         #: solves whose step 1 the closed form proved infeasible (its QP skipped)
         self.infeasible_hits = 0
+        #: ... and whose step 2 the closed form then answered (:meth:`_step_two`)
+        self.step_two_hits = 0
         self.relaxed: tuple[str, ...] = ()  # rows given way at the last solve
         self.active: tuple = ()  # bounds the last closed-form step 1 held active
         self.fallback = False  # a constraint gave way or the last resort was used
@@ -141,6 +149,11 @@ class TaskStack:
                         return self._done(s.t, x, (), False)
                     infeasible = x is self.INFEASIBLE
                     self.infeasible_hits += infeasible
+                    if infeasible:  # step 2 in closed form (its QP skipped if answered)
+                        x = self._step_two(task_rows, cons, lb, ub)
+                        if x is not None:
+                            self.step_two_hits += 1
+                            return self._done(s.t, x, self._gave_way(level, x), False)
                 if not infeasible:  # (a proved-infeasible step 1: no QP for it)
                     cost = self._lower_cost(lower) if lower else None
                     qp.reset()
@@ -253,6 +266,16 @@ class TaskStack:
         self.active = self._active_bounds(na)
         return self._done(t, x, (), False)
 
+    def step_two_answered(self, t: float, x: np.ndarray, na: int, gave_way: bool) -> np.ndarray:
+        """:meth:`closed_form_answered` for a step 1 proved infeasible and a step 2 answered
+        in closed form outside :meth:`solve` (the compiled step, one top-level task):
+        ``gave_way`` whether the top task did (:meth:`_gave_way`). Returns ``x``."""
+        self.infeasible_hits += 1
+        self.step_two_hits += 1
+        self.active = self._active_bounds(na)
+        names = (self.tasks[0].name,) if gave_way else ()
+        return self._done(t, x, names, False)
+
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
         (same minimiser, unit-scale Hessian); ``rows`` not empty."""
@@ -282,7 +305,7 @@ class TaskStack:
     #: what :meth:`_equality_optimum` returns for a step 1 proved infeasible
     INFEASIBLE = "infeasible"
 
-    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | str | None:
+    def _equality_optimum(self, cost, eq_rows, lb, ub, factor=None) -> np.ndarray | str | None:
         """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
         g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
         equalities ``E v = e`` and the bounds ``lb <= v <= ub``.
@@ -298,10 +321,18 @@ class TaskStack:
         point is found in :attr:`ACTIVE_SET_PASSES` changes of the active set;
         :attr:`INFEASIBLE` when, with one degree of freedom left, no point of the equalities'
         line meets the bounds (:meth:`_line_infeasible`). ``self.active``: the bounds held
-        at the answer, ``((joint, "lower"|"upper"), ...)``."""
+        at the answer, ``((joint, "lower"|"upper"), ...)``.
+
+        ``factor = (F, f)`` (then ``cost`` is None): the cost is the least squares
+        ``1/2 ||F v - f||^2`` itself, solved on its factor (:meth:`_null_space_solve`), never
+        through ``F^T F``: step 2's weighted problem (:meth:`_step_two`), whose ``F^T F``
+        would round its small weights away. ``eq_rows`` may then be empty."""
         n = self.n
-        E = np.vstack([A for _, A, _ in eq_rows])
-        e = np.concatenate([b for _, _, b in eq_rows])
+        if eq_rows:
+            E = np.vstack([A for _, A, _ in eq_rows])
+            e = np.concatenate([b for _, _, b in eq_rows])
+        else:
+            E, e = self._no_rows, self._empty
         k0 = e.shape[0]
         if k0 > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
             return None
@@ -318,15 +349,16 @@ class TaskStack:
                 Ea, ea = np.vstack([E, S]), np.concatenate([e, val])
             else:
                 Ea, ea = E, e
-            sol = self._null_space_solve(H, g, Ea, ea)
+            sol = self._null_space_solve(H, g, Ea, ea, factor)
             if sol is None:
                 return None
             v, qr, Q = sol
             if active:
                 v[idx] = val  # on the bound exactly (the rows hold to rounding)
-            scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
-            if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
-                return None
+            if k0:
+                scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
+                if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
+                    return None
             if lb is None:
                 self.active = ()
                 return v
@@ -341,7 +373,10 @@ class TaskStack:
                 self.active = ()
                 return v
             # multipliers of Ea^T nu = -(H v + g): a lower bound's must be <= 0, an upper's >= 0
-            r = -(v if H is None else H @ v + g)
+            if factor is not None:
+                r = -(factor[0].T @ (factor[0] @ v - factor[1]))
+            else:
+                r = -(v if H is None else H @ v + g)
             k = ea.shape[0]
             nu, info = lapack.dtrtrs(qr[:k, :k], Q[:, :k].T @ r, lower=0, trans=0)
             if info != 0 or not np.isfinite(nu).all():
@@ -384,17 +419,28 @@ class TaskStack:
         # the best t balances the two
         return lo > hi and (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin
 
-    def _null_space_solve(self, H, g, E, e):
+    def _null_space_solve(self, H, g, E, e, factor=None):
         """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)
         subject to ``E v = e`` by the null-space method on ``E^T = [Q1 Q2] [R; 0]``: ``v =
         Q1 R^-T e + Q2 w`` with ``(Q2^T H Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps
         cond(E)`` on the rows, where the KKT system's LU loses ``cond(E)^2``); ``qr`` is
         LAPACK's Householder form of ``E^T`` (R in its upper triangle), ``Q`` the complete
         orthogonal factor (n, n). None when ``E`` has more rows than columns, is rank deficient
-        (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite."""
+        (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite.
+
+        ``factor = (F, f)``: the cost ``1/2 ||F v - f||^2``; ``w`` is then the least-squares
+        solution of ``F Q2 w = f - F v_p`` by a Householder QR of ``[F Q2, f - F v_p]`` (the
+        heavy rows first, as the stack orders its levels: row-wise stable for weights
+        apart by 1e16, where the normal equations lose the light ones), None when ``F Q2``
+        is rank deficient (``|R_ii| <= 1e-14 max|R_ii|``, the factored formulation's test)."""
         n, k = self.n, e.shape[0]
         if k > n:
             return None
+        if k == 0:  # no equalities (step 2 without constraints or active bounds)
+            if factor is None:
+                return None
+            Q = np.eye(n)
+            return self._factor_solve(factor, np.zeros(n), Q, np.zeros((n, 0)), Q)
         # LAPACK directly (numpy.linalg's wrappers cost ~10x the 7 x 6 factorisation)
         qr, tau, _, info = lapack.dgeqrf(E.T)  # E^T = Q R, Householder form (n, k)
         d = np.abs(np.diag(qr[:k, :k]))
@@ -407,6 +453,8 @@ class TaskStack:
         if info != 0 or info2 != 0:
             return None
         vp = Q[:, :k] @ y
+        if factor is not None:
+            return self._factor_solve(factor, vp, Q[:, k:], qr, Q)
         if k < n and H is not None:
             Q2 = Q[:, k:]
             _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
@@ -418,6 +466,62 @@ class TaskStack:
         if not np.isfinite(v).all():
             return None
         return v, qr, Q
+
+    @staticmethod
+    def _factor_solve(factor, vp, Q2, qr, Q):
+        """:meth:`_null_space_solve`'s factored case: ``(vp + Q2 w, qr, Q)`` with ``w`` the
+        least-squares solution of ``F Q2 w = f - F vp``; None when rank deficient or not
+        finite."""
+        F, f = factor
+        k2 = Q2.shape[1]
+        v = vp.copy()
+        if k2:
+            if F.shape[0] < k2:
+                return None
+            Rf, _, _, info = lapack.dgeqrf(np.column_stack((F @ Q2, f - F @ vp)))
+            d = np.abs(np.diag(Rf[:k2, :k2]))
+            if info != 0 or not np.isfinite(Rf).all() or d.min() <= 1e-14 * d.max():
+                return None
+            w, info = lapack.dtrtrs(Rf[:k2, :k2], Rf[:k2, k2], lower=0, trans=0)
+            if info != 0:
+                return None
+            v += Q2 @ w
+        if not np.isfinite(v).all():
+            return None
+        return v, qr, Q
+
+    def _step_two(self, task_rows, cons, lb, ub) -> np.ndarray | None:
+        """Step 2 in closed form, where step 1 was proved infeasible: the weighted problem
+        ``min sum_t w_t ||A_t v - b_t||^2`` subject to the constraints ``E v = e`` and the
+        bounds, the same QP the factored formulation gives daqp, solved by
+        :meth:`_equality_optimum` on its factor ``F = [sqrt(w_t) A_t]`` (the levels in
+        priority order, heavy first). The velocity task makes the cost strictly convex, so
+        a KKT point is the unique optimum. None (the QP decides) where it finds none;
+        compiled (``opspace._native.step_two``) when :attr:`native`."""
+        F = np.vstack([np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float),
+                                               (len(b),)))[:, None] * A
+                       for t, A, b in task_rows])
+        f = np.concatenate([np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float),
+                                                    (len(b),))) * b
+                            for t, A, b in task_rows])
+        if not (np.isfinite(F).all() and np.isfinite(f).all()):
+            return None
+        if not (self.native and native.AVAILABLE):
+            x = self._equality_optimum(None, cons, lb, ub, factor=(F, f))
+            return x if isinstance(x, np.ndarray) else None
+        if cons:
+            E = np.vstack([A for _, A, _ in cons])
+            e = np.concatenate([b for _, _, b in cons])
+        else:
+            E, e = self._no_rows, self._empty
+        v = np.empty(self.n)
+        status, na = native._native.step_two(
+            F, f, E, e, self._empty if lb is None else lb, self._empty if ub is None else ub,
+            self.ACTIVE_SET_PASSES, self.KKT_TOL, self.INFEASIBLE_MARGIN, v, self._active_out)
+        if status == 1:
+            self.active = self._active_bounds(na)
+            return v
+        return None
 
     def _done(self, t, x, names: tuple[str, ...], fallback: bool, reason: str = ""):
         if names and names != self.relaxed:  # an episode of relaxation starts
