@@ -36,18 +36,13 @@ def assert_required(c: claims.Claim) -> None:
 PARTLY = {"C2": {"sigmoid / saturation steady TV",
                  "near the limit: sigmoid / saturation TV (40% less)"},
           "C8": {"1 ms, no prediction: max error"},
-          # the one-step surface tracks far better (1.2 mm) since step 2 is solved in
-          # closed form where daqp had failed and let the orientation hold give way (3.2 mm)
-          "C9": {"max / min max error"},
           "C10": {"joints 1-4 TV smoothed / plain STA (20% less)"},
           "C11": {"rms error FL / no FL (evidently)"},
           "C12": {"torque TV 4-step / 2-step"},
           "C13": {"3rd-order rms / 2nd-order through FL"},
-          "C15": {"locked joints 5-7, max deviation"},
-          # the held angles and the wrist's chatter share move with round-off
-          # (claims.showcase's docstring): held angle 1, 0.023 rad here, 0.018 on the
-          # Python reference path
-          "S": {"held angle 1 max [rad]"}}
+          "C15": {"locked joints 5-7, max deviation"}}
+# (S: its wrist checks, not required since their share moves with round-off
+# (claims.showcase's docstring), hold on the compiled run now: 0.074 / 0.07 / 0.05)
 # (C10's "smoothed / plain < 1" is within 1% of its bound here: marginal, not pinned)
 
 

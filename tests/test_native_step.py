@@ -13,15 +13,16 @@ rounding difference of ``sigma`` near zero into another sign, see test_step_refe
 composite whose parts cannot be copied (the experiment's hand-over holds a Ruckig
 generator once it runs) is compared from then on through the controllers inside it.
 
-Where the step's QP is answered by its exact layers (step 1, in closed form or by the QP:
-no row gave way), the two torques agree to 1e-10 relative to ``max(1, |tau|)``, the issue's
-bound. Where rows give way (the weighted compromise of step 2 or a constraint relaxed with
-weight 1e12 against 1e10 and 1: an ill-conditioned problem by design), rounding
-differences of 1e-16 in ``J_A`` between the compiled and the Python kinematics pass move
-the answer by up to ~1e-7 relative (measured: 9e-8 on fig5_13_smpc3's start, whose
-orientation hold gives way): no implementation that rounds differently can meet 1e-10
-there, so those steps are held to the same relaxation decision (the same rows give way),
-and their torque difference is reported, not bounded."""
+At every step the two torques agree to 1e-10 relative to ``max(1, |tau|)``, the issue's
+bound, and the same rows give way: where the QP's exact layers answer (step 1), where step
+2 answers in closed form (the impedance giving way under the bounds,
+``TaskStack._step_two``), and where the step goes to daqp's weighted QP or relaxes a
+constraint (the compiled step hands these back: both are the Python step, on kinematics
+that differ by rounding). The one exemption: a step-2 state whose weighted optimum is set
+by the rounding of its rows, detected as test_step_reference does (2 of ~1000 states
+there), if the two part beyond the bound on it; at most 2 a run. (Measured on the
+catalogue: at most 7.5e-11 over all steps, none exempt. Before step 2 was compiled the
+weighted daqp steps differed by up to 9e-8 on fig5_13_smpc3's start.)"""
 
 from __future__ import annotations
 
@@ -66,13 +67,28 @@ def _compare(ctrl, log):
                 _compare(c, log)
             return fast_step(meas)
         tau = fast_step(meas)
+        st = getattr(ref, "stack", None)
+        seen = {}
+        if st is not None:  # the reference's QP state, for the conditioning test below
+            solve = st.solve
+
+            def spy(s_):
+                seen["s"] = s_
+                return solve(s_)
+
+            st.solve, twos = spy, st.step_two_hits
         with native.disabled():
             tau_ref = type(ref).step(ref, meas)
         scale = max(1.0, float(np.abs(tau_ref).max()))
         err = float(np.abs(np.asarray(tau) - tau_ref).max()) / scale
         rel_ref, rel_fast = _relaxed(ref), _relaxed(ctrl)
-        exact = rel_ref in ((), ((), False))
-        log.append((err, exact, rel_ref == rel_fast, meas.t))
+        bounded = True
+        if err > TOL and st is not None and st.step_two_hits > twos:
+            # the reference's step 2 in closed form, beyond the bound: exempt only where
+            # that weighted problem is set by rounding (test_step_reference._exact_step_two)
+            from test_step_reference import _exact_step_two
+            bounded = _exact_step_two(st, seen["s"])[1]
+        log.append((err, bounded, rel_ref == rel_fast, meas.t))
         return tau
 
     ctrl.step = both
@@ -88,12 +104,12 @@ def test_fast_step_torques_match_the_reference_step(name):
     res = simulate(b.plant, ctrl, LATE_START.get(name, 0.0) + STEPS * sc.data["Ts"])
     assert res.meta["success"], res.meta.get("message")
     assert len(log) >= STEPS // 2, f"{name}: {len(log)} steps compared"
-    err, exact, same, t = (np.array(c) for c in zip(*log, strict=True))
+    err, bounded, same, t = (np.array(c) for c in zip(*log, strict=True))
     assert same.all(), f"{name}: the rows that gave way differ at t = {t[~same][0]}"
-    if exact.any():  # (on some runs' first 150 periods every step gives way)
-        e = err[exact]
-        assert e.max() <= TOL, \
-            f"{name}: fast vs reference {e.max():.3g} at t = {t[exact][e.argmax()]}"
+    e = err[bounded]
+    assert e.max() <= TOL, \
+        f"{name}: fast vs reference {e.max():.3g} at t = {t[bounded][e.argmax()]}"
+    assert (~bounded).sum() <= 2, f"{name}: {(~bounded).sum()} steps exempt"
 
 
 @pytest.mark.parametrize("name", ["yumi_f2_smpc_fl", "showcase", "fig4_14_smpc_friction",

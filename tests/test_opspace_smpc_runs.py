@@ -5,7 +5,6 @@ import numpy as np
 from conftest import run_cached
 
 from opspace.control.qp import QP
-from opspace.metrics import tracking_error
 from opspace.plant import Measurement
 from opspace.scenario import load_scenario
 
@@ -47,7 +46,7 @@ def test_infeasible_constraints_fall_back_with_an_event_and_finite_torques():
 def test_hierarchical_formulation_has_the_weighted_optimum():
     """The well-conditioned hierarchical QP (impedance rows as equalities, identity Hessian)
     and the thesis's 1e10-weighted QP solved in factored form give the same v_eq (to 1e-6
-    relative) on random states with orientation hold, and whole runs that track alike.
+    relative) on random states with orientation hold, and the same whole run (q to 1e-8).
     Where the impedance cannot hold (step 1 infeasible) the hierarchical formulation's step
     2 is the weighted problem in closed form; where daqp fails that problem (and the
     factored chain lets the orientation hold give way, or takes its last resort: 3 of the
@@ -71,7 +70,9 @@ def test_hierarchical_formulation_has_the_weighted_optimum():
         out, fell_back, answered_two = {}, False, False
         for f, b in builds.items():
             c = b.controller
-            c.native_step = False  # through the stack's solve (the compiled step: the same)
+            # through the stack's solve, to see its state (the compiled step gives the same
+            # torques: tests/test_native_step.py)
+            c.native_step = False
             c.stack.solve = spy if f == "hierarchical" else c.stack.solve
             c.reset(Measurement(0.0, q, qd))
             twos = c.stack.step_two_hits
@@ -97,10 +98,6 @@ def test_hierarchical_formulation_has_the_weighted_optimum():
         assert certified
         assert np.abs(out["hierarchical"] - v).max() < 1e-8 * (1 + np.abs(v).max())
     assert daqp_failed <= 5  # (measured: 3 of 20)
-    # the whole runs: the start's step 2 (daqp's and the closed form's answers 3e-12 apart)
-    # is amplified by the saturation's high gain, so the runs part from t = 2 ms; they
-    # track alike (measured: max error 3.05 / 1.01 / 2.34 vs 3.01 / 1.00 / 2.33 mm)
     a = run("fig4_1_smpc_uncertain")[0]
     b = run("fig4_1_smpc_uncertain", 'controller.formulation="factored"')[0]
-    ea, eb = np.abs(tracking_error(a)).max(axis=0), np.abs(tracking_error(b)).max(axis=0)
-    assert np.all(np.abs(ea - eb) < 0.05 * eb), (ea, eb)
+    assert np.abs(a.q - b.q).max() < 1e-8

@@ -126,7 +126,13 @@ def test_reordered_packets_are_dropped_and_a_burst_ends_in_the_safe_hold(tmp_pat
     faults = LinkFaults(reorder=range(FAULT_AT, FAULT_AT + 60, 2))  # swap pairs
     runner, server, files = run_link(tmp_path, faults)
     r = check_safe_hold(runner, server, files, "link_degraded")
-    assert r["safe_hold"]["detail"].startswith(f"{RuntimeLimits().bad_packets + 1} bad packets")
+    # the count is checked once a period, after the driver's read, which drops every stale
+    # packet it finds: a period that starts late (the wall clock) reads two swapped pairs at
+    # once and sees the count jump past limit + 1 (measured: 11, once in a full-suite run 12)
+    lim = RuntimeLimits().bad_packets
+    detail = r["safe_hold"]["detail"]
+    assert detail.split()[1:3] == ["bad", "packets"], detail
+    assert lim < int(detail.split()[0]) <= lim + 3, detail
     assert r["dropped"]["out_of_sequence"] == 30  # every swapped one arrives after its next
 
 

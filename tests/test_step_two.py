@@ -91,8 +91,8 @@ def test_step_two_is_the_exact_optimum(native):
 
 
 def test_step_two_refuses_what_it_cannot_answer():
-    """Dependent constraint rows, rows not finite, lb > ub and constraints the bounds
-    cannot meet: None (the QP chain decides), both ways."""
+    """Dependent constraint rows, rows not finite, lb > ub, constraints the bounds cannot
+    meet and a matrix weight: None (the QP chain decides), both ways."""
     rng = np.random.default_rng(4)
     rows, cons, lb, ub = weighted_problem(rng, 3, 2, True)
     E = cons[0][1].copy()
@@ -107,6 +107,9 @@ def test_step_two_refuses_what_it_cannot_answer():
     # v_0 = 10 with |v| <= 1: the constraint and the bounds contradict
     cases.append((rows, [(cons[0][0], np.eye(N)[:1], np.array([10.0]))], -np.ones(N),
                   np.ones(N)))
+    # a task weighted by a full matrix (the QP's add_task takes one): the QP's
+    t, A, b = rows[0]
+    cases.append(([(_Row(np.eye(len(b)) * 1e10), A, b), rows[1]], cons, lb, ub))
     for native in (False, True):
         st = _stack(native)
         for c in cases:

@@ -238,7 +238,10 @@ struct SMPCCore {
     Vec sigma0 = null_space == NS_ONE_STEP ? Vec(w - (qd_prev + dt * v_eq_prev_now))
                                            : Vec(w - qd_eq);
     Vec sigma;
-    if (null_space == NS_SIMPLIFIED) {
+    if (null_space == NS_SIMPLIFIED || answered == 2) {
+      // the simplified surface, and while the impedance gives way (OpSpaceSMPC._sigma:
+      // J^T S would drive the SMC through the constraints toward an impedance that
+      // cannot hold)
       sigma = sigma0;
     } else {
       sigma = J.transpose() * S;

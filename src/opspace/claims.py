@@ -694,12 +694,11 @@ def parting_time(a, b, tol: float = 1e-6) -> float:
 
 def showcase() -> Claim:
     """The showcase's default run against issue 13's targets (the Monte-Carlo study of it
-    is ``tools/showcase_report.py``'s, too long for a test). The held-angle and the wrist's
-    chatter targets are not required: their measured values move with round-off (the
-    default run, with the compiled control step, and the Python reference path part within
-    milliseconds of the start, where step 2 answers and rounds differently; their wrist
-    shares differ up to twofold and their held angle 1 straddles its 0.02 rad target:
-    both runs are in the text)."""
+    is ``tools/showcase_report.py``'s, too long for a test). The wrist's chatter targets
+    are not required: their measured value moves with round-off (the default run, with the
+    compiled control step, and the Python reference path part after a fraction of a second
+    and their wrist shares have differed up to twofold; both runs are in the text, with
+    their held angles, which sit near their target too)."""
     sc, m, _ = run("showcase")
     py, m_py = reference_path_run("showcase")
     err = np.abs(tracking_error(sc)).max(axis=0)
@@ -719,8 +718,8 @@ def showcase() -> Claim:
     checks = [Check("verdict ok", f["ok"], ">", 0.5, "the run is not lost"),
               *(Check(f"tracking max {a} [m]", f[f"track_{a}"], "<", t_max, t_why)
                 for a in "xyz"),
-              *(Check(f"held angle {k} max [rad]", f[f"held_{k}"], "<", h_max, h_why,
-                      required=False) for k in range(len(held))),
+              *(Check(f"held angle {k} max [rad]", f[f"held_{k}"], "<", h_max, h_why)
+                for k in range(len(held))),
               *(Check(f"torque power above 10 Hz, joint {j}", f[f"hf_{j}"], "<", w_max,
                       w_why, required=False) for j in WRIST)]
     mm = " / ".join(_g(f[f"track_{a}"] * 1e3) for a in "xyz")
@@ -729,9 +728,9 @@ def showcase() -> Claim:
             + " / ".join(_g(v) for v in held) + " rad (target 0.02), wrist torque power "
             "above 10 Hz " + " / ".join(_g(f[f"hf_{j}"]) for j in WRIST) + " (target 0.10), "
             + ("verdict ok" if f["ok"] else "verdict " + m["verdict"]["verdict"])
-            + "; the held angles and the wrist's share move with round-off: the Python "
-            "reference path (every compiled part off, its torques equal to the compiled "
-            f"step's to 1e-10 on the same state) parts from this run at t = "
+            + "; the wrist's share moves with round-off: the Python reference path (every "
+            "compiled part off, its torques equal to the compiled step's to 1e-10 on the "
+            "same state) parts from this run at t = "
             f"{_g(f['parting_s'])} s and gives held angles "
             + " / ".join(_g(f[f"held_{k}_python"]) for k in range(len(held)))
             + " rad, wrist shares " + " / ".join(_g(f[f"hf_{j}_python"]) for j in WRIST))

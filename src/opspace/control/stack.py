@@ -497,7 +497,10 @@ class TaskStack:
         :meth:`_equality_optimum` on its factor ``F = [sqrt(w_t) A_t]`` (the levels in
         priority order, heavy first). The velocity task makes the cost strictly convex, so
         a KKT point is the unique optimum. None (the QP decides) where it finds none;
-        compiled (``opspace._native.step_two``) when :attr:`native`."""
+        compiled (``opspace._native.step_two``) when :attr:`native`. A task weighted by a
+        full matrix (``(m, m)``) goes to the QP."""
+        if any(np.ndim(t.weight) > 1 for t, _, _ in task_rows):
+            return None
         F = np.vstack([np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float),
                                                (len(b),)))[:, None] * A
                        for t, A, b in task_rows])
