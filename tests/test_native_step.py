@@ -116,10 +116,8 @@ def test_fast_step_torques_match_the_reference_step(name):
                                   "panda_smpc"])
 def test_the_compiled_whole_step_answers_most_steps(name):
     """The op-space SMPC's compiled step (``OpSpaceSMPC._step_compiled``) answers a good
-    share of the steps of these runs (the rest: step 1 needs the QP or is proved infeasible,
-    handed back to the Python step; 40-75 % of these first 150 periods on the YuMi runs,
-    where the start transient makes the impedance give way): the comparison above is not
-    vacuous for them."""
+    share of the steps of these runs (the rest: a step that needs the QP, handed back to
+    the Python step): the comparison above is not vacuous for them."""
     from opspace.control.opspace_smpc import OpSpaceSMPC
 
     sc = load_scenario(name, [])
@@ -155,6 +153,27 @@ def test_extra_constraints_take_the_python_step():
     plant, ctrl = _panda_smpc()
     simulate(plant, ctrl, 0.05)
     assert ctrl.compiled_steps > 0  # the same controller without the extra: compiled
+
+
+def test_a_velocity_task_of_another_period_takes_the_python_step():
+    """The compiled step builds the velocity task's rows from the controller's period: a
+    task whose ``Ts`` differs (set before the first step, or between steps) is left to the
+    Python step, which uses the task's own rows."""
+    plant, ctrl = _panda_smpc()
+    ctrl.stack.tasks[-1].Ts = 2 * ctrl.Ts
+    simulate(plant, ctrl, 0.02)
+    assert ctrl.compiled_steps == 0
+    plant, ctrl = _panda_smpc()
+    fast_step = ctrl.step
+
+    def step(meas):
+        if abs(meas.t - 0.01) < 1e-9:
+            ctrl.stack.tasks[-1].Ts = 2 * ctrl.Ts
+        return fast_step(meas)
+
+    ctrl.step = step
+    simulate(plant, ctrl, 0.02)
+    assert ctrl.compiled_steps == 10, ctrl.compiled_steps
 
 
 def test_a_replaced_part_is_followed_by_the_compiled_step():

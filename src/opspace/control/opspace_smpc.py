@@ -369,7 +369,7 @@ class OpSpaceSMPC(Controller):
                 id(self.friction_compensation), self.model.n_scale, id(self.model.R_ref),
                 id(self.limits), self.l1, self.l2, id(self.idx), id(self.locked),
                 id(self.hold_idx), self.d, *map(id, st.constraints), *map(id, st.tasks),
-                st.tasks[0].weight, st.tasks[-1].weight)
+                st.tasks[0].weight, st.tasks[-1].weight, getattr(st.tasks[-1], "Ts", None))
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -388,7 +388,7 @@ class OpSpaceSMPC(Controller):
         imp, vel = st.tasks
         if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
-                and np.ndim(imp.weight) == 0
+                and np.ndim(imp.weight) == 0 and vel.Ts == self.Ts
                 and imp.M is self.M and imp.D is self.D and imp.K is self.K):
             return None
         if tuple(st.constraints) != self._own_constraints:
