@@ -54,6 +54,23 @@ def joint_limit_states(L, q_min, q_max, seed: int = 11):
     return states
 
 
+def weighted_factor(rows):
+    """``(F, f)`` of weighted rows ``[(task, A, b), ...]``: ``sqrt(w) A`` and ``sqrt(w) b``
+    stacked in their order (``task.weight`` scalar or per row), the weighted problem's cost
+    ``||F v - f||^2``."""
+    w = [np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),)))
+         for t, _, b in rows]
+    return (np.vstack([wi[:, None] * A for wi, (_, A, _) in zip(w, rows, strict=True)]),
+            np.concatenate([wi * b for wi, (_, _, b) in zip(w, rows, strict=True)]))
+
+
+def stacked_rows(rows, n):
+    """``(E, e)`` of rows ``[(obj, A, b), ...]`` stacked (none: ``(0, n)``, ``(0,)``)."""
+    if not rows:
+        return np.zeros((0, n)), np.zeros(0)
+    return np.vstack([A for _, A, _ in rows]), np.concatenate([b for _, _, b in rows])
+
+
 def exact_weighted_optimum(F, f, E, e, active, lb, ub):
     """The weighted problem's ``min 1/2 ||F v - f||^2, E v = e`` with the bounds ``active``
     (``((joint, "lower"|"upper"), ...)``) held as equalities, solved in exact rational

@@ -95,8 +95,8 @@ def test_step_two_matches_the_python_closed_form():
     two QR implementations round differently.) There the answer one of them gives must be
     the exact optimum (``exact_weighted_optimum``), and ties must stay a small share (at most
     5 % of the problems; measured: 8 in 1000)."""
-    from conftest import exact_weighted_optimum
-    from test_step_two import _cons, _factor, weighted_problem
+    from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
+    from test_step_two import weighted_problem
     st, rng = _stack(), np.random.default_rng(23)
     seen = {"solved": 0, "qp": 0, "active": 0, "tie": 0}
     for trial in range(1000):
@@ -109,7 +109,8 @@ def test_step_two_matches_the_python_closed_form():
         fast = st._step_two(rows, cons, lb, ub)
         if (ref is None) != (fast is None):
             x, active = (fast, st.active) if ref is None else (ref, ref_active)
-            v, certified = exact_weighted_optimum(*_factor(rows), *_cons(cons), active, lb, ub)
+            v, certified = exact_weighted_optimum(*weighted_factor(rows), *stacked_rows(cons, N),
+                                                  active, lb, ub)
             assert certified, trial
             assert np.abs(x - v).max() <= 1e-10 * max(1.0, float(np.abs(v).max())), trial
             seen["tie"] += 1

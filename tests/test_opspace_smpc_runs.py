@@ -51,8 +51,9 @@ def test_hierarchical_formulation_has_the_weighted_optimum():
     2 is the weighted problem in closed form; where daqp fails that problem (and the
     factored chain lets the orientation hold give way, or takes its last resort: 3 of the
     20 states) the closed form's answer keeps every constraint and is the exact optimum
-    (``conftest.exact_weighted_optimum``, certified by its KKT conditions) to 1e-8."""
-    from conftest import exact_weighted_optimum
+    (test_step_reference's exact-arithmetic reference, certified by its KKT conditions) to
+    1e-8."""
+    from test_step_reference import _exact_step_two
     rng = np.random.default_rng(7)
     builds = {f: load_scenario("fig4_1_smpc_uncertain", [f'controller.formulation="{f}"'])
               .build() for f in ("hierarchical", "factored")}
@@ -88,14 +89,7 @@ def test_hierarchical_formulation_has_the_weighted_optimum():
         assert fell_back  # otherwise they agree
         daqp_failed += 1
         assert answered_two and not st_h.fallback
-        s = seen["s"]
-        rows = [(t, *t.rows(s)) for t in st_h.tasks]
-        F = np.vstack([np.sqrt(t.weight) * A for t, A, _ in rows])
-        f_ = np.concatenate([np.sqrt(t.weight) * b for t, _, b in rows])
-        cons = [c_.rows(s) for c_ in st_h.constraints]
-        E, e = np.vstack([A for A, _ in cons]), np.concatenate([b for _, b in cons])
-        v, certified = exact_weighted_optimum(F, f_, E, e, st_h.active, *st_h._bounds(s))
-        assert certified
+        v, _ = _exact_step_two(st_h, seen["s"])  # (certified there)
         assert np.abs(out["hierarchical"] - v).max() < 1e-8 * (1 + np.abs(v).max())
     assert daqp_failed <= 5  # (measured: 3 of 20)
     a = run("fig4_1_smpc_uncertain")[0]

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from conftest import exact_weighted_optimum
+from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
 
 from opspace.control.opspace_smpc import OpSpaceSMPC
 from opspace.control.stack import TaskStack
@@ -130,15 +130,9 @@ def _exact_step_one(st: TaskStack, s) -> np.ndarray:
     top = st.tasks[0].priority
     eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
     lower = [r for r in rows if r[0].priority != top]
-    if lower:
-        w = [np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),)))
-             for t, _, b in lower]
-        F = np.vstack([wi[:, None] * A for wi, (_, A, _) in zip(w, lower, strict=True)])
-        f = np.concatenate([wi * b for wi, (_, _, b) in zip(w, lower, strict=True)])
-    else:  # the regularisation 1/2 ||v||^2
-        F, f = np.eye(st.n), np.zeros(st.n)
-    E = np.vstack([A for _, A, _ in eq])
-    e = np.concatenate([b for _, _, b in eq])
+    # (no lower level: the regularisation 1/2 ||v||^2)
+    F, f = weighted_factor(lower) if lower else (np.eye(st.n), np.zeros(st.n))
+    E, e = stacked_rows(eq, st.n)
     lb, ub = st._bounds(s)
     v, certified = exact_weighted_optimum(F, f, E, e, st.active, lb, ub)
     assert certified, f"step 1's active set {st.active} is not the optimum's at t = {s.t}"
@@ -156,14 +150,8 @@ def _exact_step_two(st: TaskStack, s) -> tuple[np.ndarray, bool]:
     does not move the point), the 1e10 weight couples the rounding of those rows, 1e-17,
     into the light velocity task's decision: that direction of the weighted optimum is set
     by rounding, and no two implementations agree on it.)"""
-    rows = [(t, *t.rows(s)) for t in st.tasks]
-    w = [np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),)))
-         for t, _, b in rows]
-    F = np.vstack([wi[:, None] * A for wi, (_, A, _) in zip(w, rows, strict=True)])
-    f = np.concatenate([wi * b for wi, (_, _, b) in zip(w, rows, strict=True)])
-    cons = [c.rows(s) for c in st.constraints]
-    E = np.vstack([A for A, _ in cons]) if cons else np.zeros((0, st.n))
-    e = np.concatenate([b for _, b in cons]) if cons else np.zeros(0)
+    F, f = weighted_factor([(t, *t.rows(s)) for t in st.tasks])
+    E, e = stacked_rows([(c, *c.rows(s)) for c in st.constraints], st.n)
     lb, ub = st._bounds(s)
     v, certified = exact_weighted_optimum(F, f, E, e, st.active, lb, ub)
     assert certified, f"step 2's active set {st.active} is not the optimum's at t = {s.t}"

@@ -8,7 +8,7 @@ states against daqp: tests/test_step_reference.py."""
 
 import numpy as np
 import pytest
-from conftest import exact_weighted_optimum
+from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
 
 from opspace.control.stack import TaskStack
 from opspace.control.tasks import ImpedanceTask, JointVelocityTask
@@ -47,18 +47,6 @@ def weighted_problem(rng, m, kc, bounded):
     return rows, cons, lb, ub
 
 
-def _factor(rows):
-    F = np.vstack([np.sqrt(t.weight) * A for t, A, _ in rows])
-    f = np.concatenate([np.sqrt(t.weight) * b for t, _, b in rows])
-    return F, f
-
-
-def _cons(cons):
-    if not cons:
-        return np.zeros((0, N)), np.zeros(0)
-    return cons[0][1], cons[0][2]
-
-
 @pytest.mark.parametrize("native", [False, True])
 def test_step_two_is_the_exact_optimum(native):
     """On 300 random problems (3 to 6 top rows, 0 to 3 constraint rows, bounded or not) the
@@ -79,8 +67,8 @@ def test_step_two_is_the_exact_optimum(native):
             continue
         answered += 1
         active += bool(st.active)
-        F, f = _factor(rows)
-        E, e = _cons(cons)
+        F, f = weighted_factor(rows)
+        E, e = stacked_rows(cons, N)
         v, certified = exact_weighted_optimum(F, f, E, e, st.active, lb, ub)
         assert certified, (trial, st.active)
         scale = max(1.0, float(np.abs(v).max()))

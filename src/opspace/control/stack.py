@@ -232,15 +232,9 @@ class TaskStack:
             # lower levels without rows: a zero cost, which the Python form's solve refuses
             cost = self._lower_cost(lower)
             return self._equality_optimum(cost, eq_rows, lb, ub)
-        if lower:
-            A_low = lower[0][1] if len(lower) == 1 else np.vstack([A for _, A, _ in lower])
-            b_low = lower[0][2] if len(lower) == 1 else np.concatenate([b for _, _, b in lower])
-            w_low = np.concatenate([np.broadcast_to(np.asarray(t.weight, dtype=float),
-                                                    (len(b),)) for t, _, b in lower])
-        else:
-            A_low, b_low, w_low = self._no_rows, self._empty, self._empty
-        E = np.vstack([A for _, A, _ in eq_rows])
-        e = np.concatenate([b for _, _, b in eq_rows])
+        A_low, b_low = self._stacked(lower)
+        w_low = self._row_weights(lower)
+        E, e = self._stacked(eq_rows)
         v = np.empty(n)
         status, na = native._native.step_one(
             A_low, b_low, w_low, E, e, self._empty if lb is None else lb,
@@ -251,9 +245,27 @@ class TaskStack:
             return v
         return self.INFEASIBLE if status == 2 else None
 
+    def _stacked(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, b)`` of ``rows`` ``[(obj, A_i, b_i), ...]`` stacked in their order (one:
+        its own arrays; none: ``(0, n)`` and ``(0,)``)."""
+        if len(rows) == 1:
+            return rows[0][1], rows[0][2]
+        if not rows:
+            return self._no_rows, self._empty
+        return np.vstack([A for _, A, _ in rows]), np.concatenate([b for _, _, b in rows])
+
+    @staticmethod
+    def _row_weights(rows) -> np.ndarray:
+        """Each row's weight (tasks' scalar or per-row ``weight``), stacked as
+        :meth:`_stacked` stacks the rows."""
+        return np.concatenate([np.broadcast_to(np.asarray(t.weight, dtype=float), (len(b),))
+                               for t, _, b in rows]) if rows else np.zeros(0)
+
     def _active_bounds(self, na: int) -> tuple:
         """The compiled step 1's active bounds (``_active_out``, +-(joint + 1), + upper) as
         ``self.active`` holds them: ``((joint, "lower"|"upper"), ...)``."""
+        if not na:  # (nearly every step: no generator over an empty slice)
+            return ()
         return tuple((abs(int(a)) - 1, "lower" if a < 0 else "upper")
                      for a in self._active_out[:na])
 
@@ -328,11 +340,7 @@ class TaskStack:
         through ``F^T F``: step 2's weighted problem (:meth:`_step_two`), whose ``F^T F``
         would round its small weights away. ``eq_rows`` may then be empty."""
         n = self.n
-        if eq_rows:
-            E = np.vstack([A for _, A, _ in eq_rows])
-            e = np.concatenate([b for _, _, b in eq_rows])
-        else:
-            E, e = self._no_rows, self._empty
+        E, e = self._stacked(eq_rows)
         k0 = e.shape[0]
         if k0 > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
             return None
@@ -501,22 +509,15 @@ class TaskStack:
         full matrix (``(m, m)``) goes to the QP."""
         if any(np.ndim(t.weight) > 1 for t, _, _ in task_rows):
             return None
-        F = np.vstack([np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float),
-                                               (len(b),)))[:, None] * A
-                       for t, A, b in task_rows])
-        f = np.concatenate([np.sqrt(np.broadcast_to(np.asarray(t.weight, dtype=float),
-                                                    (len(b),))) * b
-                            for t, A, b in task_rows])
+        A, b = self._stacked(task_rows)
+        w = np.sqrt(self._row_weights(task_rows))
+        F, f = w[:, None] * A, w * b
         if not (np.isfinite(F).all() and np.isfinite(f).all()):
             return None
         if not (self.native and native.AVAILABLE):
             x = self._equality_optimum(None, cons, lb, ub, factor=(F, f))
             return x if isinstance(x, np.ndarray) else None
-        if cons:
-            E = np.vstack([A for _, A, _ in cons])
-            e = np.concatenate([b for _, _, b in cons])
-        else:
-            E, e = self._no_rows, self._empty
+        E, e = self._stacked(cons)
         v = np.empty(self.n)
         status, na = native._native.step_two(
             F, f, E, e, self._empty if lb is None else lb, self._empty if ub is None else ub,
