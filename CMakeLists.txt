@@ -27,7 +27,8 @@ endif()
 message(STATUS "opspace: native headers from ${OPSPACE_NATIVE_INCLUDES}")
 
 nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/module.cpp src/native/bind_stack.cpp
-                    src/native/bind_channel.cpp src/native/bind_smpc.cpp)
+                    src/native/bind_channel.cpp src/native/bind_smpc.cpp
+                    src/native/bind_loop.cpp)
 # no fused multiply-add contraction: the compiled paths keep the Python references' rounding
 target_compile_options(_native PRIVATE -ffp-contract=off)
 target_include_directories(_native SYSTEM PRIVATE ${OPSPACE_NATIVE_INCLUDES})

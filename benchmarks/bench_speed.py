@@ -9,7 +9,9 @@ until issue 13's showcase; the JSON keeps the label ``default``):
 (a) **control step vs its floor**: the default scenario (op-space SMPC through the F1
     filter by feedback linearisation), the joint-space SMC (``fig2_9_smc_sta``) and the
     3rd-order op-space SMPC (``fig5_13_smpc3``). Step time: ``Result.ctrl_time`` over a
-    closed-loop ``simulate`` (the first 10 steps skipped), median and p99. Floor: the library
+    closed-loop ``simulate`` through the per-period Python loop (``fused=False``: each step
+    a ``controller.step`` call, as a robot driver makes it; the first 10 steps skipped),
+    median and p99. Floor: the library
     calls the step cannot avoid, timed on states of that run, as ``bench_controller.py``
     (RNEA + Jacobian and ``Jd qd`` + one bare daqp solve) and ``bench_controller3.py``
     define it; for the joint SMC one RNEA (+ the bare QP solve if it has joint limits).
@@ -21,8 +23,10 @@ until issue 13's showcase; the JSON keeps the label ``default``):
     ``Ts / k`` whose free-fall error (max joint error over 0.5 s from rest and from 0.5
     rad/s, against MuJoCo RK4 at 2e-5 s, as ``bench_plant.py``) is within 10% of the own
     friction-free plant's at the scenario's sub-steps: equal accuracy, measured in the run.
-(c) **the whole loop** of the default scenario at Ts = 1 ms (the run of (a)) and at 250 Hz
-    (``Ts=0.004``), simulated s per wall s from ``Result.meta["wall_time_s"]``.
+(c) **the whole loop** of the default scenario at Ts = 1 ms and at 250 Hz (``Ts=0.004``),
+    simulated s per wall s from ``Result.meta["wall_time_s"]``: ``simulate`` as it runs by
+    default, its periods compiled where they can be (``opspace.fused``), and, for
+    comparison, the per-period Python loop of (a) at 1 kHz.
 (d) **the 2-DOF loop vs OpenSMC**: opspace's joint SMC + super-twisting on ``planar2``
     (``fig2_9_smc_sta`` with the robot, start and target of ``fig5_4_*``) and OpenSMC's
     2-link arm (its ``TwoLinkArm`` with planar2's parameters, its ``ClassicalSMC`` with
@@ -93,17 +97,21 @@ def versions() -> dict:
             "opensmc": version("opensmc"), "opspace": getattr(opspace, "__version__", None)}
 
 
-def run(scenario: str, overrides, duration: float):
-    """Build and simulate ``scenario`` with ``overrides``; ``(built, result)``."""
+def run(scenario: str, overrides, duration: float, fused: bool = True):
+    """Build and simulate ``scenario`` with ``overrides``; ``(built, result)``. ``fused``:
+    as ``simulate``'s (False: every period through the Python loop)."""
     b = load_scenario(scenario, [*overrides, f"duration={duration!r}"]).build()
-    return b, simulate(b.plant, b.controller, duration)
+    return b, simulate(b.plant, b.controller, duration, fused=fused)
 
 
 def loop_speed(res, Ts: float) -> dict:
-    """Simulated s per wall s of a run (the periods it completed)."""
+    """Simulated s per wall s of a run (the periods it completed), and the share of them
+    run compiled (``opspace.fused``)."""
     sim = res.meta["steps"] * Ts
     wall = res.meta["wall_time_s"]
     return {"Ts_s": Ts, "simulated_s": sim, "wall_s": wall, "sim_s_per_wall_s": sim / wall,
+            "fused_periods": int(res.meta.get("fused_periods", 0)),
+            "fused_share": res.meta.get("fused_periods", 0) / max(1, res.meta["steps"]),
             "success": bool(res.meta["success"])}
 
 
@@ -123,7 +131,7 @@ def control_step(label: str, duration: float):
     """Step vs floor of one controller; ``(figures, built, result)``."""
     scenario, floor = CONTROLLERS[label]
     progress(f"(a) control step: {scenario}, {duration} s closed loop")
-    b, res = run(scenario, [], duration)
+    b, res = run(scenario, [], duration, fused=False)
     ctrl = b.controller
     if label == "smpc3":
         raw = step_vs_floor3(ctrl, res)
@@ -354,12 +362,17 @@ def main(argv=None) -> None:
             built, default_res = b, res
     out["control_step"] = steps
     out["plant_step"] = plant_step(reps, built, default_res)
+    progress(f"(c) whole loop: {REFERENCE_SCENARIO} at 1 kHz, {duration} s")
+    b1k, res1k = run(REFERENCE_SCENARIO, [], duration)
     progress(f"(c) whole loop: {REFERENCE_SCENARIO} at 250 Hz, {duration} s")
     b250, res250 = run(REFERENCE_SCENARIO, ["Ts=0.004"], duration)
     out["loop"] = {"default_1000hz": {"scenario": REFERENCE_SCENARIO,
-                                      **loop_speed(default_res, built.plant.Ts)},
+                                      **loop_speed(res1k, b1k.plant.Ts)},
                    "default_250hz": {"scenario": REFERENCE_SCENARIO, "overrides": ["Ts=0.004"],
-                                     **loop_speed(res250, b250.plant.Ts)}}
+                                     **loop_speed(res250, b250.plant.Ts)},
+                   "default_1000hz_python_loop": {
+                       "scenario": REFERENCE_SCENARIO, "fused": False,
+                       **loop_speed(default_res, built.plant.Ts)}}
     out["two_dof"] = two_dof(duration, repeats)
     out["machine"]["load_average_1min_end"] = os.getloadavg()[0]
     out["bench_wall_s"] = time.perf_counter() - t0

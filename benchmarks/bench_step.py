@@ -32,7 +32,8 @@ def main() -> None:
     extra = [] if a.substeps is None else [f"substeps={a.substeps}"]
     sc = load_scenario(a.scenario, [f"duration={a.duration}", *extra])
     b = sc.build()
-    res = simulate(b.plant, b.controller, a.duration, impedance=b.impedance)
+    res = simulate(b.plant, b.controller, a.duration, impedance=b.impedance,
+                   fused=False)  # the per-period loop: each step a controller.step() call
     out = {"scenario": a.scenario, "python": platform.python_version(),
            "pinocchio": pin.__version__, "Ts": sc.data["Ts"], "substeps": sc.data["substeps"]}
     out["controller_step"] = stats(res.ctrl_time[10:] * 1e6)

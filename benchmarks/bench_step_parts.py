@@ -41,7 +41,7 @@ def recorded(name: str, steps: int):
         return m
 
     b.plant.measure = rec
-    simulate(b.plant, b.controller, steps * sc.data["Ts"])
+    simulate(b.plant, b.controller, steps * sc.data["Ts"], fused=False)
     return meas
 
 

@@ -49,5 +49,5 @@ def scenario_main(doc: str, default_scenario: str, measure) -> None:
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     b = load_scenario(a.scenario, [f"duration={a.duration}"]).build()
-    res = simulate(b.plant, b.controller, a.duration)
+    res = simulate(b.plant, b.controller, a.duration, fused=False)  # each step a step() call
     report({"scenario": a.scenario, **measure(b, res)}, a.json)

@@ -178,7 +178,8 @@ def test_bench_speed_quick_writes_every_figure(tmp_path):
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_no_friction"])
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_default_python"])
     assert {"timestep_s", "median_us", "why"} <= set(p["mujoco"])
-    assert set(data["loop"]) == {"default_1000hz", "default_250hz"}
+    assert set(data["loop"]) == {"default_1000hz", "default_250hz", "default_1000hz_python_loop"}
+    assert data["loop"]["default_1000hz"]["fused_share"] > 0.5  # the compiled periods ran
     assert all("sim_s_per_wall_s" in v for v in data["loop"].values())
     d = data["two_dof"]
     assert "sim_s_per_wall_s" in d["opspace"] and "ratio_opspace_to_opensmc" in d

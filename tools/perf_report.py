@@ -115,14 +115,18 @@ def plant_rows(data: dict) -> list[Row]:
 def loop_rows(data: dict) -> list[Row]:
     rows = []
     for key, rate, required in (("default_1000hz", "1 kHz", True),
-                                ("default_250hz", "250 Hz", False)):
+                                ("default_250hz", "250 Hz", False),
+                                ("default_1000hz_python_loop", "1 kHz, per-period Python loop",
+                                 False)):
         lp = data.get("loop", {}).get(key)
         if lp is None:
             continue
         x = lp["sim_s_per_wall_s"]
         target = f">= {LOOP_MIN_SIM_S_PER_WALL_S:g} sim s / wall s" if required else NONE
+        share = lp.get("fused_share")
+        floor = f"{share:.1%} of periods compiled" if share is not None else NONE
         rows.append(Row(f"whole loop, default (`{lp['scenario']}`) at {rate}", speed(x),
-                        NONE, NONE, target, x >= LOOP_MIN_SIM_S_PER_WALL_S if required
+                        floor, NONE, target, x >= LOOP_MIN_SIM_S_PER_WALL_S if required
                         else None))
     return rows
 

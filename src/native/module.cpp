@@ -14,6 +14,7 @@ using namespace opspace_native;
 void bind_stack(nb::module_ &m);    // bind_stack.cpp
 void bind_channel(nb::module_ &m);  // bind_channel.cpp
 void bind_smpc(nb::module_ &m);     // bind_smpc.cpp
+void bind_loop(nb::module_ &m);     // bind_loop.cpp
 
 NB_MODULE(_native, m) {
   m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
@@ -22,6 +23,7 @@ NB_MODULE(_native, m) {
   bind_stack(m);
   bind_channel(m);
   bind_smpc(m);
+  bind_loop(m);
 
   nb::class_<Dynamics>(m, "Dynamics")
       .def(nb::init<const std::vector<int> &, const std::vector<std::string> &,

@@ -18,7 +18,8 @@ class Result:
     t (K,) [s]; q, qd (K, n) true joint state at each step [rad, rad/s]; tau_cmd (K, n) the
     controller's command [N m]; tau_m (K, n) mean motor torque over the step [N m];
     pose (K, 6) true end-effector ``x, y, z`` [m] and Euler angles [rad]; wrench (K, 6) the
-    external wrench [N, N m]; ctrl_time (K,) wall time of each controller step [s];
+    external wrench [N, N m]; ctrl_time (K,) wall time of each controller step [s] (in
+    a compiled period, :mod:`opspace.fused`, the compiled step's own, without a Python call);
     signals: controller internals by name, (K, ...); reference: the ideal impedance
     response by name (e.g. ``x_ref``); meta: everything else (JSON-serialisable).
     """

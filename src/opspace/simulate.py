@@ -9,6 +9,7 @@ import numpy as np
 
 from .collector import paused
 from .control.base import Controller
+from .fused import CHUNK, DONE, STATE, TORQUE, FusedPeriods
 from .impedance import ImpedanceModel, ideal_response
 from .model import TASK_COORDINATES
 from .plant.protocol import PlantProtocol
@@ -18,8 +19,12 @@ from .result import Result
 
 def simulate(plant: PlantProtocol, controller: Controller, duration: float,
              impedance: ImpedanceModel | None = None, meta: dict | None = None,
-             progress: bool = False) -> Result:
+             progress: bool = False, fused: bool = True) -> Result:
     """Run ``duration`` seconds of closed loop and return the logged :class:`Result`.
+
+    ``fused``: run the periods compiled, a run of them per call, where the plant and the
+    controller allow it (:mod:`opspace.fused`; the same numbers, bit for bit); False: every
+    period through the Python loop (the reference). ``meta["fused_periods"]`` counts them.
 
     A non-finite command or state stops the run early; the result then has
     ``meta["success"] = False`` and a message, and holds everything up to that step.
@@ -45,10 +50,13 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
     k = 0
     done = [0]  # periods the plant has completed (what is logged if a step fails)
     error: BaseException | None = None
+    runner = FusedPeriods.for_run(plant, controller, dict(
+        t=t, q=q, qd=qd, tau_cmd=tau_cmd, pose=pose, wrench=wrench, tau_m=tau_m,
+        ctrl_time=ctrl_time, signals=signals)) if fused else None
     try:
         with paused():  # the loop makes no reference cycles
             k = _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench,
-                      ctrl_time, signals, shapes, events, bar, done)
+                      ctrl_time, signals, shapes, events, bar, done, runner)
     except KeyboardInterrupt:
         k = done[0]
         events.append({"t": plant.t, "kind": "interrupted"})
@@ -80,6 +88,8 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
     info.update(Ts=Ts, n=n, success=success, message=message, events=events,
                 wall_time_s=wall, controller=controller.name, robot=plant.model.name,
                 joint_names=plant.model.joint_names, steps=k,
+                fused_periods=runner.periods if runner is not None else 0,
+                fused_handbacks=runner.handbacks() if runner is not None else {},
                 joint_limits=[plant.model.q_min.tolist(), plant.model.q_max.tolist()])
     if hasattr(controller, "constraint_info"):
         info["constraints"] = controller.constraint_info()
@@ -152,10 +162,27 @@ def attach_reference(res: Result, plant: PlantProtocol, imp: ImpedanceModel,
 
 
 def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench, ctrl_time,
-          signals, shapes, events, bar, done) -> int:
-    """The hot loop; returns the number of logged steps."""
+          signals, shapes, events, bar, done, runner=None) -> int:
+    """The hot loop; returns the number of logged steps. ``runner``: the compiled periods
+    (:class:`~opspace.fused.FusedPeriods`) to take where they apply, or None."""
     perf = time.perf_counter
-    for k in range(K):
+    k = 0
+    while k < K:
+        if runner is not None and runner.due(k):
+            j, stop = runner.run(k, min(K, k - k % CHUNK + CHUNK))
+            k += j
+            if stop == TORQUE:
+                events.append({"t": plant.t, "kind": "non_finite_torque"})
+                return k
+            done[0] = k
+            if stop == STATE:
+                events.append({"t": plant.t, "kind": "non_finite_state"})
+                return k
+            if bar is not None and j:
+                bar.update(k - 1, plant.t, duration)
+            if stop == DONE or k >= K:
+                continue
+        # one period in Python (where the compiled ones handed back, or without them)
         meas = plant.measure()
         c0 = perf()
         tau = controller.step(meas)
@@ -175,6 +202,7 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
             return k + 1
         if bar is not None and k % 50 == 0:
             bar.update(k, plant.t, duration)
+        k += 1
     return K
 
 

@@ -459,19 +459,23 @@ class OpSpaceSMPC(Controller):
             c.friction_comp, c.fc = True, friction(fc._model)
         return c
 
-    def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
-        """One step by the compiled core; None (nothing changed) where it hands the step
-        back (step 1 or step 2 needs the QP, or ``J J^T`` is singular)."""
-        n, m = self.n, self.m
-        for a in (self.x_d, self.M, self.D, self.K):  # what the Python step would broadcast
-            if type(a) is not np.ndarray or a.shape != (m,) or a.dtype != np.float64:
-                return None
-        first = self._first
+    def _gains_compiled(self) -> bool:
+        """The target and gains are what the compiled step reads: (m,) float arrays (else
+        the Python step broadcasts them)."""
+        m = self.m
+        return all(type(a) is np.ndarray and a.shape == (m,) and a.dtype == np.float64
+                   for a in (self.x_d, self.M, self.D, self.K))
+
+    def _compiled_state(self) -> tuple:
+        """The compiled step's arguments besides the measurement and the gains: ``(theta0,
+        q_lock, first, Ix, Ih, c, qd_eq, qd_prev, v_eq_prev, dx_prev, h_prev, buffer, i,
+        sw_w, f_prev, has_f_prev, *channel state)``; the arrays are the controller's own,
+        advanced in place (``f_prev``: a new array where the super-twisting has none yet)."""
+        n = self.n
         if self._dx_prev is None:
-            self._dx_prev, self._h_prev = np.zeros(m), np.zeros(m)
-        sw, ch, pred = self.switching, self.channel, self.predictor
-        sta = getattr(sw, "_f_prev", False) is not False
-        if sta:
+            self._dx_prev, self._h_prev = np.zeros(self.m), np.zeros(self.m)
+        sw, ch, pred, st = self.switching, self.channel, self.predictor, self.stack
+        if getattr(sw, "_f_prev", False) is not False:  # super-twisting
             has_fprev = sw._f_prev is not None
             fprev = sw._f_prev if has_fprev else np.zeros(n)
             sw_w = sw.w
@@ -482,20 +486,30 @@ class OpSpaceSMPC(Controller):
             ch_state = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first)
         else:
             ch_state = self._scratch_channel
-        st = self.stack
         hold = st.constraints[-1] if len(self.hold_idx) else None
         locked = st.constraints[0] if len(self.locked) else None
-        h = meas.h
+        return (self._zero3 if hold is None else hold.theta0,
+                self._zero_n if locked is None else locked.q_lock, self._first,
+                self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
+                self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
+                *ch_state)
+
+    def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
+        """One step by the compiled core; None (nothing changed) where it hands the step
+        back (step 1 or step 2 needs the QP, or ``J J^T`` is singular)."""
+        n, m = self.n, self.m
+        if not self._gains_compiled():
+            return None
+        state = self._compiled_state()
+        fprev = state[14]
+        st, h = self.stack, meas.h
         sigma, S, v_eq, v_smc, x, tau = (np.empty(n), np.empty(m), np.empty(n), np.empty(n),
                                           np.empty(m), np.empty(n))
         E = np.empty((3, 3))
         ok, na = core.step(
             meas.q, meas.qd, dt, h is not None, self._no_h if h is None else h, self.x_d,
-            self.M, self.D, self.K, self._zero3 if hold is None else hold.theta0,
-            self._zero_n if locked is None else locked.q_lock, first,
-            self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
-            self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
-            *ch_state, sigma, S, v_eq, v_smc, x, tau, E, st._active_out)
+            self.M, self.D, self.K, *state, sigma, S, v_eq, v_smc, x, tau, E,
+            st._active_out)
         if not ok:
             return None
         self.compiled_steps += 1
@@ -503,21 +517,72 @@ class OpSpaceSMPC(Controller):
             st.closed_form_answered(meas.t, v_eq, na)
         else:  # step 1 proved infeasible, step 2 answered
             st.step_two_answered(meas.t, v_eq, na, gave_way=ok == 2)
-        self._fallback = False
-        if sta:
-            sw._f_prev = fprev
-        if ch is not None:
-            ch._a_prev = v_eq + v_smc
-            ch._first = False
-        if self.d:
-            pred._i = (pred._i + 1) % self.d
-        self._E = E
-        self._first = False
-        self.v_eq_prev = v_eq
+        self._compiled_done(fprev, v_eq + v_smc if self.channel is not None else None,
+                            (self.predictor._i + 1) % self.d if self.d else self.predictor._i,
+                            E, v_eq)
         s = self.signals
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
         s["qp_fallback"] = np.zeros(1)
         return tau
+
+    def _compiled_done(self, fprev, a, pred_i: int, E, v_eq) -> None:
+        """The state a compiled step (or a run of them) leaves besides its arrays in place:
+        the super-twisting's last switching value ``fprev``, the channel's last acceleration
+        ``a``, the predictor's index, ``E`` and ``v_eq``."""
+        self._fallback = False
+        sw, ch = self.switching, self.channel
+        if getattr(sw, "_f_prev", False) is not False:
+            sw._f_prev = fprev
+        if ch is not None:
+            ch._a_prev = a
+            ch._first = False
+        self.predictor._i = pred_i
+        self._E = E
+        self._first = False
+        self.v_eq_prev = v_eq
+
+    # -- the compiled period (opspace.fused) ----------------------------------------------
+    #: the signals the compiled period logs: this class's without varying gains
+    FUSED_SIGNALS = ("sigma", "S", "v_eq", "v_smc", "x_pred", "qp_fallback")
+
+    def _fused_begin(self, Ts: float):
+        """The compiled core and its arguments for a run of compiled periods
+        (``opspace.fused``; ``Ts`` the plant's period), or None where this controller's
+        step would not be the compiled one: ``(core, inputs, state)``, with ``state`` the
+        arrays the run advances in place (copies where the Python step replaces them)."""
+        if type(self) is not OpSpaceSMPC or not self.native_step or self._varying \
+                or self.Ts != Ts or self._t_last is None or not self._gains_compiled() \
+                or tuple(self.signal_shapes()) != self.FUSED_SIGNALS:
+            return None
+        core = self._step_core()
+        if core is None:
+            return None
+        (theta0, q_lock, first, Ix, Ih, c, qd_eq, qd_prev, v_eq_prev, dx_prev, h_prev, buf,
+         p_i, sw_w, fprev, has_fprev, ch_x, ch_line, ch_u_last, ch_qd_prev,
+         ch_first) = self._compiled_state()
+        ch = self.channel
+        a_prev = np.array(ch._a_prev, dtype=float) if ch is not None and \
+            getattr(ch, "_a_prev", None) is not None else np.zeros(self.n)
+        flags = np.array([p_i, has_fprev, ch_first, first, 0], dtype=np.int32)
+        inputs = (self.x_d, self.M, self.D, self.K, theta0, q_lock)
+        state = (Ix, Ih, c, qd_eq, qd_prev, v_eq_prev.copy(), dx_prev, h_prev, buf, sw_w,
+                 fprev, ch_x, ch_line, ch_u_last, ch_qd_prev, np.empty((3, 3)),
+                 self.stack._active_out, a_prev, flags)
+        return core, inputs, state
+
+    def _fused_commit(self, state, ts: np.ndarray, codes: np.ndarray, na: np.ndarray,
+                      t_last: float, dt: float, last: dict) -> None:
+        """What ``len(ts)`` (> 0) compiled periods leave of this controller, as its
+        compiled steps would: the stamps ``ts`` [s], each step's answer ``codes`` and number
+        of active bounds ``na``, the last stamp and interval, ``last`` the last step's
+        signals."""
+        (_, _, _, _, _, v_eq_prev, _, _, _, _, fprev, _, _, _, _, E, _, a_prev,
+         flags) = state
+        self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
+        self.compiled_steps += len(ts)
+        self.stack.answered_run(ts, codes, na)
+        self._compiled_done(fprev, a_prev, int(flags[0]), E, v_eq_prev)
+        self.signals.update(last)
 
     def _step_python(self, meas: Measurement, dt: float) -> np.ndarray:
         Ts, d, idx = self.Ts, self.d, self.idx

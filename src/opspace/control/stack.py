@@ -288,6 +288,26 @@ class TaskStack:
         names = (self.tasks[0].name,) if gave_way else ()
         return self._done(t, x, names, False)
 
+    def answered_run(self, ts: np.ndarray, codes: np.ndarray, na: np.ndarray) -> None:
+        """:meth:`closed_form_answered` / :meth:`step_two_answered` for a run of compiled
+        steps (the compiled period, ``opspace.fused``): their stamps ``ts`` [s], answer
+        codes (1: step 1; 2, 3: step 2 with the top task given way or held) and numbers of
+        active bounds; ``_active_out`` holds the last step's bounds."""
+        last = len(ts) - 1
+        if np.all(codes == 1):  # (nearly every run: no relaxation, counted at once)
+            self.closed_hits += len(ts)
+            self.active_hits += int(np.count_nonzero(na))
+            self.active = self._active_bounds(int(na[last]))
+            self._done(float(ts[last]), None, (), False)
+            return
+        for j in range(len(ts)):
+            n_act = int(na[j]) if j == last else 0  # (only the last step's are in _active_out)
+            if codes[j] == 1:
+                self.closed_form_answered(float(ts[j]), None, n_act)
+                self.active_hits += bool(na[j]) and j != last
+            else:
+                self.step_two_answered(float(ts[j]), None, n_act, gave_way=codes[j] == 2)
+
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
         (same minimiser, unit-scale Hessian); ``rows`` not empty."""

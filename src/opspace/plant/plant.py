@@ -357,6 +357,50 @@ class Plant(PlantOutputs):
             self._core_key = key
         return self._core
 
+    # -- the compiled period (opspace.fused) ----------------------------------------------
+    def _fused_begin(self):
+        """The compiled period and the state for a run of compiled periods
+        (``opspace.fused``), or None where a period would leave the compiled quiet path or
+        the sensor is not exact (noise, quantisation, differenced velocity, a noisy wrench:
+        they draw from NumPy's generator): ``(core, truth twin, has_h, state)``, with
+        ``state`` the arrays the run advances in place (copies of those :meth:`advance`
+        replaces). Whether an end stop is within reach is checked in the run itself."""
+        o = self.sensor.o
+        if type(self) is not Plant or not self.native or self.robot_controller is not None \
+                or not self.wrench.never_acts or o.noise_q > 0 or o.noise_qd > 0 \
+                or o.quantization > 0 or o.velocity != "exact" \
+                or o.wrench not in ("exact", "none"):
+            return None
+        stops = self.end_stops
+        if stops is not None and stops._in_contact.any():
+            return None
+        core = self._native_core()
+        twin = self.model._native_twin()
+        if core is None or twin is None:
+            return None
+        filt = self.filter
+        x = filt.x.copy() if filt is not None else self._no_filter_state
+        state = (self.q.copy(), self.qd.copy(), x, self.delay._buf, self.delay.d,
+                 self.saturated, self.tau_m.copy())
+        return core, twin, o.wrench == "exact", state
+
+    def _fused_commit(self, state, k: int, kinks: int, q_read: np.ndarray | None) -> None:
+        """What a run of compiled periods leaves of the plant: its step count ``k`` after,
+        the ROS34PW2 steps redone, the sensor's last reading of q (None: none taken)."""
+        q, qd, x, _, _, _, tau_m = state
+        periods = k - self.k
+        if periods:
+            self.q, self.qd, self.tau_m = q, qd, tau_m
+            if self.filter is not None:
+                self.filter.x = x
+            self.k = k
+            self.t = k * self.Ts
+            self.kink_steps += kinks
+            self.native_periods += periods
+            self._direct, self._no_wrench = None, True
+        if q_read is not None:
+            self.sensor._q_prev = q_read
+
     def _advance_native(self, core, u: np.ndarray) -> None:
         """:meth:`advance`'s quiet path, compiled (the same steps; see native_plant)."""
         filt, n = self.filter, self.n

@@ -1,0 +1,205 @@
+"""The compiled periods (``opspace.fused``, ``_native.run_periods``) against the per-period
+Python loop, ``simulate(..., fused=False)``, the reference: on every scenario of the
+catalogue the two runs log the same numbers bit for bit (every array of the result but the
+measured times, its events and outcome) and leave the plant and the controller in the same
+state, whichever periods were compiled and wherever the compiled run handed the loop back
+(an end stop within reach, a step that needs the QP, a non-finite torque)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from opspace import fused, native
+from opspace.scenario import REFERENCE_SCENARIO, catalogue, load_scenario
+from opspace.simulate import simulate
+
+DURATION = 0.25  # [s]: the default's start transient (its step-2 steps) is in it
+pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
+
+
+def _run(name: str, fused_on: bool, duration: float = DURATION, extra=()):
+    b = load_scenario(name, [f"duration={duration!r}", *extra]).build()
+    return b, simulate(b.plant, b.controller, duration, fused=fused_on)
+
+
+def _plant_state(p) -> dict:
+    out = {k: getattr(p, k, None) for k in ("q", "qd", "t", "k", "tau_m", "saturated",
+                                             "kink_steps", "native_periods")}
+    out["delay"] = (p.delay._buf.copy(), p.delay._i) if hasattr(p, "delay") else None
+    filt = getattr(p, "filter", None)
+    out["filter_x"] = None if filt is None else filt.x
+    sensor = getattr(p, "sensor", None)
+    out["sensor_q_prev"] = None if sensor is None else sensor._q_prev
+    return out
+
+
+def _controller_state(c) -> dict:
+    names = ("Ix", "Ih", "c", "qd_eq", "qd_prev", "v_eq_prev", "_dx_prev", "_h_prev",
+             "_first", "_t_last", "_stepped", "dt", "_E", "_fallback", "signals")
+    out = {k: getattr(c, k, None) for k in names}
+    pred = getattr(c, "predictor", None)
+    if pred is not None:
+        out["pred"] = (pred.buffer, pred._i)
+    sw = getattr(c, "switching", None)
+    out["sw"] = (getattr(sw, "w", None), getattr(sw, "_f_prev", None))
+    ch = getattr(c, "channel", None)
+    if ch is not None:
+        est = ch.estimate
+        out["channel"] = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first,
+                          ch._a_prev)
+    st = getattr(c, "stack", None)
+    if st is not None:
+        out["stack"] = (st.closed_hits, st.active_hits, st.infeasible_hits, st.step_two_hits,
+                        st.active, st.relaxed, st.fallback, list(st.events))
+    inner = getattr(c, "inner", None)
+    if inner is not None:
+        out["inner"] = _controller_state(inner)
+    return out
+
+
+def _same(a, b, where: str) -> None:
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list | tuple):
+        assert isinstance(b, list | tuple) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray) and a.shape == b.shape, where
+        assert np.array_equal(a, b, equal_nan=True), where
+    else:
+        assert a == b or (a != a and b != b), f"{where}: {a!r} != {b!r}"
+
+
+def _compare(name: str, duration: float = DURATION, extra=()):
+    (bf, fast), (br, ref) = _run(name, True, duration, extra), _run(name, False, duration,
+                                                                      extra)
+    for field in ("t", "q", "qd", "tau_cmd", "tau_m", "pose", "wrench"):
+        _same(getattr(fast, field), getattr(ref, field), field)
+    _same(fast.signals, ref.signals, "signals")
+    _same(fast.reference, ref.reference, "reference")
+    for key in ("success", "message", "steps", "controller_events_total"):
+        assert fast.meta[key] == ref.meta[key], key
+    strip = [{k: v for k, v in ev.items() if k != "traceback"} for ev in fast.meta["events"]]
+    strip_ref = [{k: v for k, v in ev.items() if k != "traceback"}
+                 for ev in ref.meta["events"]]
+    _same(strip, strip_ref, "events")
+    _same(_plant_state(bf.plant), _plant_state(br.plant), "plant")
+    _same(_controller_state(bf.controller), _controller_state(br.controller), "controller")
+    assert ref.meta["fused_periods"] == 0
+    return fast, bf
+
+
+@pytest.mark.parametrize("name", sorted(catalogue()))
+def test_fused_periods_log_what_the_python_loop_logs(name):
+    _compare(name)
+
+
+def test_the_default_runs_nearly_every_period_compiled():
+    """The reference scenario: all but the few steps that need the QP are compiled periods
+    (the comparison above is not vacuous), and its start transient's step-2 steps are among
+    them (the stack's bookkeeping of a run with step-2 answers, replayed)."""
+    res, b = _compare(REFERENCE_SCENARIO)
+    steps = res.meta["steps"]
+    assert res.meta["fused_periods"] >= 0.95 * steps
+    assert b.controller.stack.step_two_hits > 0
+    assert b.plant.native_periods == steps
+
+
+def test_handing_back_at_steps_that_need_the_qp_keeps_the_numbers():
+    """A run whose compiled periods hand the loop back often: the one-step null-space
+    surface's steps that need the QP; the runs still agree bit for bit, and both kinds of
+    period ran."""
+    res, _ = _compare("fig4_8_null_space_one_step", 0.5)
+    assert 0 < res.meta["fused_periods"] < res.meta["steps"]
+    assert res.meta["fused_handbacks"]["controller"] > 0
+
+
+def test_handing_back_near_an_end_stop_keeps_the_numbers():
+    """End stops 0.05 rad either side of the start: the arm reaches them; the periods with a
+    stop within reach (and in contact) are the Python loop's, the others compiled, and the
+    two runs agree bit for bit, the stop's contact events included."""
+    from opspace.plant.end_stops import EndStops
+
+    runs = []
+    for fused_on in (True, False):
+        b = load_scenario(REFERENCE_SCENARIO, ["duration=0.4"]).build()
+        es = b.plant.end_stops
+        q0 = b.plant.q0
+        b.plant.end_stops = EndStops(q0 - 0.05, q0 + 0.05, es.k, es.d, margin=0.0)
+        b.plant.reset()
+        runs.append((b, simulate(b.plant, b.controller, 0.4, fused=fused_on)))
+    (bf, fast), (br, ref) = runs
+    for field in ("t", "q", "qd", "tau_cmd", "tau_m", "pose"):
+        _same(getattr(fast, field), getattr(ref, field), field)
+    _same(fast.signals, ref.signals, "signals")
+    _same(_plant_state(bf.plant), _plant_state(br.plant), "plant")
+    _same(_controller_state(bf.controller), _controller_state(br.controller), "controller")
+    assert bf.plant.end_stop_hits == br.plant.end_stop_hits > 0
+    assert fast.meta["fused_handbacks"]["plant"] > 0
+    assert 0 < fast.meta["fused_periods"] < fast.meta["steps"]
+
+
+def _poisoned(fused_on: bool, where: str):
+    """fig4_5_smpc_delay_locked (every period compiled) with a NaN put in at its reset: in
+    the super-twisting's integral (the first torque is not finite) or in the second slot of
+    the torque channel's delay line (the plant's state is not finite after period 2)."""
+    b = load_scenario("fig4_5_smpc_delay_locked", ["duration=0.05"]).build()
+    part = b.controller.switching if where == "torque" else b.plant.delay
+    reset = part.reset
+
+    def poisoned(*args):
+        reset(*args)
+        if where == "torque":
+            part.w[0] = np.nan
+        else:
+            part._buf[1, 0] = np.nan
+
+    part.reset = poisoned
+    return b, simulate(b.plant, b.controller, 0.05, fused=fused_on)
+
+
+@pytest.mark.parametrize("where", ["torque", "state"])
+def test_a_non_finite_torque_or_state_ends_both_loops_alike(where):
+    (bf, fast), (br, ref) = _poisoned(True, where), _poisoned(False, where)
+    assert not fast.meta["success"] and fast.meta["message"] == ref.meta["message"]
+    assert fast.meta["steps"] == ref.meta["steps"] == (1 if where == "torque" else 2)
+    assert fast.meta["fused_handbacks"][where] == 1
+    assert fast.meta["fused_periods"] == fast.meta["steps"]
+    for field in ("t", "q", "qd", "tau_cmd", "tau_m", "pose"):
+        _same(getattr(fast, field), getattr(ref, field), field)
+    _same(fast.signals, ref.signals, "signals")
+    _same(fast.meta["events"], ref.meta["events"], "events")
+    _same(_plant_state(bf.plant), _plant_state(br.plant), "plant")
+    _same(_controller_state(bf.controller), _controller_state(br.controller), "controller")
+
+
+def test_no_runner_without_the_compiled_period():
+    """A plant or controller without the compiled period (MuJoCo, the joint-space SMC): the
+    loop is the Python one, every period."""
+    b = load_scenario("fig2_9_smc_sta", ["duration=0.05"]).build()
+    logs = dict(t=np.zeros(50), signals={k: None for k in b.controller.signal_shapes()})
+    assert fused.FusedPeriods.for_run(b.plant, b.controller, logs) is None
+    res = simulate(b.plant, b.controller, 0.05)
+    assert res.meta["fused_periods"] == 0 and res.meta["success"]
+
+
+def test_a_replaced_step_or_measure_is_called_every_period():
+    """A spy put on the controller's step or the plant's measure (as the tests and the
+    benchmarks do) sees every period: such a run stays in the Python loop."""
+    for part, name in (("controller", "step"), ("plant", "measure")):
+        b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05"]).build()
+        obj = getattr(b, part)
+        calls, orig = [], getattr(obj, name)
+
+        def spy(*a, orig=orig, calls=calls):
+            calls.append(1)
+            return orig(*a)
+
+        setattr(obj, name, spy)
+        res = simulate(b.plant, b.controller, 0.05)
+        assert res.meta["fused_periods"] == 0
+        assert len(calls) == res.meta["steps"] + (part == "plant")  # (+ the reset's reading)
