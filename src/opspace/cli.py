@@ -203,8 +203,10 @@ def _summary(metrics: dict) -> str:
             lines.append(f"joint-limit violations: {cons['limit_violations']} samples")
     c = metrics["cost"]
     sps = c["sim_s_per_wall_s"]
+    share = c.get("fused_share", 0.0)
     lines.append(f"controller step: median {c['ctrl_step_median_us']:.0f} us, "
                  f"p99 {c['ctrl_step_p99_us']:.0f} us"
+                 + (f" ({share:.0%} of periods compiled)" if share else "")
                  + (f"; {sps:.2f} simulated s per wall s" if sps else ""))
     lines.append(_verdict_line(metrics["verdict"]))
     return "\n".join(lines)

@@ -161,6 +161,9 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         "ctrl_step_median_us": float(np.median(ct)),
         "ctrl_step_p99_us": float(np.percentile(ct, 99)),
         "sim_s_per_wall_s": T / wall if wall > 0 else None,
+        # the share of periods run compiled (opspace.fused: their ctrl_time is the compiled
+        # step's own, without the Python call around it)
+        "fused_share": float(res.meta.get("fused_periods", 0)) / max(1, len(res.t)),
     }
     try:  # an optional fit: its failure must not cost the run its metrics
         ident = identified_impedance(res)

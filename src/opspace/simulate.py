@@ -28,7 +28,8 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
 
     A non-finite command or state stops the run early; the result then has
     ``meta["success"] = False`` and a message, and holds everything up to that step.
-    The plant is used through :class:`~opspace.plant.protocol.PlantProtocol` only.
+    The plant is used through :class:`~opspace.plant.protocol.PlantProtocol` only, but for
+    the own plant's compiled periods (``fused``).
     """
     Ts, n = plant.Ts, plant.n
     K = int(round(duration / Ts))
