@@ -203,3 +203,84 @@ def test_a_replaced_step_or_measure_is_called_every_period():
         res = simulate(b.plant, b.controller, 0.05)
         assert res.meta["fused_periods"] == 0
         assert len(calls) == res.meta["steps"] + (part == "plant")  # (+ the reset's reading)
+
+
+def test_ctrl_c_during_a_compiled_run_is_held_until_its_periods_count(monkeypatch):
+    """A Ctrl-C that arrives while a run of compiled periods is called (here: right after the
+    second run returns) is delivered once the run is committed and counted: the result ends
+    as interrupted with every period the plant completed, and the plant and the controller
+    are those of the Python loop run for exactly that many periods."""
+    import os
+    import signal
+
+    real, calls = native._native.run_periods, []
+
+    def interrupted(*args):
+        out = real(*args)
+        calls.append(out[0])
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+        return out
+
+    monkeypatch.setattr(native._native, "run_periods", interrupted)
+    bf, fast = _run("fig4_5_smpc_delay_locked", True, 0.5)
+    monkeypatch.setattr(native._native, "run_periods", real)
+    steps = sum(calls)
+    assert fast.meta["events"][-1]["kind"] == "interrupted" and not fast.meta["success"]
+    assert fast.meta["steps"] == steps == bf.plant.k == 2 * fused.CHUNK
+    br, ref = _run("fig4_5_smpc_delay_locked", False, steps * bf.plant.Ts)
+    for field in ("t", "q", "qd", "tau_cmd", "tau_m", "pose"):
+        _same(getattr(fast, field), getattr(ref, field), field)
+    _same(_plant_state(bf.plant), _plant_state(br.plant), "plant")
+    _same(_controller_state(bf.controller), _controller_state(br.controller), "controller")
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_wrapper_forwarding_to_the_smpc_keeps_its_own_step():
+    """A controller that forwards attribute lookups to an inner op-space SMPC (as the
+    momentum-observer wrapper does) is not taken for it: its own step runs every period."""
+    from opspace.control.base import Controller
+
+    b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05"]).build()
+    inner = b.controller
+
+    class Forwarding(Controller):
+        name = "forwarding"
+
+        def __init__(self):
+            super().__init__(inner.model, inner.Ts)
+            self.calls = 0
+
+        def __getattr__(self, name):
+            return getattr(inner, name)
+
+        def signal_shapes(self):
+            return inner.signal_shapes()
+
+        def _reset(self, meas):
+            inner.reset(meas)
+
+        def _step(self, meas, dt):
+            self.calls += 1
+            tau = inner.step(meas)
+            self.signals = inner.signals
+            return tau
+
+    ctrl = Forwarding()
+    res = simulate(b.plant, ctrl, 0.05)
+    assert res.meta["fused_periods"] == 0 and ctrl.calls == res.meta["steps"] == 50
+
+
+def test_a_replaced_sensor_part_keeps_the_python_loop():
+    """The sensor's read replaced on the instance (or a sensor of another class): the
+    compiled period, which reads the exact state itself, does not stand in for it."""
+    b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05"]).build()
+    read, calls = b.plant.sensor.read, []
+
+    def spy(*a):
+        calls.append(1)
+        return read(*a)
+
+    b.plant.sensor.read = spy
+    res = simulate(b.plant, b.controller, 0.05)
+    assert res.meta["fused_periods"] == 0 and len(calls) == res.meta["steps"] + 1

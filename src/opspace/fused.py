@@ -16,6 +16,9 @@ bit for bit. The logged controller time of a compiled period is the compiled ste
 
 from __future__ import annotations
 
+import signal
+import threading
+
 import numpy as np
 
 from . import native
@@ -27,7 +30,8 @@ CHUNK = 50
 MAX_BACKOFF = 64
 #: methods whose replacement on the instance (a test's spy, a user's wrapper) keeps the run
 #: in the Python loop, where they are called
-OWN_METHODS = {"plant": ("measure", "advance", "wrench_now"), "controller": ("step", "_step")}
+OWN_METHODS = {"plant": ("measure", "advance", "wrench_now", "_advance_native", "_native_core"),
+               "controller": ("step", "_step", "_step_compiled", "_step_core")}
 #: run_periods' stop codes
 DONE, CONTROLLER, PLANT, TORQUE, STATE = range(5)
 
@@ -48,14 +52,17 @@ class FusedPeriods:
         self.periods = 0
         self.misses = 0
         self.stops = {CONTROLLER: 0, PLANT: 0, TORQUE: 0, STATE: 0}
+        self._pending = None  # a Ctrl-C held back during the last run
 
     @classmethod
     def for_run(cls, plant, controller, logs: dict) -> FusedPeriods | None:
         """The fused runner, or None where no period of this pair can be compiled (no
         extension, a plant or controller without the compiled period, or one whose
         :data:`OWN_METHODS` are replaced on the instance)."""
-        if not native.AVAILABLE or not hasattr(plant, "_fused_begin") \
-                or not hasattr(controller, "_fused_begin"):
+        # (the classes': a wrapper that forwards attributes to an inner controller must not
+        # have the inner one's compiled period stand in for its own step)
+        if not native.AVAILABLE or getattr(type(plant), "_fused_begin", None) is None \
+                or getattr(type(controller), "_fused_begin", None) is None:
             return None
         for obj, kind in ((plant, "plant"), (controller, "controller")):
             if any(name in vars(obj) for name in OWN_METHODS[kind]):
@@ -77,12 +84,27 @@ class FusedPeriods:
         c = ctrl._fused_begin(pl.Ts) if p is not None else None
         if c is None:
             return self._missed(k0)
+        flags = c[2][-1]
+        flags[4] = pl.delay._i
+        s = L["signals"]
+        held = _InterruptsHeld()
+        with held:  # (the call and the commit: never a half-committed state)
+            out = self._run(k0, k1, pl, ctrl, L, s, p, c, flags)
+        self._pending = held.pending
+        return out
+
+    def deliver_interrupt(self) -> None:
+        """Deliver a Ctrl-C held back during the last run (once the loop has counted its
+        periods): its handler runs now (the default one raises KeyboardInterrupt)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            handler, signum, frame = pending
+            handler(signum, frame)
+
+    def _run(self, k0, k1, pl, ctrl, L, s, p, c, flags) -> tuple[int, int]:
         pcore, twin, has_h, pstate = p
         core, inputs, cstate = c
         q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
-        flags = cstate[-1]
-        flags[4] = pl.delay._i
-        s = L["signals"]
         done, stop, kinks, plant_k, t_last, dt = native._native.run_periods(
             core, pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP,
             ctrl._t_last, ctrl.dt, has_h, *inputs, *cstate, q, qd, x, dbuf, delay_d,
@@ -114,3 +136,30 @@ class FusedPeriods:
         self._next_try = k + self._backoff
         self._backoff = min(2 * self._backoff, MAX_BACKOFF)
         return 0, CONTROLLER
+
+
+class _InterruptsHeld:
+    """Ctrl-C (SIGINT) held back while a run of compiled periods is called and committed:
+    the compiled run advances the controller's and the plant's arrays in place, and an
+    interrupt raised between its return and the commit would leave them half advanced.
+    ``pending``: ``(handler, signum, frame)`` of one that came, for
+    :meth:`FusedPeriods.deliver_interrupt`. Outside the main thread, or under a handler that
+    is not a Python function (ignored, the default action), it does nothing."""
+
+    __slots__ = ("_old", "pending")
+
+    def __enter__(self):
+        self._old, self.pending = None, None
+        if threading.current_thread() is threading.main_thread():
+            old = signal.getsignal(signal.SIGINT)
+            if callable(old):
+                self._old = old
+                signal.signal(signal.SIGINT, self._hold)
+        return self
+
+    def _hold(self, signum, frame) -> None:
+        self.pending = (self._old, signum, frame)
+
+    def __exit__(self, kind, value, tb) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)

@@ -176,6 +176,7 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
                 events.append({"t": plant.t, "kind": "non_finite_torque"})
                 return k
             done[0] = k
+            runner.deliver_interrupt()  # (a Ctrl-C during the run: now its periods count)
             if stop == STATE:
                 events.append({"t": plant.t, "kind": "non_finite_state"})
                 return k

@@ -369,7 +369,7 @@ class Plant(PlantOutputs):
         if type(self) is not Plant or not self.native or self.robot_controller is not None \
                 or not self.wrench.never_acts or o.noise_q > 0 or o.noise_qd > 0 \
                 or o.quantization > 0 or o.velocity != "exact" \
-                or o.wrench not in ("exact", "none"):
+                or o.wrench not in ("exact", "none") or not self._own_parts():
             return None
         stops = self.end_stops
         if stops is not None and stops._in_contact.any():
@@ -383,6 +383,26 @@ class Plant(PlantOutputs):
         state = (self.q.copy(), self.qd.copy(), x, self.delay._buf, self.delay.d,
                  self.saturated, self.tau_m.copy())
         return core, twin, o.wrench == "exact", state
+
+    #: the parts the compiled period stands in for, and their methods it does the work of:
+    #: another class (a subclass) or a method replaced on the instance keeps the Python loop
+    _FUSED_PARTS = (("sensor", Sensor, ("read",)), ("wrench", Wrench, ("__call__",)),
+                    ("delay", DelayLine, ("push",)), ("end_stops", EndStops, ("quiet", "near")))
+
+    def _own_parts(self) -> bool:
+        """The sensor, wrench, delay line and end stops are this module's own classes, none
+        of the methods the compiled period does the work of replaced on them, and the model's
+        pose is RobotModel's."""
+        for attr, cls, methods in self._FUSED_PARTS:
+            part = getattr(self, attr)
+            if part is None and attr == "end_stops":
+                continue
+            if type(part) is not cls or any(m in vars(part) for m in methods):
+                return False
+        from ..model import RobotModel
+
+        model = self.model
+        return "pose" not in vars(model) and type(model).pose is RobotModel.pose
 
     def _fused_commit(self, state, k: int, kinks: int, q_read: np.ndarray | None) -> None:
         """What a run of compiled periods leaves of the plant: its step count ``k`` after,
