@@ -6,23 +6,48 @@
 
 #include "stack_core.hpp"
 
+#include <string>
+
 namespace nb = nanobind;
 using namespace opspace_native;
 
 using IVec = Eigen::Matrix<int, Eigen::Dynamic, 1>;
+
+namespace {
+
+/// A StackCore for n unknowns with the Python stack's pass limit and tolerances, after
+/// checking the caller's output arrays (``where``: the function, for the message).
+StackCore configured(const char *where, int n, int passes, double kkt_tol,
+                     double infeasible_margin, const Eigen::Ref<SVec> &v_out,
+                     const Eigen::Ref<IVec> &active_out) {
+  if (v_out.size() != n || active_out.size() < n)
+    throw std::invalid_argument(std::string(where) + ": v_out (n,) and active_out (>= n,)");
+  StackCore core;
+  core.n = n;
+  core.passes = passes;
+  core.kkt_tol = kkt_tol;
+  core.infeasible_margin = infeasible_margin;
+  return core;
+}
+
+/// The answer into the caller's arrays: v where solved, the active bounds; returns
+/// (status, number of active bounds).
+std::pair<int, int> answered(int status, const SVec &v, const std::vector<int> &active,
+                             Eigen::Ref<SVec> v_out, Eigen::Ref<IVec> active_out) {
+  if (status == STEP1_SOLVED) v_out = v;
+  for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
+  return {status, static_cast<int>(active.size())};
+}
+
+}  // namespace
 
 void bind_stack(nb::module_ &m) {
   m.def("step_one",
         [](const SMat &A_low, const SVec &b_low, const SVec &w_low, const SMat &E,
            const SVec &e, const SVec &lb, const SVec &ub, int passes, double kkt_tol,
            double infeasible_margin, Eigen::Ref<SVec> v_out, Eigen::Ref<IVec> active_out) {
-          StackCore core;
-          core.n = static_cast<int>(E.cols());
-          core.passes = passes;
-          core.kkt_tol = kkt_tol;
-          core.infeasible_margin = infeasible_margin;
-          if (v_out.size() != core.n || active_out.size() < core.n)
-            throw std::invalid_argument("step_one: v_out (n,) and active_out (>= n,)");
+          StackCore core = configured("step_one", static_cast<int>(E.cols()), passes, kkt_tol,
+                                      infeasible_margin, v_out, active_out);
           const bool has_cost = A_low.rows() > 0, has_bounds = lb.size() > 0;
           if (has_cost && (A_low.cols() != core.n || b_low.size() != A_low.rows() ||
                            w_low.size() != A_low.rows()))
@@ -37,9 +62,7 @@ void bind_stack(nb::module_ &m) {
                                                    has_cost ? &g : nullptr, E, e,
                                                    has_bounds ? &lb : nullptr,
                                                    has_bounds ? &ub : nullptr, v, active);
-          if (status == STEP1_SOLVED) v_out = v;
-          for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
-          return std::make_pair(status, static_cast<int>(active.size()));
+          return answered(status, v, active, v_out, active_out);
         },
         nb::arg("A_low"), nb::arg("b_low"), nb::arg("w_low"), nb::arg("E"), nb::arg("e"),
         nb::arg("lb"), nb::arg("ub"), nb::arg("passes"), nb::arg("kkt_tol"),
@@ -52,13 +75,8 @@ void bind_stack(nb::module_ &m) {
         [](const SMat &F, const SVec &f, const SMat &E, const SVec &e, const SVec &lb,
            const SVec &ub, int passes, double kkt_tol, double infeasible_margin,
            Eigen::Ref<SVec> v_out, Eigen::Ref<IVec> active_out) {
-          StackCore core;
-          core.n = static_cast<int>(F.cols());
-          core.passes = passes;
-          core.kkt_tol = kkt_tol;
-          core.infeasible_margin = infeasible_margin;
-          if (v_out.size() != core.n || active_out.size() < core.n)
-            throw std::invalid_argument("step_two: v_out (n,) and active_out (>= n,)");
+          StackCore core = configured("step_two", static_cast<int>(F.cols()), passes, kkt_tol,
+                                      infeasible_margin, v_out, active_out);
           if (f.size() != F.rows() || (E.rows() > 0 && E.cols() != core.n) ||
               e.size() != E.rows())
             throw std::invalid_argument("step_two: F (p, n), f (p,), E (k, n), e (k,)");
@@ -71,9 +89,7 @@ void bind_stack(nb::module_ &m) {
           const int status = core.equality_optimum(nullptr, nullptr, E_, e,
                                                    has_bounds ? &lb : nullptr,
                                                    has_bounds ? &ub : nullptr, v, active, &F, &f);
-          if (status == STEP1_SOLVED) v_out = v;
-          for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
-          return std::make_pair(status, static_cast<int>(active.size()));
+          return answered(status, v, active, v_out, active_out);
         },
         nb::arg("F"), nb::arg("f"), nb::arg("E"), nb::arg("e"), nb::arg("lb"), nb::arg("ub"),
         nb::arg("passes"), nb::arg("kkt_tol"), nb::arg("infeasible_margin"), nb::arg("v_out"),

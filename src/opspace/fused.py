@@ -48,9 +48,8 @@ class FusedPeriods:
         K = len(logs["t"])
         self.codes, self.na = np.zeros(K, dtype=np.int32), np.zeros(K, dtype=np.int32)
         self._next_try, self._backoff = 0, 1
-        #: periods run compiled; calls that returned without one; why runs stopped early
+        #: periods run compiled; why runs stopped early
         self.periods = 0
-        self.misses = 0
         self.stops = {CONTROLLER: 0, PLANT: 0, TORQUE: 0, STATE: 0}
         self._pending = None  # a Ctrl-C held back during the last run
 
@@ -67,9 +66,6 @@ class FusedPeriods:
         for obj, kind in ((plant, "plant"), (controller, "controller")):
             if any(name in vars(obj) for name in OWN_METHODS[kind]):
                 return None
-        sig = getattr(controller, "FUSED_SIGNALS", None)
-        if sig is None or tuple(logs["signals"]) != sig:
-            return None
         return cls(plant, controller, logs)
 
     def due(self, k: int) -> bool:
@@ -84,14 +80,35 @@ class FusedPeriods:
         c = ctrl._fused_begin(pl.Ts) if p is not None else None
         if c is None:
             return self._missed(k0)
-        flags = c[2][-1]
+        pcore, twin, has_h, pstate = p
+        core, inputs, cstate = c
+        q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
+        flags = cstate[-1]
         flags[4] = pl.delay._i
         s = L["signals"]
         held = _InterruptsHeld()
         with held:  # (the call and the commit: never a half-committed state)
-            out = self._run(k0, k1, pl, ctrl, L, s, p, c, flags)
+            done, stop, kinks, plant_k, t_last, dt = native._native.run_periods(
+                core, pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP,
+                ctrl._t_last, ctrl.dt, has_h, *inputs, *cstate, q, qd, x, dbuf, delay_d,
+                saturated, tau_m, pl.h, pl.substeps, L["t"], L["q"], L["qd"], L["tau_cmd"],
+                L["pose"], L["wrench"], L["tau_m"], L["ctrl_time"], s["sigma"], s["S"],
+                s["v_eq"], s["v_smc"], s["x_pred"], s["qp_fallback"], self.codes, self.na)
+            if done:
+                sl = slice(k0, k0 + done)
+                last = k0 + done - 1
+                pl._fused_commit(pstate, plant_k, kinks, L["q"][last].copy())
+                pl.delay._i = int(flags[4])
+                ctrl._fused_commit(cstate, L["t"][sl], self.codes[sl], self.na[sl], t_last,
+                                   dt, {name: s[name][last].copy() for name in s})
         self._pending = held.pending
-        return out
+        if stop != DONE:
+            self.stops[stop] += 1
+        if done == 0:
+            return self._missed(k0)
+        self.periods += done
+        self._backoff = 1
+        return done, stop
 
     def deliver_interrupt(self) -> None:
         """Deliver a Ctrl-C held back during the last run (once the loop has counted its
@@ -101,30 +118,6 @@ class FusedPeriods:
             handler, signum, frame = pending
             handler(signum, frame)
 
-    def _run(self, k0, k1, pl, ctrl, L, s, p, c, flags) -> tuple[int, int]:
-        pcore, twin, has_h, pstate = p
-        core, inputs, cstate = c
-        q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
-        done, stop, kinks, plant_k, t_last, dt = native._native.run_periods(
-            core, pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP,
-            ctrl._t_last, ctrl.dt, has_h, *inputs, *cstate, q, qd, x, dbuf, delay_d,
-            saturated, tau_m, pl.h, pl.substeps, L["t"], L["q"], L["qd"], L["tau_cmd"],
-            L["pose"], L["wrench"], L["tau_m"], L["ctrl_time"], s["sigma"], s["S"],
-            s["v_eq"], s["v_smc"], s["x_pred"], s["qp_fallback"], self.codes, self.na)
-        if stop != DONE:
-            self.stops[stop] += 1
-        if done == 0:
-            return self._missed(k0)
-        sl = slice(k0, k0 + done)
-        last = k0 + done - 1
-        pl._fused_commit(pstate, plant_k, kinks, L["q"][last].copy())
-        pl.delay._i = int(flags[4])
-        ctrl._fused_commit(cstate, L["t"][sl], self.codes[sl], self.na[sl], t_last, dt,
-                           {name: s[name][last].copy() for name in s})
-        self.periods += done
-        self._backoff = 1
-        return done, stop
-
     def handbacks(self) -> dict[str, int]:
         """Runs that stopped before their last period, by why: the controller's step needed
         the Python step, the plant left its quiet path, a non-finite torque or state."""
@@ -132,7 +125,6 @@ class FusedPeriods:
         return {names[k]: v for k, v in self.stops.items()}
 
     def _missed(self, k: int) -> tuple[int, int]:
-        self.misses += 1
         self._next_try = k + self._backoff
         self._backoff = min(2 * self._backoff, MAX_BACKOFF)
         return 0, CONTROLLER

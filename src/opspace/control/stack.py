@@ -300,13 +300,12 @@ class TaskStack:
             self.active = self._active_bounds(int(na[last]))
             self._done(float(ts[last]), None, (), False)
             return
-        for j in range(len(ts)):
-            n_act = int(na[j]) if j == last else 0  # (only the last step's are in _active_out)
-            if codes[j] == 1:
-                self.closed_form_answered(float(ts[j]), None, n_act)
-                self.active_hits += bool(na[j]) and j != last
+        for t, code, n_act in zip(ts.tolist(), codes.tolist(), na.tolist(), strict=True):
+            if code == 1:
+                self.closed_form_answered(t, None, n_act)
             else:
-                self.step_two_answered(float(ts[j]), None, n_act, gave_way=codes[j] == 2)
+                self.step_two_answered(t, None, n_act, gave_way=code == 2)
+        self.active = self._active_bounds(int(na[last]))  # (_active_out: the last step's)
 
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
