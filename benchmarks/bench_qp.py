@@ -8,7 +8,7 @@ Cases (random but seeded data of realistic magnitude):
 - ``n7_eq3``: n = 7, 3 equality rows + bounds;
 - ``n7_thesis``: n = 7, impedance task (3 rows, weight 1e10) + velocity task (``Ts I``,
   weight 1) in the cost, 3 equality rows (orientation hold) + 3 locked-joint equalities,
-  bounds (SPEC 4.5);
+  bounds (docs/equations.md §8.7);
 - ``n2_bounds``: n = 2, bounds only.
 
 Each row times ``SafeQPSolver.solve`` (the call a controller makes: input checks, backend,

@@ -1,4 +1,4 @@
-"""The 3rd-order, filter-aware controllers (SPEC 4.7, thesis chapter 5) against independent
+"""The 3rd-order, filter-aware controllers (thesis chapter 5) against independent
 references: the discrete channel law through the filter's exact zero-order-hold step, the
 3rd-order ideal impedance against closed forms, JointSMC3 / OpSpaceSMPC3 in closed loop
 against our own ``solve_ivp`` of ``P e''' + Q e'' + R e' + T e = 0``, the predictive path
@@ -14,6 +14,7 @@ at a fixed ``qdd``, by a 4th-order central difference (not the model's analytic
 derivatives). The ideal responses are this file's own DOP853 solves (rtol 1e-11) of the
 thesis's equations from the run's initial state, with ``e''(0) = 0`` (the arm starts at rest,
 held by a channel in steady state).
+Equations: docs/equations.md §11, §12.
 """
 
 import subprocess
@@ -34,7 +35,7 @@ from opspace.plant.torque_filter import F1
 from opspace.robots import load_robot
 from opspace.scenario import CATALOGUE, load_scenario
 
-ALPHA, BETA = 74.93, 72.9  # F1(s) = 74.93 / (s + 72.9), SPEC 3
+ALPHA, BETA = 74.93, 72.9  # F1(s) = 74.93 / (s + 72.9), docs/equations.md §3.2
 H = 1e-5  # [s] step of the reference central differences
 
 

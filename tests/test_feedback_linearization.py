@@ -1,4 +1,4 @@
-"""Feedback linearisation of robot + first-order torque filter (SPEC 4.7, thesis 5.11-5.14)
+"""Feedback linearisation of robot + first-order torque filter (thesis 5.11-5.14)
 against independent references: finite differences in time, the true ODE's flow, the
 classical Lie-derivative law on the 2-DOF arm's closed forms.
 
@@ -16,6 +16,7 @@ tc) exp(-a |qd|) qdd^3``): on the YuMi's joint 7 at ``qd = -0.04`` rad/s, ``qdd 
 it is 1.8e-7 N m/s in the rate terms (5e-9 relative), which the wrist's ``1.2e-4 kg m^2``
 inertia turns into 1.5e-3 rad/s^3 of jerk, 2.6e-5 of ``|v| = 50``. Tolerance for that case:
 1e-4 in jerk; in the rate terms (torque units) 1e-7 holds for every case.
+Equations: docs/equations.md §11.2.
 """
 
 import dataclasses

@@ -1,5 +1,6 @@
-"""Linear outer loop on the triple integrator (SPEC 4.7, thesis 5.15-5.17) against closed
-forms, scipy.signal.place_poles and numpy.roots, and a simulated closed loop."""
+"""Linear outer loop on the triple integrator (thesis 5.15-5.17) against closed
+forms, scipy.signal.place_poles and numpy.roots, and a simulated closed loop.
+Equations: docs/equations.md §11.5."""
 
 import numpy as np
 import pytest

@@ -209,6 +209,7 @@ a symbol), the expressions emitted after common-subexpression elimination only; 
 long and not meant to be read. It validates the simplified method (thesis 5.3,
 :mod:`opspace.control.feedback_linearization`), which must give the same torque on this exact
 model. ``Planar2Params.a2`` does not enter the dynamics.
+Equations: docs/equations.md §11.3.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ Every run is a catalogue scenario with ``--set`` overrides (:attr:`Row.command` 
 alone); the runs are independent and run in a
 :class:`concurrent.futures.ProcessPoolExecutor` (``workers``, default 2). ``tools/
 bandwidth_report.py`` prints the table and draws the plot from :func:`bandwidth_sweep`.
+Equations: docs/equations.md §16.5.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ F / (y_during - y_before)``.
 
 Every figure of the README's Franka table comes from these functions
 (``tools/franka_report.py``); the tests assert on them (``tests/test_franka_sim.py``).
+Equations: docs/equations.md §16.4.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ The excitation (:class:`StepExcitation`) is a force pulse on each axis in turn: 
 displacement), held, then a step off (the same again from the displaced state). A step
 needs no band to be chosen, is what one can repeat on the robot with a weight, and its
 response is easy to read against the ideal one. One axis at a time, in one run.
+Equations: docs/equations.md §16.3.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ a history (:meth:`ImpedanceModel.with_history`): the damping, stiffness and
 target in force from each control step's stamp on; the response is then the exact solution
 of the model with those values held over each interval (and ``h`` at the interval's start),
 ``M x'' + D(t) x' + K(t) x = K(t) x_d(t) + h(t)``.
+Equations: docs/equations.md §16.1.
 """
 
 from __future__ import annotations

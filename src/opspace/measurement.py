@@ -9,6 +9,7 @@ intervals between stamps, not over the nominal period.
 :class:`Sensor` and :class:`MeasurementOptions` are the simulated sensor of
 :class:`opspace.plant.Plant` that produces them (also importable from
 :mod:`opspace.plant.measurement`).
+Equations: docs/equations.md §3.6.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The metrics of SPEC section 6, computed from a :class:`~opspace.result.Result`."""
+"""The metrics of docs/equations.md §16.2, computed from a :class:`~opspace.result.Result`."""
 
 from __future__ import annotations
 

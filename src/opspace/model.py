@@ -11,6 +11,7 @@ variant is a new model (:meth:`RobotModel.replace`, :meth:`RobotModel.perturbed`
 Task coordinates: the end-effector position ``p`` [m] (world frame) and Z-Y-X Euler angles
 ``Theta`` [rad] of ``R_ref^T R`` (``R_ref`` the reference orientation, identity by default),
 in the order ``x, y, z, roll, pitch, yaw``. A task selects some of them.
+Equations: docs/equations.md §2.1, §2.2.
 """
 
 from __future__ import annotations

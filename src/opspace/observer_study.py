@@ -32,6 +32,7 @@ that the impedance obeys like a real one: ``K dx = h + h_ph``. Linearised,
 ``h_ph = -K_ph dx``, and the stiffness the step reveals is ``K + K_ph``. No observer setting
 (``K_O``, the bias time, a filter, a dead-band) changes a static, configuration-dependent
 force: the observer cannot tell it from an external one.
+Equations: docs/equations.md §13.4.
 """
 
 from __future__ import annotations

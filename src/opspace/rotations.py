@@ -4,6 +4,7 @@ Convention: ``R = Rz(yaw) Ry(pitch) Rx(roll)``, ``Theta = (roll, pitch, yaw)`` [
 The angular velocity in the frame the angles are measured in is ``omega = E(Theta) Theta'``.
 The representation is singular at ``pitch = +-pi/2``; measure the angles relative to a
 reference orientation (e.g. the initial one) to stay away from it.
+Equations: docs/equations.md §2.2.
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ machines): the same command again continues it until it has ``N`` complete trial
 ``OUT/best.toml`` (the full scenario with the best gains; ``opspace run OUT/best.toml``),
 ``OUT/tune.json`` (settings, every trial's gains, cost and parts) and
 ``OUT/plots/tune_cost.png``.
+Equations: docs/equations.md §16.6.
 """
 
 from __future__ import annotations

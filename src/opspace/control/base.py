@@ -18,6 +18,7 @@ The contract holds outside the simulator (any loop that stamps its measurements)
 * Memory is bounded: :attr:`Controller.events` is an :class:`EventLog`, a ring buffer of
   the last :attr:`Controller.EVENTS_MAXLEN` events, with the total count in
   :attr:`Controller.events_total`.
+Equations: docs/equations.md §1.3.
 """
 
 from __future__ import annotations

@@ -50,6 +50,7 @@ The example's stiffness, damping and null-space stiffness are also filtered (fro
 its start, toward the dynamic-reconfigure values); here they are constants. The measured
 wrench is not used (the example has no force feedback); a wrench moves the arm through the
 impedance.
+Equations: docs/equations.md §14.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ crosses the threshold after ``-ln(1 - threshold / F) / K_O`` (14 ms for ``F = 3 
 at ``K_O = 50`` 1/s), the detection time to expect on an exact model.
 
 Runs standalone on a logged run (:func:`detect`) or sample by sample (:meth:`update`).
+Equations: docs/equations.md §13.3.
 """
 
 from __future__ import annotations

@@ -633,7 +633,8 @@ class InverseDynamicsConfig(FrictionCompensationParams, JointTargetParams, Joint
     """Inverse dynamics + joint impedance (:class:`InverseDynamicsController`)."""
 
     type: ClassVar[str] = "inverse_dynamics"
-    doc: ClassVar[str] = "inverse dynamics + joint impedance (SPEC 4.1, thesis fig. 2.4)"
+    doc: ClassVar[str] = ("inverse dynamics + joint impedance (docs/equations.md §4, "
+                          "thesis fig. 2.4)")
 
     def _build(self, p, model, ctx):
         qf = joint_target(p, model, ctx)
@@ -669,7 +670,7 @@ class JointSMCConfig(SMCParams, FilterTrackingParams, JointTargetParams, JointIm
 
     type: ClassVar[str] = "joint_smc"
     doc: ClassVar[str] = ("decentralized SMC / ISMC / predictive SMC in joint space "
-                          "(SPEC 4.3-4.4, thesis ch. 3)")
+                          "(docs/equations.md §6-7, thesis ch. 3)")
 
     def _build(self, p, model, ctx):
         qf = joint_target(p, model, ctx)
@@ -711,7 +712,7 @@ class JointSMC3Config(SMCParams, FLParams, JointTargetParams, JointImpedance3Par
 
     type: ClassVar[str] = "joint_smc3"
     doc: ClassVar[str] = ("3rd-order decentralized SMC on the feedback-linearised robot + "
-                          "filter (SPEC 4.7, thesis 5.7-5.10)")
+                          "filter (docs/equations.md §12.1, thesis 5.7-5.10)")
 
     def _build(self, p, model, ctx):
         qf = joint_target(p, model, ctx)
@@ -854,8 +855,8 @@ class OpSpaceSMPCConfig(SMCParams, FilterTrackingParams, OpSpaceParams):
 
     type: ClassVar[str] = "opspace_smpc"
     doc: ClassVar[str] = ("operational-space sliding-mode MPC: task impedance, QP equivalent "
-                          "control, null-space surfaces, constraints, prediction (SPEC "
-                          "4.5-4.6, thesis ch. 4)")
+                          "control, null-space surfaces, constraints, prediction "
+                          "(docs/equations.md §8-9, thesis ch. 4)")
 
     schedule: tuple[Entry, ...] = param(
         "tables", [], "stiffness/damping changes, each {type = \"ramp\", t = ..., K = [...], "
@@ -921,7 +922,7 @@ class OpSpaceSMPC3Config(SMCParams, FLParams, OpSpaceCommonParams, TaskImpedance
 
     type: ClassVar[str] = "opspace_smpc3"
     doc: ClassVar[str] = ("3rd-order operational-space SMPC on the feedback-linearised robot "
-                          "+ filter: QP at jerk level (SPEC 4.7, thesis 5.19-5.36)")
+                          "+ filter: QP at jerk level (docs/equations.md §12.3, thesis 5.19-5.36)")
 
     l3: float = param("float", 1.1, "third constraint pole lambda_3 [1/s] (thesis 5.4.3: "
                       "3.5, 2.5, 1.1)", check="positive")

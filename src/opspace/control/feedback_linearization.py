@@ -1,5 +1,5 @@
-"""Feedback linearisation of robot + first-order torque filter, simplified method (SPEC 4.7,
-thesis section 5.3, eqs. 5.11-5.14).
+"""Feedback linearisation of robot + first-order torque filter, simplified method (thesis
+section 5.3, eqs. 5.11-5.14).
 
 The plant, per joint a filter ``alpha / (s + beta)`` on the commanded torque ``tau``::
 
@@ -41,6 +41,7 @@ Exact vs approximated:
   robustness covers the rest). ``qdd`` and ``x3`` are inputs: the controller gets ``x3`` by
   running its filter model on its own past commands and ``qdd`` from the model
   (:meth:`FeedbackLinearization.acceleration`) or by differentiating measured velocities.
+Equations: docs/equations.md §11.2.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The filtered torque ``x3`` as the controller knows it (SPEC 4.7; thesis 5.2c, 5.11).
+"""The filtered torque ``x3`` as the controller knows it (thesis 5.2c, 5.11).
 
 The robot's torque channel delays each command by ``d`` control steps and passes it through
 a filter ``F(s)`` before it reaches the motors (:mod:`opspace.plant.plant`). No sensor gives
@@ -17,6 +17,7 @@ Ts, held constant; the filter is advanced exactly (zero-order hold, matrix expon
 At the start the channel is taken to be in steady state holding ``tau_hold`` (the robot's
 own controller held the arm before the run, as the plant assumes): the filter's output is
 ``tau_hold`` and every command in the delay line is ``tau_hold / dc_gain``.
+Equations: docs/equations.md §11.4.
 """
 
 from __future__ import annotations

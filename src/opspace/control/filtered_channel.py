@@ -1,4 +1,4 @@
-"""Torques through a filtered, delayed torque channel (SPEC 4.7; thesis 5.3, figs. 5.2, 5.6).
+"""Torques through a filtered, delayed torque channel (thesis 5.3, figs. 5.2, 5.6).
 
 A filter-aware controller computes a desired joint *jerk* ``v`` (3rd-order controllers) or a
 desired joint *acceleration* ``a`` (the chapter-4 controllers, section 5.3.1), and this
@@ -32,6 +32,7 @@ of the channel:
 
 The external torque ``J^T h`` (when the controller knows the wrench) is taken as constant
 over a step: it enters ``qdd`` but not the rate terms.
+Equations: docs/equations.md §11.6.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ predicted velocity cannot both compensate and be stable. So:
 ``band`` [rad/s] (n,) smooths the planned velocity's sign; the law is
 ``[tc + (ts - tc) exp(-a |v|)] tanh(v / band) + kv v + eta (q + q0)``, which equals 4.20
 outside the band to within ``ts (1 - tanh(|v| / band))``.
+Equations: docs/equations.md §10.
 """
 
 from __future__ import annotations

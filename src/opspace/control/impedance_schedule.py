@@ -21,6 +21,7 @@ free and credits nothing). So, with no external force, the ideal impedance's sto
 plus ``budget`` (it may rise within that, spending what the damper dissipated before).
 Consequence: at rest with a deflection (a held external force, ``xd = 0``) an increase
 proceeds only with the budget.
+Equations: docs/equations.md §9.5.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Inverse dynamics + joint impedance, the baseline (SPEC 4.1, thesis eqs. 2.7, 2.8).
+"""Inverse dynamics + joint impedance, the baseline (docs/equations.md §4, thesis eqs. 2.7, 2.8).
 
     tau = B_hat(q) v + N_hat(q, qd) [+ tau_f_hat(q, qd)]
     v   = qdd_d + Kv (qd_d - qd) + Kp (q_d - q)

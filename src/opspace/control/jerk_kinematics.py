@@ -1,4 +1,4 @@
-"""End-effector acceleration and jerk bias for the 3rd-order controllers (SPEC 4.7; thesis
+"""End-effector acceleration and jerk bias for the 3rd-order controllers (thesis
 5.22, 5.34).
 
 At controller order 3 the decision variable is the joint jerk ``v = qddd``. The task jerk is
@@ -27,6 +27,7 @@ An exact route would go through Pinocchio's ``computeForwardKinematicsDerivative
 ``getFrameAccelerationDerivatives`` (``d a / dq qd + d a / dv qdd`` of the spatial
 acceleration, converted to the classical one, plus the Euler-rate terms differentiated by
 hand); it is not built: the difference is accurate far beyond the controller's needs.
+Equations: docs/equations.md §12.2.
 """
 
 from __future__ import annotations

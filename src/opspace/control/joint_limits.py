@@ -1,4 +1,4 @@
-"""Joint limits as bounds on the commanded acceleration (SPEC 4.5; thesis 3.7b, fig. 5.12).
+"""Joint limits as bounds on the commanded acceleration (thesis 3.7b, fig. 5.12).
 
 Three bounds per joint, intersected:
 
@@ -40,6 +40,7 @@ default) per ``qdd_max``. So a joint driven at its bounds overshoots: its veloci
 ``qdd_max^2 / (2 qddd_max)`` (0.1 rad/s for ``qdd_max = 10``, default ``qddd_max``), its
 position limit by about ``qd_max qdd_max / qddd_max`` (0.04 rad for ``qd_max = 2``); a
 larger ``qddd_max`` shrinks both (``tests/test_order3_rows.py`` measures them).
+Equations: docs/equations.md §8.7.
 """
 
 from __future__ import annotations

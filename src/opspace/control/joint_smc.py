@@ -1,5 +1,5 @@
 """Decentralized (joint-space) sliding-mode control, integral SMC and predictive SMC
-(SPEC 4.3, 4.4; thesis chapter 3).
+(docs/equations.md §6, §7; thesis chapter 3).
 
 Desired per-joint dynamics ``Bb e'' + Cb e' + Gb e = 0`` with ``e = q - q_ref`` (the
 external-force term of (3.2) is dropped, as the thesis does from section 3.1 on).

@@ -1,5 +1,5 @@
 """Decentralized (joint-space) sliding-mode control of 3rd order through a filtered torque
-channel (SPEC 4.7; thesis 5.7-5.10, fig. 5.5).
+channel (docs/equations.md §12.1; thesis 5.7-5.10, fig. 5.5).
 
 With feedback linearisation of robot + first-order filter (:mod:`.filtered_channel`) the
 plant is ``qddd = v`` per joint. The desired joint dynamics (5.7, the external-force term

@@ -20,6 +20,7 @@ period's mean applied torque ``tau`` (exact for a zero-order-held torque) and ``
 ``tau_f`` and ``r`` at the period's start; ``p`` is exact at every sample. The task wrench
 follows from ``tau_ext = J^T h`` by the damped least squares ``h = (J J^T + lambda^2 I)^-1 J
 r`` (:meth:`MomentumObserver.wrench`).
+Equations: docs/equations.md §13.1.
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ as it is; "unit" rescales the model's numerator to a unit DC gain (a torque chan
 held, passes its command: the F2 the plant has does; the thesis's F1, ``74.93 / (s +
 72.9)``, passes 1.028 times it, which the observer would read as an external torque of 2.8 %
 of the holding torque).
+Equations: docs/equations.md §13.2.
 """
 
 from __future__ import annotations

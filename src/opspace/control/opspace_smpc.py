@@ -1,4 +1,4 @@
-"""Operational-space sliding-mode MPC, 2nd order (SPEC 4.5, 4.6; thesis chapter 4).
+"""Operational-space sliding-mode MPC, 2nd order (docs/equations.md §9; thesis chapter 4).
 
 Task impedance about the target ``x_d`` on the selected task coordinates::
 

@@ -1,5 +1,5 @@
 """Operational-space sliding-mode MPC of 3rd order, through a filtered torque channel
-(SPEC 4.7; thesis 5.19-5.36, figs. 5.13-5.16).
+(docs/equations.md §12.3; thesis 5.19-5.36, figs. 5.13-5.16).
 
 With feedback linearisation of robot + first-order filter (:mod:`.filtered_channel`) the
 plant is ``qddd = v``, and the task impedance is of 3rd order about the target ``x_d``::

@@ -1,4 +1,4 @@
-"""Linear outer loop on the feedback-linearised robot (SPEC 4.7, thesis eqs. 5.15-5.17).
+"""Linear outer loop on the feedback-linearised robot (thesis eqs. 5.15-5.17).
 
 After :class:`~opspace.control.feedback_linearization.FeedbackLinearization` each joint is a
 chain of three integrators, ``z = (q, qd, qdd)``, ``qddd = v``::
@@ -29,6 +29,7 @@ output weight ``Q = C^T C``, ``C = [1, 0, 0]`` that 5.17b suggests: with ``R = 1
 ``-5.356 +- 5.389j`` (natural frequency 7.598 rad/s, damping ratio 0.705): the "one very fast
 pole while the other two of comparable magnitudes" of thesis section 5.2.1. (The "2 stable
 poles in -5" of section 6 are the impedance's, ``[M D K] = [1 10 25]``: ``(s + 5)^2``.)
+Equations: docs/equations.md §11.5.
 """
 
 from __future__ import annotations

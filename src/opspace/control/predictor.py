@@ -1,5 +1,5 @@
 """Predictor for a chain of integrators whose input arrives ``d`` control steps late
-(SPEC 4.4; thesis eqs. 3.4, 3.5, 5.18, 5.27, 5.28).
+(docs/equations.md §7; thesis eqs. 3.4, 3.5, 5.18, 5.27, 5.28).
 
 After cancellation the plant is ``x^(r) = v`` per joint (``r = 2``: ``qdd = v``; ``r = 3``:
 ``qddd = v``), optionally with the integral ``int x`` as one more state below ``x``. The

@@ -1,4 +1,5 @@
-"""Joint-space reference trajectories ``q_d(t)`` with derivatives."""
+"""Joint-space reference trajectories ``q_d(t)`` with derivatives.
+Equations: docs/equations.md §4."""
 
 from __future__ import annotations
 

@@ -42,6 +42,7 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
+Equations: docs/equations.md §8.8.
 """
 
 from __future__ import annotations

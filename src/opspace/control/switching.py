@@ -1,4 +1,4 @@
-"""Switching functions of sliding-mode control (SPEC 4.2; thesis eqs. 2.10-2.13, 4.21).
+"""Switching functions of sliding-mode control (docs/equations.md §5; thesis eqs. 2.10-2.13, 4.21).
 
 Each object maps the sliding variable ``sigma`` (n,) to the SMC correction
 ``v_smc`` (n,) with the sign that makes ``sigma sigma' < 0``; those with state (the

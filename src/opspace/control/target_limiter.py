@@ -15,6 +15,7 @@ the goal exactly; the finite differences of ``p`` are within the bounds by const
 goal that jumps back while the limiter moves is overshot by the braking distance, as it must
 be). Euler-angle coordinates take the wrapped difference. Units: m, m/s, m/s^2
 (rad, rad/s, rad/s^2 on angles).
+Equations: docs/equations.md §9.5.
 """
 
 from __future__ import annotations

@@ -40,6 +40,7 @@ parameters, the contact wrench on the end-effector, and the geometry's own dista
 The contact wrench (:func:`contact_wrench`) is the sum over the sphere's contacts of
 ``mj_contactForce``, turned to the world and taken about the frame's origin: what a
 wrist force/torque sensor at the end-effector frame reads of the environment.
+Equations: docs/equations.md §3.7.
 """
 
 from __future__ import annotations

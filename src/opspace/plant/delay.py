@@ -1,4 +1,5 @@
-"""Torque-channel delay line: what goes in at control step k comes out at step k + d."""
+"""Torque-channel delay line: what goes in at control step k comes out at step k + d.
+Equations: docs/equations.md §3.2."""
 
 from __future__ import annotations
 

@@ -47,6 +47,7 @@ holds ``k`` and ``d`` of the joints in contact (see :meth:`opspace.plant.Plant.a
 Contact episodes: a joint enters contact when it touches its stop (``x > 0`` at the end of a
 sub-step, or at any stage of it) and leaves it once it is more than ``release`` (1e-4 rad) off
 the stop surface again, so that numerical noise around ``x = 0`` does not count as new hits.
+Equations: docs/equations.md §3.4.
 """
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ For ``|qd| >= qd_th``::
     tau_f = [tc + (ts - tc) exp(-a |qd|)] sgn(qd) + kv qd + eta (q + q0)
 
 and for ``|qd| < qd_th`` the straight line through the values at ``-qd_th`` and ``+qd_th``.
+Equations: docs/equations.md §3.3.
 """
 
 from __future__ import annotations

@@ -19,6 +19,7 @@ with ``u = Gamma k``, ``a = alpha Gamma^-1``, ``c = diag(1/gamma) - Gamma^-1``,
 diagonal). The time-dependent inputs are taken at ``t + alpha_i h`` without a ``df/dt`` term:
 applied to the autonomous system ``(y, t)`` with the approximate Jacobian ``[[J, 0], [0, 0]]``
 that is still the W-method, so it keeps its order.
+Equations: docs/equations.md §3.5.
 """
 
 from __future__ import annotations

@@ -41,6 +41,7 @@ integration and the end stops.
 * **Integrator** (default ``"auto"``): RK4 at ``timestep`` without friction, semi-implicit
   Euler (implicit in the damping) with friction. ``timestep`` default 1e-4 s, made to divide
   ``Ts``.
+Equations: docs/equations.md §3.5.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The plant: the true robot driven by a torque command (SPEC section 3).
+"""The plant: the true robot driven by a torque command (docs/equations.md §3).
 
     B(q) qdd + C(q, qd) qd + g(q) + tau_f(q, qd) + tau_stop(q, qd) = tau_m + J(q)^T h
 

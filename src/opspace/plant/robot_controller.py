@@ -1,4 +1,4 @@
-"""The robot's own joint controller (thesis chapter 6, figure 6.2; SPEC section 4.8).
+"""The robot's own joint controller (thesis chapter 6, figure 6.2; docs/equations.md §3.8).
 
 Independent joint PID loops inside the robot, on the true state with no external delay. Its
 torque adds to the motor torque *after* the torque filter (the filter is on the external

@@ -2,6 +2,7 @@
 
 The filter state is part of the plant's ODE. With the input held constant over a step
 (zero-order hold) the linear filter is advanced exactly by the matrix exponential.
+Equations: docs/equations.md §3.2.
 """
 
 from __future__ import annotations

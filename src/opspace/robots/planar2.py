@@ -19,6 +19,7 @@ With these conventions Pinocchio's ``crba`` / ``nonLinearEffects`` /
 
 Default parameters: a1 = a2 = 0.5 m, l1 = l2 = 0.25 m, m1 = m2 = 5 kg,
 I1 = I2 = m a^2 / 12 = 0.1041667 kg m^2 (uniform slender rod), g0 = 9.81 m/s^2.
+Equations: docs/equations.md §11.3.
 """
 
 from __future__ import annotations

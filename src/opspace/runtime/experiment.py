@@ -40,6 +40,7 @@ and the last command is held.
 The robot's controller lives in the plant and is commanded here directly, as over a
 working link; with the link lost the robot would brake by itself, which the damped hold
 stands for.
+Equations: docs/equations.md §15.3.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Fault monitor of the experiment on the robot (thesis chapter 6; SPEC section 4.8).
+"""Fault monitor of the experiment on the robot (thesis chapter 6; docs/equations.md §15.2).
 
 Pure logic, no simulation: the experiment loop calls :meth:`FaultMonitor.check` once per
 control period with what it measured, what it commands and how long the controller took.

@@ -8,6 +8,7 @@ setpoint one period ahead, and the goal may change at any period (:meth:`retarge
 The duration is discretised to a multiple of ``Ts`` (Ruckig's ``DurationDiscretization
 .Discrete``), so the goal is reached exactly at a sample: the trajectory ends on step
 ``round(duration / Ts)``.
+Equations: docs/equations.md §15.3.
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ needs and a simulation never does (:class:`RealtimeRunner`):
 The phases: connect, warm-up (``warmup`` periods of the hold at the start pose, the delay
 measured), the controller (reset with the first state after the warm-up, stepped on every
 fresh state for ``duration``), the end (a last hold period, then BYE).
+Equations: docs/equations.md §15.4.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Finite state machine of the experiment on the robot (thesis chapter 6, figure 6.3;
-SPEC section 4.8).
+docs/equations.md §15.1).
 
 Pure logic, no simulation: the experiment loop calls :meth:`ExperimentStateMachine.update`
 once per control period with an :class:`Inputs` and acts on the state it returns.

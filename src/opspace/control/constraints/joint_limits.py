@@ -1,6 +1,7 @@
 """Joint position, velocity and acceleration limits as bounds on ``v`` (the closed forms are
 in :class:`opspace.control.joint_limits.JointLimits`): acceleration bounds at order 2
-(``v = qdd``), jerk bounds at order 3 (``v = qddd``, needs ``StepState.qdd``)."""
+(``v = qdd``), jerk bounds at order 3 (``v = qddd``, needs ``StepState.qdd``).
+Equations: docs/equations.md §8.7."""
 
 from __future__ import annotations
 

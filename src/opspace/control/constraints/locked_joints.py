@@ -7,6 +7,7 @@
   ``qddd_i + c2 qdd_i + c1 qd_i + c0 (q_i - q_i0) = 0`` with ``c2 = l1 + l2 + l3``,
   ``c1 = l1 l2 + l2 l3 + l1 l3``, ``c0 = l1 l2 l3``, i.e.
   ``v_i = -c2 qdd_i - c1 qd_i - c0 (q_i - q_i0)`` (needs ``StepState.qdd``).
+Equations: docs/equations.md §8.6.
 """
 
 from __future__ import annotations

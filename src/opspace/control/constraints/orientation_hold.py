@@ -1,4 +1,4 @@
-"""Orientation hold (SPEC 4.5, thesis 4.16 with its erratum; order 3: thesis 5.32-5.35): the
+"""Orientation hold (thesis 4.16 with its erratum; order 3: thesis 5.32-5.35): the
 Euler angles that are not task coordinates converge to their start ``Theta_0`` with the
 Groenwall form.
 
@@ -15,6 +15,7 @@ with ``c2 = l1 + l2 + l3``, ``c1 = l1 l2 + l2 l3 + l1 l3``, ``c0 = l1 l2 l3`` (p
     J_A v = -(2 Jd_A qdd + Jdd_A qd) - c2 Theta'' - c1 J_A qd - c0 wrap(Theta - Theta_0)
 
 (5.35); ``Theta''`` and the jerk bias come from ``StepState.jerk`` (rows 3-5).
+Equations: docs/equations.md §8.5.
 """
 
 from __future__ import annotations

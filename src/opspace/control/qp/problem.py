@@ -1,4 +1,4 @@
-"""The QP of the equivalent control, built apart from solving it (SPEC 4.5, thesis 2.15-2.16).
+"""The QP of the equivalent control, built apart from solving it (thesis 2.15-2.16).
 
 Problem form (thesis 2.15, the qpOASES form)::
 
@@ -24,6 +24,7 @@ Multiplier convention (used by :meth:`QP.kkt`, :meth:`QP.check` and the backends
 
 Storage is preallocated: a control loop builds the problem with :meth:`QP.reset` then the
 ``add_*`` methods each step, with no allocation beyond small temporaries.
+Equations: docs/equations.md §8.1.
 """
 
 from __future__ import annotations

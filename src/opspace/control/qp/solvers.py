@@ -20,6 +20,7 @@ the library. Duals follow :mod:`opspace.control.qp.problem`'s convention
 
 :class:`SafeQPSolver` adds input checks, scaling, residual verification and the fallback chain;
 it never raises and always returns a finite ``x``.
+Equations: docs/equations.md §8.8.
 """
 
 from __future__ import annotations

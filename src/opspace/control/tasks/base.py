@@ -17,6 +17,7 @@ in ``orders`` and refuses the others (``NotImplementedError``). The QP is compos
 
 :class:`opspace.control.stack.TaskStack` turns a list of them into QPs and solves them.
 Adding a task is one new class with ``rows``.
+Equations: docs/equations.md §8.1.
 """
 
 from __future__ import annotations

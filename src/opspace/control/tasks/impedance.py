@@ -1,4 +1,4 @@
-"""Task-space impedance, order 2 (SPEC 4.5; thesis 4.8-4.9) and order 3 (SPEC 4.7; thesis
+"""Task-space impedance, order 2 (thesis 4.8-4.9) and order 3 (thesis
 5.19-5.26).
 
 Order 2 (:class:`ImpedanceTask`, ``v = qdd``): the desired closed loop
@@ -15,6 +15,7 @@ Order 3 (:class:`ImpedanceTask3`, ``v = qddd``): the desired closed loop
 
 (5.25)-(5.26) with the erratum of 5.24 (``2 Jd``, printed ``2 J-bar``) and with the target
 ``x_d`` and wrench ``h`` that 5.26 leaves out.
+Equations: docs/equations.md §8.2 (order 2), §12.3 (order 3).
 """
 
 from __future__ import annotations

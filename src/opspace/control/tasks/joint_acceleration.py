@@ -1,5 +1,6 @@
-"""Joint-acceleration task ``v = v_des`` (the joint-space SMC's equivalent control, SPEC 4.3):
-the acceleration of the desired joint dynamics, kept as close as the bounds allow."""
+"""Joint-acceleration task ``v = v_des`` (the joint-space SMC's equivalent control):
+the acceleration of the desired joint dynamics, kept as close as the bounds allow.
+Equations: docs/equations.md §8.4."""
 
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ brakes the null-space motion.
   ``A = Ts^2/2 I``, ``b = -(qd + Ts qdd)`` (needs ``StepState.qdd``).
 
 In both, ``A v - b = qd(k+1)``; unconstrained, the minimiser makes ``qd(k+1) = 0``.
+Equations: docs/equations.md §8.3.
 """
 
 from __future__ import annotations

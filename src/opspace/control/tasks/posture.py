@@ -1,5 +1,6 @@
 """Posture task: a joint-space PD toward a posture ``q_p`` in the null space of the tasks
-above it, ``v = -kd qd - kp (q - q_p)`` on the selected joints."""
+above it, ``v = -kd qd - kp (q - q_p)`` on the selected joints.
+Equations: docs/equations.md §8.4."""
 
 from __future__ import annotations
 
