@@ -1,9 +1,10 @@
-"""The thesis's claims (README table), asserted on the figures of :mod:`opspace.claims`.
+"""The thesis's claims (docs/claims.md's table), asserted on the figures of
+:mod:`opspace.claims`.
 
 Each claim's checks carry their bounds and the reasons for them; a claim's required checks
 must hold. A check with ``required=False`` is the thesis's statement where it does not
 reproduce here; its failure makes the claim "partly reproduced" (asserted, so that the
-README's status changes when the measurement does). The README's table must equal the report
+guide's status changes when the measurement does). The guide's table must equal the report
 (``tools/claims_report.py``) up to the rounding of its printed digits.
 """
 
@@ -13,7 +14,7 @@ import importlib.util
 from pathlib import Path
 
 import pytest
-from readme_numbers import agree
+from doc_numbers import agree
 
 from opspace import claims
 
@@ -32,7 +33,7 @@ def assert_required(c: claims.Claim) -> None:
     assert not bad, f"{c.id}: " + "; ".join(str(ch) for ch in bad)
 
 
-#: the claims that do not fully reproduce here, with the check that falls short (README)
+#: the claims that do not fully reproduce here, with the check that falls short (docs/claims.md)
 PARTLY = {"C2": {"sigmoid / saturation steady TV",
                  "near the limit: sigmoid / saturation TV (40% less)"},
           "C8": {"1 ms, no prediction: max error"},
@@ -155,8 +156,8 @@ def test_c13():
     f = claim("C13").figures
     assert f["max3"] < 0.01 and f["rms3"] < f["rms_ignore"] and f["tv3"] < f["tv2"]
     assert f["rms_fr"] > f["rms3"]
-    # why controller.fl_friction_rate is off by default (README): with the friction's rate
-    # in the linearisation the torque varies an order of magnitude more
+    # why controller.fl_friction_rate is off by default (docs/filtered-channel.md): with the
+    # friction's rate in the linearisation the torque varies an order of magnitude more
     assert f["tv_fr_rate"] > 10 * f["tv_fr"]
 
 
@@ -200,20 +201,20 @@ def test_c15():
     assert f["locked_nofr"] < f["locked"]
 
 
-# -- the README ------------------------------------------------------------------------------
+# -- the guide's table -----------------------------------------------------------------------
 def test_number_comparison_detects_a_change_beyond_rounding():
     assert agree("a 0.031 b 2.8e4 c", "a 0.032 b 2.9e4 c") == []
     assert agree("a 0.031 b", "a 0.034 b") == ["0.031 vs 0.034"]
     assert agree("a 0.031 b", "a 0.031 c") != []
 
 
-def test_readme_claims_table_matches_the_report():
+def test_docs_claims_table_matches_the_report():
     spec = importlib.util.spec_from_file_location("claims_report",
                                                   ROOT / "tools" / "claims_report.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    readme = mod.readme_table((ROOT / "README.md").read_text())
+    shown = mod.docs_table((ROOT / "docs" / "claims.md").read_text())
     report = claims.table([claim(cid) for cid in claims.CLAIMS])
-    diffs = agree(readme, report)
-    assert not diffs, ("README claims table is stale; regenerate it with "
-                       f"`python tools/claims_report.py --write-readme`: {diffs[:5]}")
+    diffs = agree(shown, report)
+    assert not diffs, ("docs/claims.md's claims table is stale; regenerate it with "
+                       f"`python tools/claims_report.py --write-docs`: {diffs[:5]}")

@@ -316,7 +316,7 @@ def test_opspace_smpc3_tracks_with_and_without_prediction():
     fallback episodes without prediction, 63 with it). Since step 2 is solved in closed
     form (``TaskStack._step_two``) the run without prediction keeps its constraints (10
     episodes left where the closed form needs the QP) and tracks better than the one with
-    it. The prediction's benefit under this delay is not reproduced here (README, C13)."""
+    it. The prediction's benefit under this delay is not reproduced here (docs/claims.md, C13)."""
     with_p, _, b_p = run_cached(SMPC3, "duration=1.5", "controller.delay_estimate=2")
     without, _, b_0 = run_cached(SMPC3, "duration=1.5", "controller.delay_estimate=0")
     assert with_p.success and without.success

@@ -1,25 +1,22 @@
-"""The README's Franka table is the one ``tools/franka_report.py`` renders from its stored
+"""docs/runtime.md's Franka table is the one ``tools/franka_report.py`` renders from its stored
 measurements (``benchmarks/results/franka.json``), and those hold what the tests against
 franky-sim hold (``tests/test_franka_sim.py``)."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from conftest import tool_module
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _report():
     return tool_module("franka_report")
 
 
-def test_the_readme_table_is_the_stored_measurements():
+def test_the_guides_table_is_the_stored_measurements():
     mod = _report()
     stored = json.loads(mod.OUT.read_text())
-    assert mod.readme_block((ROOT / "README.md").read_text()) == mod.table(stored)
+    assert mod.docs_block(mod.doc_blocks.path(mod.BLOCK).read_text()) == mod.table(stored)
 
 
 def test_the_stored_robot_runs_hold_the_tests_bounds():

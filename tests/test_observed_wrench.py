@@ -63,8 +63,9 @@ def test_with_a_small_model_error_the_stiffness_is_still_within_5_percent():
 
 
 def test_with_the_force_rows_only_the_thesis_model_error_keeps_the_run():
-    # N_hat = 0.9 N: with the whole wrench the run ends in the end stops (README); handing
-    # the controller the force rows only, the moments' phantom no longer reaches the torque
+    # N_hat = 0.9 N: with the whole wrench the run ends in the end stops
+    # (docs/forces-and-contact.md); handing the controller the force rows only, the moments'
+    # phantom no longer reaches the torque
     sc = load_scenario("impedance_wrench", ["plant.measurement.wrench='observer'",
                                             "duration=3.0"])
     b = sc.build()

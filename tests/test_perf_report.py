@@ -125,38 +125,41 @@ def _write(tmp_path: Path, data: dict) -> Path:
     return path
 
 
-def test_write_readme_replaces_between_the_markers(tmp_path, capsys):
-    text = (ROOT / "README.md").read_text()
-    heading = "## Performance\n"
-    assert heading in text
-    before, after = text.split(heading, 1)
-    readme = tmp_path / "README.md"
-    readme.write_text(f"{before}{heading}{perf_report.BEGIN}\nold table\n"
-                      f"{perf_report.END}\n{after}")
-    rc = perf_report.main(["--json", str(_write(tmp_path, DATA)), "--readme", str(readme),
-                           "--write-readme"])
+def test_the_table_lives_in_the_performance_guide():
+    assert perf_report.DOC == ROOT / "docs" / "performance.md"
+    text = perf_report.DOC.read_text()
+    assert text.index(perf_report.BEGIN) < text.index(perf_report.END)
+
+
+def test_write_docs_replaces_between_the_markers(tmp_path, capsys):
+    text = perf_report.DOC.read_text()
+    before = text[:text.index(perf_report.BEGIN)]
+    after = text[text.index(perf_report.END) + len(perf_report.END):]
+    doc = tmp_path / "performance.md"
+    doc.write_text(f"{before}{perf_report.BEGIN}\nold table\n{perf_report.END}{after}")
+    rc = perf_report.main(["--json", str(_write(tmp_path, DATA)), "--doc", str(doc),
+                           "--write-docs"])
     assert rc == 0
-    new = readme.read_text()
+    new = doc.read_text()
     assert "old table" not in new
     inside = new.split(perf_report.BEGIN, 1)[1].split(perf_report.END, 1)[0]
     assert inside.strip() == perf_report.table(DATA)
-    assert new.startswith(before + heading) and new.endswith(perf_report.END + "\n" + after)
+    assert new.startswith(before + perf_report.BEGIN) and new.endswith(perf_report.END + after)
     # idempotent
-    perf_report.main(["--json", str(_write(tmp_path, DATA)), "--readme", str(readme),
-                      "--write-readme"])
-    assert readme.read_text() == new
+    perf_report.main(["--json", str(_write(tmp_path, DATA)), "--doc", str(doc), "--write-docs"])
+    assert doc.read_text() == new
     assert perf_report.table(DATA) in capsys.readouterr().out
 
 
-def test_write_readme_without_markers_fails_with_one_line(tmp_path, capsys):
-    readme = tmp_path / "README.md"
-    readme.write_text("# a README\n\n## Performance\n\nno markers here\n")
-    rc = perf_report.main(["--json", str(_write(tmp_path, DATA)), "--readme", str(readme),
-                           "--write-readme"])
+def test_write_docs_without_markers_fails_with_one_line(tmp_path, capsys):
+    doc = tmp_path / "performance.md"
+    doc.write_text("# Performance\n\nno markers here\n")
+    rc = perf_report.main(["--json", str(_write(tmp_path, DATA)), "--doc", str(doc),
+                           "--write-docs"])
     assert rc == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "markers" in err
-    assert readme.read_text() == "# a README\n\n## Performance\n\nno markers here\n"
+    assert doc.read_text() == "# Performance\n\nno markers here\n"
 
 
 @pytest.mark.skipif(os.environ.get("OPSPACE_BENCH") != "1",

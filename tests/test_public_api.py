@@ -1,13 +1,16 @@
-"""The public API (issue 8, item 6): ``import opspace`` gives the names a user needs, in
-``opspace.__all__``, imported on first use so that ``import opspace`` (which the CLI does)
-stays fast; and the README's end-to-end example, :data:`EXAMPLE`, runs as written."""
+"""The public API: ``import opspace`` gives the names a user needs, in ``opspace.__all__``,
+imported on first use so that ``import opspace`` (which the CLI does) stays fast; the
+README's example (a controller composed from tasks and constraints) runs as written there,
+and so does docs/api.md's end-to-end example, :data:`EXAMPLE`."""
 
 from __future__ import annotations
 
 import importlib
+import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,7 +119,10 @@ def test_import_is_lazy_and_fast():
     assert len(cumulative) == 1 and cumulative[0] < 500_000, out.stderr[-2000:]  # us
 
 
-#: the README's example (section "The public API"); the test runs exactly this text
+ROOT = Path(__file__).resolve().parents[1]
+
+#: docs/api.md's example (section "The reference scenario, built by hand"); the test runs
+#: exactly this text and checks that the guide shows it
 EXAMPLE = """\
 import numpy as np
 import opspace
@@ -151,16 +157,19 @@ print(verdict["verdict"], f"max error {max(metrics['tracking']['max_abs']):.2g} 
 """
 
 
-def test_the_readme_example_runs_and_is_the_reference_scenario(capsys):
+def test_the_guide_shows_the_example():
+    assert EXAMPLE in (ROOT / "docs" / "api.md").read_text()
+
+
+def test_the_guides_example_runs_and_is_the_reference_scenario(capsys):
     ns: dict = {}
-    exec(EXAMPLE, ns)  # noqa: S102 - the README text, verbatim
+    exec(EXAMPLE, ns)  # noqa: S102 - the guide's text, verbatim
     res, metrics, verdict = ns["res"], ns["metrics"], ns["verdict"]
     assert verdict["verdict"] == "ok", verdict["reasons"]
     assert verdict == metrics["verdict"]
     assert capsys.readouterr().out.startswith("ok max error ")
     assert res.t.shape == (500,) and res.meta["success"]
-    # it is the reference scenario (the default until the showcase) built by hand (with the
-    # plant's default integrator
+    # it is the reference scenario built by hand (with the plant's default integrator
     # sub-steps): the same run, bit for bit (the same operations on the same numbers; the
     # ideal response is an ODE solve with the same inputs, so it is identical too)
     ref, built = opspace.run_scenario(
@@ -169,3 +178,27 @@ def test_the_readme_example_runs_and_is_the_reference_scenario(capsys):
         np.testing.assert_array_equal(getattr(res, key), getattr(ref, key), key)
     np.testing.assert_array_equal(res.reference["x_ref"], ref.reference["x_ref"])
     assert ns["plant"].model is not ns["controller"].model
+
+
+def _readme_python() -> str:
+    """The README's one Python block (its tour's API example), as the README shows it."""
+    blocks = re.findall(r"^```python\n(.*?)^```$", (ROOT / "README.md").read_text(),
+                        re.MULTILINE | re.DOTALL)
+    assert len(blocks) == 1, f"the README has {len(blocks)} Python blocks, expected 1"
+    return blocks[0]
+
+
+def test_the_readme_example_composes_a_controller_and_runs(capsys):
+    """The README's example builds the op-space SMPC from task and constraint objects (the
+    stack it prints holds them, in priority order) and runs 1 s of closed loop to `ok`."""
+    ns: dict = {}
+    exec(compile(_readme_python(), "README example", "exec"), ns)  # noqa: S102
+    out = capsys.readouterr().out.splitlines()
+    stack = ns["controller"].stack
+    names = [type(t).__name__ for t in stack.tasks + stack.constraints]
+    assert out[0] == str(names)
+    assert names == ["ImpedanceTask", "JointVelocityTask", "PostureTask", "LockedJoints",
+                     "OrientationHold"]
+    assert [type(b).__name__ for b in stack.bounds] == ["JointLimitBounds"]
+    assert out[1].startswith("ok "), out
+    assert ns["res"].meta["success"] and ns["plant"].model is not ns["controller"].model

@@ -1,10 +1,10 @@
-"""The showcase (issue 13, item 5): its stored 200-draw Monte-Carlo study against the issue's
-targets, the README's part of it, and that the stored study is the current scenario's.
+"""The showcase: its stored 200-draw Monte-Carlo study against the showcase's Monte-Carlo
+targets, docs/showcase.md's part of it, and that the stored study is the current scenario's.
 
 The default run's targets are claim S (``tests/test_claims.py::test_showcase``); the study
 itself takes ~20 min on two cores, so it is stored by ``tools/showcase_report.py`` and checked
 here: that it ran the scenario as it is now, that two of its draws re-run to the same
-metrics, and that the README shows it.
+metrics, and that the guide shows it.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from conftest import tool_module
-from readme_numbers import agree
+from doc_numbers import agree
 
 from opspace.scenario import load_raw, load_scenario
 from opspace.sweep import run_draw, scalars
@@ -37,12 +37,12 @@ def stored() -> dict:
 def test_the_stored_study_ran_the_scenario_as_it_is(stored):
     now = json.loads(json.dumps(load_scenario("showcase").data))
     assert stored["scenario_data"] == now, ("the showcase changed since its study: re-run "
-                                            "`python tools/showcase_report.py --write-readme`")
+                                            "`python tools/showcase_report.py --write-docs`")
     assert stored["scenario_name"] == "showcase" and stored["base_overrides"] == []
     assert stored["draws"] == 200
 
 
-def test_the_stored_study_meets_the_issues_monte_carlo_targets(stored):
+def test_the_stored_study_meets_the_monte_carlo_targets(stored):
     t = _report().MC_TARGETS
     assert stored["ok_share"] >= t["ok_share"], stored["verdicts"]
     assert stored["metrics"]["tracking_max_abs"]["p95"] <= t["tracking_p95"]
@@ -72,18 +72,19 @@ def test_two_stored_draws_re_run_to_their_metrics(stored):
         assert abs(s["hf_share_max"] - float(rows[i]["hf_share_max"])) < 0.2, i
 
 
-def test_readme_shows_the_stored_study(stored):
+def test_the_guide_shows_the_stored_study(stored):
     rep = _report()
-    part = rep.between((ROOT / "README.md").read_text(), rep.BEGIN, rep.END)
+    part = rep.between(rep.DOC.read_text(), rep.BEGIN, rep.END)
     assert part == rep.mc_table(stored), (
-        "README's showcase table is stale: `python tools/showcase_report.py --write-readme`")
+        f"{rep.DOC.name}'s showcase table is stale: `python tools/showcase_report.py "
+        "--docs-only`")
 
 
-def test_readme_shows_the_default_run():
+def test_the_guide_shows_the_default_run():
     from opspace.claims import showcase
 
     rep = _report()
-    part = rep.between((ROOT / "README.md").read_text(), rep.RUN_BEGIN, rep.RUN_END)
+    part = rep.between(rep.DOC.read_text(), rep.RUN_BEGIN, rep.RUN_END)
     diffs = agree(part, rep.run_part(showcase()))  # up to the printed digits' rounding
-    assert not diffs, ("README's showcase run is stale: `python tools/showcase_report.py "
-                       f"--readme-only`: {diffs}")
+    assert not diffs, (f"{rep.DOC.name}'s showcase run is stale: `python "
+                       f"tools/showcase_report.py --docs-only`: {diffs}")

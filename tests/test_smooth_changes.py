@@ -1,7 +1,7 @@
-"""Smooth gain and target changes (issue 11, item 5): the interpolator and the limiter against
+"""Smooth gain and target changes: the interpolator and the limiter against
 closed forms, and runs against the ideal impedance model with the same K(t) and x_d(t).
 
-The runs come from ``opspace.smooth_study`` (the README's numbers, printed by
+The runs come from ``opspace.smooth_study`` (docs/smooth-changes.md's numbers, printed by
 ``tools/smooth_report.py``): K 200 -> 600 N/m while the arm moves, and a 0.3 m target jump
 (scenario ``smooth_target_jump``).
 """
@@ -252,7 +252,8 @@ def test_set_target_keeps_the_surface_continuous():
 
 def test_without_changes_the_controller_takes_the_static_path():
     """No schedule, no limit, no step-API call: (4.3) as before (no history, no extra
-    signals). The README records the bit-for-bit comparison with the code before."""
+    signals). docs/smooth-changes.md records the bit-for-bit comparison with the code without
+    the changes."""
     built = _scenario(target_v_max=None, target_a_max=None, x_d=None).build()
     ctrl = built.controller
     assert not ctrl.configured_varying

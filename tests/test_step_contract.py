@@ -270,8 +270,8 @@ def test_joint_smc_holds_the_impedance_with_jittered_periods():
     assert err_nom > 10 * err, (err_nom, err)
 
 
-# -- the README's example -------------------------------------------------------------------
-README_EXAMPLE = '''\
+# -- the example of docs/api.md --------------------------------------------------------------
+DOCS_EXAMPLE = '''\
 import numpy as np
 import pinocchio as pin
 
@@ -302,19 +302,19 @@ print(arm.position(q) - arm.position(q0))            # K^-1 h = (0.02, -0.01, 0.
 '''
 
 
-def test_the_readme_example_runs_and_shapes_the_impedance(capsys):
-    """The README's example (a controller built in Python, driven by a plain loop with no
+def test_the_docs_example_runs_and_shapes_the_impedance(capsys):
+    """docs/api.md's example (a controller built in Python, driven by a plain loop with no
     opspace plant and no opspace.simulate: Pinocchio's forward dynamics, jittered control
     periods of 0.8-1.2 ms) runs as written and displaces the flange by ``K^-1 h`` (rtol 1e-4:
     at rest the integral terms make ``K (x - x_d) = h`` exact; the rest is the decayed
-    transient). The README must show exactly this code."""
+    transient). The guide must show exactly this code."""
     from pathlib import Path
 
     ns: dict = {}
-    exec(compile(README_EXAMPLE, "README example", "exec"), ns)  # noqa: S102
+    exec(compile(DOCS_EXAMPLE, "docs/api.md example", "exec"), ns)  # noqa: S102
     out = capsys.readouterr().out
     assert out.startswith("[")
     disp = ns["arm"].position(ns["q"]) - ns["arm"].position(ns["q0"])
     np.testing.assert_allclose(disp, [0.02, -0.01, 0.015], rtol=1e-4)  # K^-1 h, at rest
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    assert README_EXAMPLE in readme
+    guide = (Path(__file__).resolve().parent.parent / "docs" / "api.md").read_text()
+    assert DOCS_EXAMPLE in guide

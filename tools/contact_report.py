@@ -1,4 +1,4 @@
-"""The contact study's numbers and plots for the README.
+"""The contact study's numbers and plots for docs/forces-and-contact.md.
 
 Runs :func:`opspace.contact_study.wall_press`, :func:`~opspace.contact_study.wiping` and
 :func:`~opspace.contact_study.collision_detection` on the catalogue's contact scenarios (the

@@ -1,12 +1,12 @@
-"""The README's Franka table: opspace's SMPC (``fr3_impedance``) beside franka_ros's
+"""The Franka table of docs/runtime.md: opspace's SMPC (``fr3_impedance``) beside franka_ros's
 Cartesian impedance law (``fr3_cartesian_impedance``) on the FR3, against franky-sim through
 the Franka driver and simulated (the own plant, and under the thesis's conditions), by
 :mod:`opspace.franka_study` (the functions ``tests/test_franka_sim.py`` asserts on).
 
-Writes ``benchmarks/results/franka.json`` and the README's block between
+Writes ``benchmarks/results/franka.json`` and the guide's block between
 ``<!-- franka-table:begin -->`` and ``<!-- franka-table:end -->``.
 
-    .venv/bin/python tools/franka_report.py [--no-readme]
+    .venv/bin/python tools/franka_report.py [--no-docs]
 
 Starts franky-sim itself (a child process on 127.0.0.2..5, one per run); about 3 minutes on
 an idle 2-core machine. Run it on an idle machine: the robot's runs are timed on the wall
@@ -28,12 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from readme_blocks import replace_between  # noqa: E402
+import doc_blocks  # noqa: E402
 
 from opspace import franka_study as fs  # noqa: E402
 from opspace.runtime.franky_sim import FrankySim  # noqa: E402
 
-BEGIN, END = "<!-- franka-table:begin -->", "<!-- franka-table:end -->"
+BLOCK = "franka-table"
+BEGIN, END = doc_blocks.markers(BLOCK)
 OUT = ROOT / "benchmarks" / "results" / "franka.json"
 DURATION = 10.0  # s of the robot's runs and their simulated twins
 LAWS = {"smpc": "opspace SMPC (`fr3_impedance`)",
@@ -78,7 +79,7 @@ def _steps(ts) -> str:
 
 
 def table(res: dict) -> str:
-    """The README block from the measurements."""
+    """The guide's block from the measurements."""
     rows = ["| law | where | updates [Hz] median / longest gap [ms] | the law's step / the "
             "runtime around it, median [us] | torque steps > 1 N m "
             "(largest, N m) | limiters acted: runtime / robot / the law's own [periods] | "
@@ -112,24 +113,20 @@ def table(res: dict) -> str:
         f"{res['duration_s']:g} s per run, by `.venv/bin/python tools/franka_report.py`.")
 
 
-def readme_block(text: str) -> str:
-    """The README's Franka table as it stands."""
-    from readme_blocks import between
-
-    return between(text, BEGIN, END)
+def docs_block(text: str) -> str:
+    """The Franka table of a guide's text as it stands."""
+    return doc_blocks.between(text, BEGIN, END)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--no-readme", action="store_true", help="only the JSON")
+    ap.add_argument("--no-docs", action="store_true", help="only the JSON")
     a = ap.parse_args(argv)
     res = measure()
     OUT.write_text(json.dumps(res, indent=2, default=float) + "\n")
     print(f"wrote {OUT}")
-    if not a.no_readme:
-        readme = ROOT / "README.md"
-        readme.write_text(replace_between(readme.read_text(), BEGIN, END, table(res)))
-        print(f"wrote the table into {readme}")
+    if not a.no_docs:
+        print(f"wrote the table into {doc_blocks.write_block(BLOCK, table(res))}")
     print(table(res))
     return 0
 

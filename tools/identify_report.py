@@ -1,11 +1,11 @@
-"""The README's identification numbers: ``opspace.identify.identify`` on the default
-scenario and on impedance_wrench, with the wrench measured and not (the controller then
-rejects the force as a disturbance).
+"""The identification numbers of docs/impedance-identification.md:
+``opspace.identify.identify`` on the reference scenario and on impedance_wrench, with the
+wrench measured and not (the controller then rejects the force as a disturbance).
 
     .venv/bin/python tools/identify_report.py [--only LABEL ...]
 
 writes benchmarks/results/identify.json and docs/figures/identify_LABEL.png (several
-minutes: the default scenario's slow pole, 0.88 1/s, makes each pulse 4.6 s long).
+minutes: the reference scenario's slow pole, 0.88 1/s, makes each pulse 4.6 s long).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "identify.json"
 FIGURES = ROOT / "docs" / "figures"
 
-#: label -> (scenario, overrides): what the README reports
+#: label -> (scenario, overrides): what the guide reports
 RUNS = {
     "default": ("yumi_f2_smpc_fl", []),
     "default_no_wrench": ("yumi_f2_smpc_fl", ["plant.measurement.wrench='none'"]),

@@ -1,16 +1,16 @@
-"""The README's performance table, made from the speed benchmark's JSON.
+"""The performance table of docs/performance.md, made from the speed benchmark's JSON.
 
-    .venv/bin/python tools/perf_report.py                 # print the table
-    .venv/bin/python tools/perf_report.py --write-readme  # also replace it in README.md
+    .venv/bin/python tools/perf_report.py               # print the table
+    .venv/bin/python tools/perf_report.py --write-docs  # also replace it in docs/performance.md
 
 Reads ``benchmarks/results/speed.json`` (``--json FILE``), written by
 ``benchmarks/bench_speed.py --json benchmarks/results/speed.json``, and prints the command
 that made it and a markdown table: each figure, its floor or peer, the ratio (all measured
 in that one run), the target and whether it is met. Every number comes from the JSON;
 only the targets are set here (:data:`STEP_TO_FLOOR_MAX` and the others).
-``--write-readme`` puts the same text between the
-``<!-- perf-table:begin -->`` and ``<!-- perf-table:end -->`` markers of the README
-(``--readme FILE``) and exits 1, with a one-line error, if they are not there.
+``--write-docs`` puts the same text between the
+``<!-- perf-table:begin -->`` and ``<!-- perf-table:end -->`` markers of the guide
+(``--doc FILE``) and exits 1, with a one-line error, if they are not there.
 """
 
 from __future__ import annotations
@@ -22,12 +22,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
-from readme_blocks import replace_between  # noqa: E402
+import doc_blocks  # noqa: E402
+from doc_blocks import replace_between  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "results" / "speed.json"
-README = ROOT / "README.md"
-BEGIN, END = "<!-- perf-table:begin -->", "<!-- perf-table:end -->"
+BLOCK = "perf-table"
+DOC = doc_blocks.path(BLOCK)
+BEGIN, END = doc_blocks.markers(BLOCK)
 
 #: the speed targets: the control step within 3x its floor, its p99 within 2x its median, the
 #: own plant within 3x MuJoCo
@@ -168,7 +170,7 @@ def header(data: dict) -> str:
     if "load_average_1min_start" in m:
         load = (f"; 1-min load average {m['load_average_1min_start']:.2f} at the start, "
                 f"{m.get('load_average_1min_end', float('nan')):.2f} at the end")
-    quick = " (`--quick`: short runs, not the README's figures)" if data.get("quick") else ""
+    quick = " (`--quick`: short runs, not the guide's figures)" if data.get("quick") else ""
     return (f"Measured in one run of `{data['command']}`{quick} on {data['date']} "
             f"({libs}; {m.get('cpus', '?')} cores{load}).")
 
@@ -201,9 +203,9 @@ def table(data: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=JSON, help="the benchmark's JSON")
-    ap.add_argument("--readme", type=Path, default=README, help="the README to write")
-    ap.add_argument("--write-readme", action="store_true",
-                    help="replace the table between the README's perf-table markers")
+    ap.add_argument("--doc", type=Path, default=DOC, help="the guide to write")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="replace the table between the guide's perf-table markers")
     a = ap.parse_args(argv)
     try:
         data = json.loads(a.json.read_text())
@@ -212,13 +214,13 @@ def main(argv=None) -> int:
         return 1
     block = table(data)
     print(block)
-    if a.write_readme:
+    if a.write_docs:
         try:
-            a.readme.write_text(replace_between(a.readme.read_text(), BEGIN, END, block))
+            a.doc.write_text(replace_between(a.doc.read_text(), BEGIN, END, block))
         except (OSError, ValueError) as exc:
-            print(f"perf_report: {a.readme}: {exc}", file=sys.stderr)
+            print(f"perf_report: {a.doc}: {exc}", file=sys.stderr)
             return 1
-        print(f"wrote the performance table into {a.readme}", file=sys.stderr)
+        print(f"wrote the performance table into {a.doc}", file=sys.stderr)
     return 0
 
 

@@ -1,15 +1,15 @@
-"""The showcase's Monte-Carlo study and figures: run it, store it, write the README's part.
+"""The showcase's Monte-Carlo study and figures: run it, store it, write docs/showcase.md's parts.
 
-    .venv/bin/python tools/showcase_report.py                 # 200 draws on 2 workers
-    .venv/bin/python tools/showcase_report.py --write-readme  # also the README's table
-    .venv/bin/python tools/showcase_report.py --readme-only   # the README from the stored
+    .venv/bin/python tools/showcase_report.py               # 200 draws on 2 workers
+    .venv/bin/python tools/showcase_report.py --write-docs  # also the guide's parts
+    .venv/bin/python tools/showcase_report.py --docs-only   # the guide's parts from the stored
 
 Runs ``opspace sweep showcase --draws 200 --workers 2`` (:func:`opspace.sweep.run_study`,
 what ``tests/test_sweep.py`` asserts on; the study resumes in ``--out`` if interrupted) and
-``opspace run showcase`` (the default run's plots), then stores what the README shows:
+``opspace run showcase`` (the default run's plots), then stores what the guide shows:
 ``benchmarks/results/showcase/sweep.json`` and ``draws.csv`` (the study) and
 ``docs/figures/showcase_*.png`` (the run's errors and torques, the study's histograms).
-The README's table between the showcase markers is :func:`mc_table` of the stored
+The guide's table between the showcase-mc markers is :func:`mc_table` of the stored
 ``sweep.json``; ``tests/test_showcase.py`` compares them and checks the stored study against
 the showcase's Monte-Carlo targets (:data:`MC_TARGETS`).
 """
@@ -23,16 +23,21 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
-from readme_blocks import between, replace_between  # noqa: E402, F401 (between: its test)
+import doc_blocks  # noqa: E402
+from doc_blocks import between  # noqa: E402, F401 (its test reads the guide with it)
 
 ROOT = Path(__file__).resolve().parent.parent
-README = ROOT / "README.md"
 STORE = ROOT / "benchmarks" / "results" / "showcase"
 FIGURES = ROOT / "docs" / "figures"
-BEGIN, END = "<!-- showcase-mc:begin -->", "<!-- showcase-mc:end -->"
-RUN_BEGIN, RUN_END = "<!-- showcase-run:begin -->", "<!-- showcase-run:end -->"
+#: the guide's blocks: the Monte-Carlo table and the default run's lines
+MC_BLOCK, RUN_BLOCK = "showcase-mc", "showcase-run"
+BEGIN, END = doc_blocks.markers(MC_BLOCK)
+RUN_BEGIN, RUN_END = doc_blocks.markers(RUN_BLOCK)
+#: the guide that holds both
+DOC = doc_blocks.path(MC_BLOCK)
+assert doc_blocks.path(RUN_BLOCK) == DOC
 
-#: the metrics the README's table shows, in its order
+#: the metrics the guide's table shows, in its order
 MC_METRICS = ("tracking_max_abs", "tracking_rms", "orientation_max_dev", "wrist_hf_share_max",
               "hf_share_max", "torque_tv_per_s")
 #: a metric the sweep's scalars do not have: the target's joints only
@@ -41,7 +46,7 @@ WRIST_HF = ("wrist_hf_share_max", "max over the wrist joints 5-7 of the torque p
 #: the showcase's Monte-Carlo targets: >= 95 % of the draws ok, the 95th-percentile tracking
 #: error <= 10 mm
 MC_TARGETS = {"ok_share": 0.95, "tracking_p95": 0.010}
-#: the study's plots shown in the README (sweep plot name -> figure name)
+#: the study's plots shown in the guide (sweep plot name -> figure name)
 MC_PLOTS = {"tracking_max_abs": "showcase_mc_tracking.png",
             "orientation_max_dev": "showcase_mc_held.png"}
 RUN_PLOTS = {"errors.png": "showcase_errors.png", "torques.png": "showcase_torques.png"}
@@ -58,7 +63,7 @@ def wrist_row(draws: list[dict]) -> dict:
 
 
 def mc_table(summary: dict) -> str:
-    """The README's Monte-Carlo part: the percentiles' table and the targets' lines."""
+    """The guide's Monte-Carlo part: the percentiles' table and the targets' lines."""
     from opspace.sweep import markdown_table
 
     summary = {**summary, "metrics": {**summary["metrics"], **summary["extra_metrics"]}}
@@ -81,7 +86,7 @@ def mc_table(summary: dict) -> str:
 
 
 def run_part(claim) -> str:
-    """The README's lines of the default run: claim S's text (:func:`opspace.claims.showcase`)."""
+    """The guide's lines of the default run: claim S's text (:func:`opspace.claims.showcase`)."""
     return claim.text + "."
 
 
@@ -120,12 +125,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="runs/showcase_sweep", help="the study's folder")
-    ap.add_argument("--write-readme", action="store_true")
-    ap.add_argument("--readme-only", action="store_true",
-                    help="no study: the README's parts from the stored sweep.json (its timing "
+    ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--docs-only", action="store_true",
+                    help="no study: the guide's parts from the stored sweep.json (its timing "
                          "is the run that computed the draws) and the default run")
     a = ap.parse_args(argv)
-    stored = (json.loads((STORE / "sweep.json").read_text()) if a.readme_only
+    stored = (json.loads((STORE / "sweep.json").read_text()) if a.docs_only
               else run_and_store(a))
     part = mc_table(stored)
     print(part)
@@ -133,10 +138,10 @@ def main(argv=None) -> int:
 
     run_text = run_part(showcase())
     print(run_text)
-    if a.write_readme or a.readme_only:
-        text = replace_between(README.read_text(), BEGIN, END, part)
-        README.write_text(replace_between(text, RUN_BEGIN, RUN_END, run_text))
-        print(f"wrote the showcase's parts into {README}", file=sys.stderr)
+    if a.write_docs or a.docs_only:
+        doc_blocks.write_block(MC_BLOCK, part)
+        doc_blocks.write_block(RUN_BLOCK, run_text)
+        print(f"wrote the showcase's parts into {DOC}", file=sys.stderr)
     return 0
 
 

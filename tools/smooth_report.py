@@ -1,4 +1,4 @@
-"""Smooth gain and target changes: the numbers of the README.
+"""Smooth gain and target changes: the numbers of docs/smooth-changes.md.
 
     .venv/bin/python tools/smooth_report.py            # about 10 s of simulated runs
 

@@ -1,5 +1,5 @@
-"""Comparing a README's numbers with a report's up to the rounding of the printed digits
-(the README tables' tests: tests/test_claims.py, tests/test_showcase.py)."""
+"""Comparing a guide's numbers with a report's up to the rounding of the printed digits
+(the tests of the generated blocks in docs/: tests/test_claims.py, tests/test_showcase.py)."""
 
 from __future__ import annotations
 
@@ -18,15 +18,15 @@ def _ulp(token: str) -> float:
     return 10.0 ** (-dec + (int(exp) if exp else 0))
 
 
-def agree(readme: str, report: str) -> list[str]:
+def agree(shown: str, report: str) -> list[str]:
     """Differences between two renderings beyond rounding: the text around the numbers must be
     equal, and each pair of numbers within one unit of the last printed digit."""
-    a, b = _NUM.split(readme), _NUM.split(report)
+    a, b = _NUM.split(shown), _NUM.split(report)
     if a != b:
         return [f"text differs: {x!r} vs {y!r}" for x, y in zip(a, b, strict=False) if x != y][:3] \
             or ["text differs in length"]
     out = []
-    for x, y in zip(_NUM.findall(readme), _NUM.findall(report), strict=True):
+    for x, y in zip(_NUM.findall(shown), _NUM.findall(report), strict=True):
         if abs(float(x) - float(y)) > max(_ulp(x), _ulp(y)) * (1 + 1e-9):
             out.append(f"{x} vs {y}")
     return out
