@@ -211,8 +211,9 @@ def test_the_numeric_cli_options_are_found():
 TEXTS = ["-3", "0", "-0.0", "2.5", "nan", "inf", "-inf", "1e300", "1e400", "abc", "true", ""]
 #: commands whose accepted values start a long run: only their refused values are run here
 #: (an accepted one would start a real-time loop, an identification or a tuning study);
-#: tests/test_runtime.py, tests/test_identify.py and tests/test_tune.py run them
-REALTIME = ("serve", "rt", "identify", "tune")
+#: tests/test_runtime.py, tests/test_identify.py, tests/test_dynamics_identification.py and
+#: tests/test_tune.py run them
+REALTIME = ("serve", "rt", "identify", "identify-dynamics", "tune")
 
 
 def _accepts(cmd: str, opt: str, text: str) -> bool:

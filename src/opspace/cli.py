@@ -129,6 +129,9 @@ def _parser() -> argparse.ArgumentParser:
     from .cli_identify import add_parser as add_identify
 
     add_identify(sub)
+    from .cli_dynamics import add_parser as add_identify_dynamics
+
+    add_identify_dynamics(sub)
     from .runtime.cli_runtime import add_parsers
 
     add_parsers(sub)
@@ -313,6 +316,12 @@ def cmd_identify(a) -> int:
     return identify(a)
 
 
+def cmd_identify_dynamics(a) -> int:
+    from .cli_dynamics import cmd_identify_dynamics as identify_dynamics
+
+    return identify_dynamics(a)
+
+
 def cmd_serve(a) -> int:
     from .runtime.cli_runtime import cmd_serve as serve
 
@@ -326,7 +335,8 @@ def cmd_rt(a) -> int:
 
 
 COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show, "sweep": cmd_sweep,
-            "tune": cmd_tune, "identify": cmd_identify, "serve": cmd_serve, "rt": cmd_rt}
+            "tune": cmd_tune, "identify": cmd_identify,
+            "identify-dynamics": cmd_identify_dynamics, "serve": cmd_serve, "rt": cmd_rt}
 
 
 def main(argv: list[str] | None = None) -> int:

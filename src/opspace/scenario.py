@@ -18,6 +18,7 @@ import tomli_w
 from .control.base import Controller
 from .control.registry import CONTROLLERS, BuildContext, controller_type
 from .errors import ModelError, ScenarioError, UnknownNameError
+from .identified_model import belief_from_file
 from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
@@ -135,8 +136,12 @@ MEASUREMENT = (
 BELIEF = (
     Field("n_scale", "float", 1.0, "N_hat = n_scale N (thesis: 0.9)", check="positive"),
     Field("mass_scale", "float", 1.0, "scale of link masses/inertias", check="positive"),
-    Field("friction", "str", "none", "the controller's friction model",
-          choices=("none", "scaled")),
+    Field("file", "str", None, "an identified model (the model.toml of opspace "
+          "identify-dynamics): its inertias and armature are the controller's, n_scale and "
+          "mass_scale on top", optional=True),
+    Field("friction", "str", "none", "the controller's friction model: none, scaled (the "
+          "truth's times friction_scale) or identified (model.file's times friction_scale)",
+          choices=("none", "scaled", "identified")),
     Field("friction_scale", "float", 1.0, "friction model / true friction",
           check="positive"),
     Field("filter", "any", "plant", "the controller's torque-filter model (what a "
@@ -373,6 +378,9 @@ def validate(raw: dict) -> dict:
             plant["ee_radius"], "needs plant.engine = mujoco: the own plant has no contact "
             "(or 0.0)")
     belief = validate_section("model", top["model"], BELIEF)
+    require(belief["friction"] != "identified" or belief["file"] is not None,
+            "model.friction", "identified", "needs model.file (the identified model whose "
+            "friction it is)")
     if belief["filter"] != "plant":
         belief["filter"] = _validate_filter(belief["filter"], "model.filter")
     craw = dict(top["controller"] or {})
@@ -453,12 +461,17 @@ def build(data: dict) -> Built:
     truth = described.replace(friction=robot.friction_params if p["friction"] else None)
     if p["armature"]:
         truth = truth.replace(armature=ROBOTS[r["name"]].armature_of(truth))
-    fr_scale = b["friction_scale"] if b["friction"] == "scaled" else None
+    fr_scale = b["friction_scale"] if b["friction"] != "none" else None
     if b["friction"] == "scaled" and robot.friction_params is None:
         raise ScenarioError("model.friction", "scaled",
                             f"robot {robot.name!r} has no friction model to scale")
-    belief = described.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
-                                 friction_scale=fr_scale)
+    believed = described
+    if b["file"] is not None:  # the identified model: its inertias, armature, friction
+        believed = belief_from_file(described, b["file"])
+        if b["friction"] == "scaled":
+            believed = believed.replace(friction=robot.friction_params)
+    belief = believed.perturbed(n_scale=b["n_scale"], mass_scale=b["mass_scale"],
+                                friction_scale=fr_scale)
     plant_filter = _filter_tf(p["filter"])
     filt = None if plant_filter is None else TorqueFilter(*plant_filter, truth.n)
     filter_model = plant_filter if b["filter"] == "plant" else _filter_tf(b["filter"])
