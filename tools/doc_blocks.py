@@ -16,6 +16,7 @@ BLOCKS = {
     "showcase-mc": "docs/showcase.md",
     "perf-table": "docs/performance.md",
     "franka-table": "docs/runtime.md",
+    "dynamics-id": "docs/dynamics-identification.md",
 }
 
 

@@ -439,7 +439,7 @@ def plot(ident: DynamicsIdentification, path) -> None:
     x = np.arange(n)
     for i, (k, v) in enumerate(ident.rms.items()):
         ax.bar(x + i * width, v, width, label=k)
-    ax.set_xticks(x + 0.4 - width / 2, [f"j{j + 1}" for j in range(n)], fontsize=7)
+    ax.set_xticks(x + 0.4 - width / 2, ident.joint_names, fontsize=6)
     ax.set_yscale("log")
     ax.set_ylabel("RMS error\n[N m]", fontsize=7)
     ax.legend(fontsize=7, ncol=3)
