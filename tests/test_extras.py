@@ -45,3 +45,18 @@ def test_a_feature_without_its_extra_names_it_in_one_line(monkeypatch, capsys, t
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and extra in err[0], err
+
+
+def test_the_extension_runs_with_the_pinocchio_it_was_built_against():
+    """The runtime's Pinocchio is the build's (pyproject pins both); a mismatch is one line
+    naming the version to install."""
+    import pinocchio
+
+    from opspace import native
+
+    if not native.AVAILABLE:
+        pytest.skip("the extension is not built")
+    assert str(native._native.PINOCCHIO_VERSION) == pinocchio.__version__
+    native.check_pinocchio("4.1.0", "4.1.0")
+    with pytest.raises(native.PinocchioMismatch, match=r"pip install pin==4\.1\.0"):
+        native.check_pinocchio("4.1.0", "3.7.0")

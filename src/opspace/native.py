@@ -20,6 +20,24 @@ try:
 except ImportError:  # pragma: no cover - the extension is built at install
     _native = None
 
+
+class PinocchioMismatch(ImportError):
+    """The extension was compiled against other Pinocchio headers than the Pinocchio that
+    runs: its numbers would not be the Python side's."""
+
+
+def check_pinocchio(built: str, running: str) -> None:
+    """Raise :class:`PinocchioMismatch` (one line: what to install) when the Pinocchio
+    ``running`` is not the one whose headers ``built`` the extension."""
+    if built != running:
+        raise PinocchioMismatch(f"opspace._native was built against Pinocchio {built}, but "
+                                f"Pinocchio {running} is installed: pip install "
+                                f"pin=={built} (or reinstall opspace to rebuild it)")
+
+
+if _native is not None:
+    check_pinocchio(str(_native.PINOCCHIO_VERSION), pin.__version__)
+
 #: whether the compiled extension was built and imports
 AVAILABLE = _native is not None
 
