@@ -3,7 +3,7 @@ scenario yumi_f2_smpc_fl (the reference of the claims; or --scenario) at 1 kHz
 and 250 Hz, Python's garbage collector frozen or left alone, the deadline the period (and
 at 1 kHz a relaxed one, --relaxed-deadline); and a cheaper scenario (--light) at 1 kHz.
 
-Prints a markdown table (the README's) and writes the reports as JSON (--json).
+Prints a markdown table (docs/runtime.md's) and writes the reports as JSON (--json).
 
     .venv/bin/python benchmarks/bench_runtime.py --json benchmarks/results/runtime.json \
         --markdown benchmarks/results/runtime.md

@@ -35,8 +35,8 @@ reference of the claims; the JSON keeps the label ``default``):
     installed: recorded as absent (null).
 
 Progress lines go to stderr, the JSON to stdout (and to ``--json FILE``); every key names
-its unit. ``tools/perf_report.py`` makes the README table from the JSON. ``--quick``: short
-runs (< 60 s in all), for a test.
+its unit. ``tools/perf_report.py`` makes docs/performance.md's table from the JSON.
+``--quick``: short runs (< 60 s in all), for a test.
 """
 
 from __future__ import annotations

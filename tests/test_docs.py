@@ -35,8 +35,6 @@ README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 #: at most this many lines
 README_MAX_LINES = 300
-#: guides other work writes: linked from the README before they exist, checked once they do
-PENDING = {"equations.md", "dynamics-identification.md"}
 #: the verbs run whatever their arguments, and the longest run the test makes [s]
 CHEAP_VERBS = {"list", "show"}
 SHORT_RUN_S = 1.0
@@ -82,8 +80,6 @@ def test_every_guide_is_linked_from_the_readme():
     assert guides, "no guides under docs/"
     missing = [g.name for g in guides if g.resolve() not in linked]
     assert not missing, f"guides the README does not link: {missing}"
-    for name in PENDING:  # linked even before they exist
-        assert (DOCS / name).resolve() in linked, name
 
 
 def test_every_relative_link_points_to_a_file():
@@ -95,8 +91,6 @@ def test_every_relative_link_points_to_a_file():
             path = (page.parent / target.split("#")[0]).resolve()
             if path.exists():
                 continue
-            if path.parent == DOCS.resolve() and path.name in PENDING:
-                continue  # written elsewhere; checked once it exists
             broken.append(f"{page.relative_to(ROOT)}: {target}")
     assert not broken, "\n".join(broken)
 

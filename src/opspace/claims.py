@@ -2,10 +2,10 @@
 
 Each claim function runs its catalogue scenarios (full duration, cached per process) and
 returns a :class:`Claim`: the figures (named numbers), the checks (each a figure against the
-claim's own bound, with the reason for the bound) and the README text made from the figures.
+claim's own bound, with the reason for the bound) and the guide's text made from the figures.
 The tests (``tests/test_claims.py``) assert the required checks; ``tools/claims_report.py``
-prints the same claims as the README's table, and a test compares that table with the
-README. A check marked ``required=False`` is the thesis's statement where it does not
+prints the same claims as docs/claims.md's table, and a test compares that table with the
+guide. A check marked ``required=False`` is the thesis's statement where it does not
 reproduce here: the claim is then "partly reproduced", and its numbers say by how much.
 
 Bounds are never moved after a measurement moved: a bound that no longer holds turns its
@@ -61,7 +61,7 @@ class Claim:
     claim: str
     figures: dict[str, float]
     checks: list[Check]
-    text: str  # the README's "what opspace measures", made from the figures
+    text: str  # docs/claims.md's "what opspace measures", made from the figures
     test: str
     extra: dict = field(default_factory=dict)
 
@@ -114,7 +114,7 @@ def rms_err(res) -> float:
 
 
 def _g(x: float, d: int = 2) -> str:
-    """``x`` to ``d`` significant digits as the README prints it: ``2.8e4``, ``7.3e-4``,
+    """``x`` to ``d`` significant digits as docs/claims.md prints it: ``2.8e4``, ``7.3e-4``,
     ``0.031``, ``400``."""
     x = float(x)
     if not np.isfinite(x) or x == 0.0:
@@ -834,7 +834,7 @@ def c15() -> Claim:
                  checks, text, "test_claims.py::test_c15")
 
 
-#: every claim, in the README's order
+#: every claim, in docs/claims.md's order
 CLAIMS: dict[str, Callable[[], Claim]] = {
     "C1": c1, "C2": c2, "C3": c3, "C4": c4, "C5": c5, "C6": c6, "limits": joint_limits,
     "exact": exact_tracking, "shaping": shaping, "C7": c7, "C8": c8, "C9": c9, "C10": c10,
@@ -849,6 +849,6 @@ PENDING_ROWS: tuple[str, ...] = ()
 
 
 def table(claims: list[Claim] | None = None) -> str:
-    """The README's claims table (markdown)."""
+    """docs/claims.md's claims table (markdown)."""
     claims = claims if claims is not None else [fn() for fn in CLAIMS.values()]
     return "\n".join([TABLE_HEADER, *(c.row() for c in claims), *PENDING_ROWS])

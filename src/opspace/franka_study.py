@@ -13,7 +13,7 @@ the hand from ``t_on`` to ``t_off``; the mean position along the force over the 
 ``settle`` seconds before ``t_on`` and before ``t_off`` (the arm at rest in both); ``K =
 F / (y_during - y_before)``.
 
-Every figure of the README's Franka table comes from these functions
+Every figure of docs/runtime.md's Franka table comes from these functions
 (``tools/franka_report.py``); the tests assert on them (``tests/test_franka_sim.py``).
 Equations: docs/equations.md §16.4.
 """

@@ -1,6 +1,6 @@
-"""Smooth gain and target changes: the measurements of the README.
+"""Smooth gain and target changes: the measurements of docs/smooth-changes.md.
 
-Every number of the README's tables comes from :func:`stiffness_change` and
+Every number of that guide's tables comes from :func:`stiffness_change` and
 :func:`target_jump` (what ``tests/test_smooth_changes.py`` asserts on;
 ``tools/smooth_report.py`` prints them), on the catalogue scenario ``smooth_target_jump``
 (yumi_left, opspace_smpc, M = 1, D = 40, K = 200 on x, y, z).

@@ -94,7 +94,7 @@ SCALARS: tuple[tuple[str, str], ...] = (
 
 
 def distributions_help() -> str:
-    """The table of :data:`DISTRIBUTIONS`, for ``--help`` and the README."""
+    """The table of :data:`DISTRIBUTIONS`, for ``--help`` and docs/monte-carlo-and-tuning.md."""
     lines = ["drawn per draw i from numpy default_rng(SEED + i) (the truth; the controller "
              "keeps its belief):"]
     for d in DISTRIBUTIONS:
@@ -568,7 +568,7 @@ def format_table(summary: dict) -> str:
 
 def markdown_table(summary: dict, names: tuple[str, ...] | None = None) -> str:
     """A study's percentiles as a markdown table (one row per metric of ``names``, default
-    every one in the summary) and its verdict counts: what the README shows of a study."""
+    every one in the summary) and its verdict counts: what the guides show of a study."""
     rows = ["| metric | p5 | p50 | p95 | max | draws |", "|---|---|---|---|---|---|"]
     for name in names or tuple(summary["metrics"]):
         row = summary["metrics"][name]

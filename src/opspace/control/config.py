@@ -62,7 +62,7 @@ from .switching import SWITCHING_NAMES, make_switching
 from .tasks import TASKS, build_tasks
 from .tasks.registry import MAX_EXTRA_TASKS
 
-DEFAULT_SOLVER = "daqp"  # chosen by benchmarks/bench_qp.py, see the README
+DEFAULT_SOLVER = "daqp"  # chosen by benchmarks/bench_qp.py, see docs/performance.md
 
 #: a vector parameter: one float for every element, or one per element
 Vector = float | tuple[float, ...]
