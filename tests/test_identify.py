@@ -1,6 +1,6 @@
-"""Impedance identification (:mod:`opspace.identify`) against independent references: the
-ideal impedance model's exact response, where the answer is known, and a controller run
-whose applied wrench is known, against the impedance asked."""
+"""Impedance identification (:mod:`opspace.identify`, the run :mod:`opspace.impedance_study`)
+against independent references: the ideal impedance model's exact response, where the answer
+is known, and a controller run whose applied wrench is known, against the impedance asked."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import pytest
 from opspace.cli import _Parser
 from opspace.cli_identify import add_parser, cmd_identify
 from opspace.errors import OpspaceError
-from opspace.identify import StepExcitation, fit_axis, identify
+from opspace.identify import StepExcitation, fit_axis
 from opspace.impedance import ImpedanceModel, ideal_response
+from opspace.impedance_study import identify
 from opspace.metrics import compute_metrics
 
 # an impedance with three distinct coefficients (a swapped or mis-scaled one shows)
@@ -195,17 +196,16 @@ def test_a_run_too_short_for_the_fit_keeps_its_metrics():
 def test_a_failed_identification_run_is_kept_and_exits_1(tmp_path, capsys, monkeypatch):
     """A run that fails (here: made to report a divergence) is not bad input: its result is
     saved in OUT and the exit code is 1, with one line on stderr."""
-    import importlib
+    import opspace.impedance_study as study
 
-    sim_mod = importlib.import_module("opspace.simulate")  # the module (opspace.simulate is
-    real = sim_mod.simulate                                # also the package's function)
+    real = study.simulate
 
     def failing(*args, **kwargs):
         res = real(*args, **kwargs)
         res.meta.update(success=False, message="plant state diverged at t = 0.1 s")
         return res
 
-    monkeypatch.setattr(sim_mod, "simulate", failing)  # identify imports it when called
+    monkeypatch.setattr(study, "simulate", failing)  # the run's simulate
     a = _args(["impedance_wrench", "--axes", "y", "--hold", "0.2", "--out", str(tmp_path),
                "--quiet", "--no-plots"])
     assert cmd_identify(a) == 1

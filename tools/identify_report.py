@@ -1,5 +1,5 @@
 """The identification numbers of docs/impedance-identification.md:
-``opspace.identify.identify`` on the reference scenario and on impedance_wrench, with the
+``opspace.impedance_study.identify`` on the reference scenario and on impedance_wrench, with the
 wrench measured and not (the controller then rejects the force as a disturbance).
 
     .venv/bin/python tools/identify_report.py [--only LABEL ...]
@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 from opspace.cli_identify import table
-from opspace.identify import identify, plot
+from opspace.identify import plot
+from opspace.impedance_study import identify
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "identify.json"

@@ -122,7 +122,8 @@ def table(ident) -> str:
 
 def cmd_identify(a) -> int:
     """Run ``opspace identify`` with parsed arguments ``a``; return the exit code."""
-    from .identify import IdentificationFailed, identify, plot
+    from .identify import plot
+    from .impedance_study import IdentificationFailed, identify
 
     axes, amp = _axes(a.axes), _amplitudes(a.amplitude)
     name = a.scenario or DEFAULT_SCENARIO

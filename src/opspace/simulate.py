@@ -11,10 +11,12 @@ from .collector import paused
 from .control.base import Controller
 from .fused import CHUNK, DONE, STATE, TORQUE, FusedPeriods
 from .impedance import ImpedanceModel, ideal_response
+from .metrics import compute_metrics
 from .model import TASK_COORDINATES
 from .plant.protocol import PlantProtocol
 from .progress import Progress
 from .result import Result
+from .scenario import load_scenario
 
 
 def simulate(plant: PlantProtocol, controller: Controller, duration: float,
@@ -211,9 +213,6 @@ def _loop(plant, controller, K, duration, t, q, qd, tau_cmd, tau_m, pose, wrench
 def run_scenario(name_or_path: str | None = None, overrides=(), progress: bool = False):
     """Load, build and simulate a scenario (catalogue name or TOML path; ``--set``-style
     overrides); return ``(result, built)`` with the metrics in ``result.meta["metrics"]``."""
-    from .metrics import compute_metrics
-    from .scenario import load_scenario
-
     sc = load_scenario(name_or_path, list(overrides))
     built = sc.build()
     res = simulate(built.plant, built.controller, sc.data["duration"],
