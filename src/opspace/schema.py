@@ -148,7 +148,11 @@ def _is_number(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-def _check_value(path: str, f: Field, v, n: int | None):
+def check_value(path: str, f: Field, v, n: int | None):
+    """The value ``v`` of the field ``f`` at ``path``, checked and normalised (a float
+    field's int as a float, a broadcast vector's number as the list of its length); None
+    when absent and optional; a bad value: a one-line :class:`~opspace.errors.ScenarioError`.
+    ``n``: the robot's joint count (the length of an ``N`` vector) or None."""
     if v is None:
         if f.optional or f.kind == "table":
             return None
@@ -246,7 +250,7 @@ def validate_section(path: str, data: Any, fields: Sequence[Field],
     out = {}
     for f in fields:
         v = data.get(f.name, f.default)
-        out[f.name] = _check_value(_join(path, f.name), f, v, n)
+        out[f.name] = check_value(_join(path, f.name), f, v, n)
     return out
 
 

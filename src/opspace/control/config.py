@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import ConfigError, QPError, ScenarioError, UnknownNameError
 from ..impedance import ImpedanceModel
 from ..model import RobotModel, task_indices
-from ..schema import MAX_DELAY_STEPS, Field, N, _check_value, validate_section
+from ..schema import MAX_DELAY_STEPS, Field, N, check_value, validate_section
 from .base import Controller
 from .filtered_channel import ACCELERATION_SOURCES, FL_REFERENCES, FilteredTorqueChannel
 from .friction_compensation import FRICTION_VELOCITIES, FrictionCompensation
@@ -111,7 +111,7 @@ def _plain(v):
 
 
 def _validated(path: str, spec: Field, v):
-    return _check_value(path, spec, _plain(v), None)
+    return check_value(path, spec, _plain(v), None)
 
 
 class Entry(dict):
