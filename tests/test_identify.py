@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from opspace.cli import _Parser
+from opspace.cli_common import OneLineErrorParser
 from opspace.cli_identify import add_parser, cmd_identify
 from opspace.errors import OpspaceError
 from opspace.identify import StepExcitation, fit_axis
@@ -119,7 +119,7 @@ def test_no_metric_without_a_force():
 
 
 def _args(argv):
-    p = _Parser(prog="opspace")
+    p = OneLineErrorParser(prog="opspace")
     sub = p.add_subparsers(dest="command")
     add_parser(sub)
     return p.parse_args(["identify", *argv])

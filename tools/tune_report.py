@@ -77,10 +77,10 @@ def main(argv=None) -> int:
                                               f"{rows['scenario_gains']['cost']:.4g}"
                                               if "scenario_gains" in rows else ""))
     if a.engine_workers:
-        from opspace.sweep import _Engine
+        from opspace.sweep import DrawEngine
 
         serial = evaluate(tn, best)  # the same trial serially, just before, for the timing
-        with _Engine(a.engine_workers, None) as eng:
+        with DrawEngine(a.engine_workers, None) as eng:
             first = evaluate(tn, best, engine=eng)  # the workers import opspace here
             r = evaluate(tn, best, engine=eng)
             report["engine"] = {"kind": eng.kind, "workers": eng.workers,

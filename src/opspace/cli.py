@@ -23,16 +23,36 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 import traceback
 from pathlib import Path
 
+from .cli_common import OneLineErrorParser, duration_option, integer_option, positive_seconds
+from .cli_dynamics import add_parser as add_identify_dynamics
+from .cli_dynamics import cmd_identify_dynamics
+from .cli_identify import add_parser as add_identify
+from .cli_identify import cmd_identify
+from .cli_tune import add_parser as add_tune
+from .cli_tune import cmd_tune
 from .errors import OpspaceError, ScenarioError, UsageError
 from .metrics import compute_metrics
+from .plots import plot_result
+from .replay import require_meshcat, write_replay
+from .runtime.cli_runtime import add_parsers as add_runtime_parsers
+from .runtime.cli_runtime import cmd_rt, cmd_serve
 from .scenario import DEFAULT_SCENARIO, catalogue, load_raw, load_scenario
 from .simulate import simulate
+from .sweep import (
+    MAX_DRAWS,
+    MAX_STUDY_SEED,
+    MAX_WORKERS,
+    EngineError,
+    distributions_help,
+    format_table,
+    make_study,
+    run_study,
+)
 
 EXIT_CODES_HELP = """\
 exit codes (opspace run: the verdict of the run; files are written first):
@@ -63,25 +83,8 @@ examples:
 """ + EXIT_CODES_HELP
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument error is one line (a UsageError, exit code 2), not usage + message."""
-
-    def error(self, message: str):
-        raise UsageError(f"{message} (see `{self.prog} --help`)")
-
-
-def _duration(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds > 0")
-    return v
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineErrorParser(
         prog="opspace", formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Robust operational-space impedance control of robot arms, in "
                     "simulation: run a scenario, get metrics, plots and data. Without a "
@@ -96,7 +99,7 @@ def _parser() -> argparse.ArgumentParser:
                                    "output folder and prints the metrics and the verdict.",
                        epilog=EXIT_CODES_HELP)
     r.add_argument("scenario", nargs="?", default=None, metavar="NAME|FILE")
-    r.add_argument("--duration", type=_duration, metavar="S",
+    r.add_argument("--duration", type=positive_seconds, metavar="S",
                    help="override duration [s] (> 0)")
     r.add_argument("--out", metavar="DIR",
                    help="output folder (default: runs/NAME-YYYYmmdd-HHMMSS)")
@@ -123,24 +126,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--debug", action="store_true",
                    help="let any unexpected exception propagate")
     _add_sweep(sub)
-    from .cli_tune import add_parser as add_tune
-
     add_tune(sub)
-    from .cli_identify import add_parser as add_identify
-
     add_identify(sub)
-    from .cli_dynamics import add_parser as add_identify_dynamics
-
     add_identify_dynamics(sub)
-    from .runtime.cli_runtime import add_parsers
-
-    add_parsers(sub)
+    add_runtime_parsers(sub)
     return p
 
 
 def _add_sweep(sub) -> None:
-    from .sweep import MAX_DRAWS, MAX_STUDY_SEED, MAX_WORKERS, distributions_help
-
     w = sub.add_parser(
         "sweep", help="a Monte-Carlo robustness study: run many draws of the plant's truth",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -155,7 +148,7 @@ def _add_sweep(sub) -> None:
                "exit codes: 0 the study completed (whatever its verdicts), 1 the engine "
                "failed, 2 bad input, 130 interrupted (run again to resume)")
     w.add_argument("scenario", metavar="NAME|FILE")
-    # the values are checked by opspace.sweep.cmd_sweep (integers, bounds; one line, exit 2)
+    # the values are checked by cmd_sweep (integers, bounds; one line, exit 2)
     w.add_argument("--draws", required=True, metavar="N",
                    help=f"number of draws, 1..{MAX_DRAWS}")
     w.add_argument("--seed", default="0", metavar="S",
@@ -231,8 +224,6 @@ def cmd_run(a) -> int:
     sc = load_scenario(a.scenario, overrides)
     built = sc.build()
     if a.replay:  # before the run: a missing package costs nothing
-        from .replay import require_meshcat
-
         require_meshcat()
     out = Path(a.out) if a.out else Path("runs") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     try:  # before the run, so a bad folder costs nothing
@@ -261,13 +252,9 @@ def cmd_run(a) -> int:
     if a.no_plots:
         plots = []
     else:
-        from .plots import plot_result  # matplotlib: only when plotting
-
         plots = plot_result(res, out)
     replay = None
     if a.replay:
-        from .replay import write_replay
-
         replay = write_replay(res, out / "replay.html", built=built)
     print(f"wrote {npz}, {js}, {out / 'metrics.json'}, {out / 'scenario.toml'}"
           + (f" and {len(plots)} plots ({', '.join(p.name for p in plots)})" if plots else ""))
@@ -299,39 +286,47 @@ def cmd_show(a) -> int:
 
 
 def cmd_sweep(a) -> int:
-    from .sweep import cmd_sweep as sweep
-
-    return sweep(a)
-
-
-def cmd_tune(a) -> int:
-    from .cli_tune import cmd_tune as tune
-
-    return tune(a)
-
-
-def cmd_identify(a) -> int:
-    from .cli_identify import cmd_identify as identify
-
-    return identify(a)
-
-
-def cmd_identify_dynamics(a) -> int:
-    from .cli_dynamics import cmd_identify_dynamics as identify_dynamics
-
-    return identify_dynamics(a)
-
-
-def cmd_serve(a) -> int:
-    from .runtime.cli_runtime import cmd_serve as serve
-
-    return serve(a)
-
-
-def cmd_rt(a) -> int:
-    from .runtime.cli_runtime import cmd_rt as rt
-
-    return rt(a)
+    """``opspace sweep``: validate the options, run (or resume) the study, print its
+    percentiles (see :mod:`opspace.sweep`)."""
+    a.draws = integer_option(a.draws, "--draws", 1, MAX_DRAWS)
+    a.seed = integer_option(a.seed, "--seed", 0, MAX_STUDY_SEED)
+    a.workers = integer_option(a.workers, "--workers", 1, MAX_WORKERS)
+    if a.duration is not None:
+        a.duration = duration_option(a.duration)
+    overrides = list(a.overrides)
+    if a.duration is not None:  # before the --set ones, which win
+        overrides.insert(0, f"duration={a.duration!r}")
+    st = make_study(a.scenario, a.seed, a.draws, overrides)
+    if a.workers is not None and not 1 <= a.workers <= MAX_WORKERS:
+        raise UsageError(f"--workers {a.workers}: must be an integer in [1, {MAX_WORKERS}]")
+    out = Path(a.out) if a.out else Path("runs") / f"sweep-{st.data['name']}-s{a.seed}"
+    print(f"sweep of {st.data['name']} ({st.source}): {a.draws} draws, seed {a.seed}, "
+          f"into {out}")
+    try:
+        summary = run_study(st, out, workers=a.workers, scheduler=a.scheduler,
+                            plots=not a.no_plots, progress=not a.quiet)
+    except KeyboardInterrupt:
+        n = len(list((out / "draws").glob("draw_*.json")))
+        print(f"opspace: sweep interrupted; {n} draws stored in {out / 'draws'}: run the same "
+              "command again to resume", file=sys.stderr)
+        return 130
+    except EngineError as exc:
+        print(f"opspace: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    print(format_table(summary))
+    t = summary["timing"]
+    if t["ran"]:
+        print(f"engine {summary['engine']['kind']} ({summary['engine']['workers']} workers): "
+              f"{t['ran']} draws run in {t['run_s']:.2f} s (+{t['engine_start_s']:.2f} s "
+              f"start), {t['draw_wall_mean_s']:.3f} s per draw inside a worker, "
+              f"overhead {t['overhead_per_draw_s']:.3f} s per draw"
+              + (f"; {t['resumed']} stored draws reused" if t["resumed"] else ""))
+    else:
+        print(f"all {t['resumed']} draws were already stored; nothing run")
+    print(f"wrote {out / 'sweep.json'}, {out / 'draws.csv'}, {out / 'draws'}/"
+          + (f" and {len(summary['plots'])} plots in {out / 'plots'}" if summary["plots"]
+             else ""))
+    return 0
 
 
 COMMANDS = {"run": cmd_run, "list": cmd_list, "show": cmd_show, "sweep": cmd_sweep,

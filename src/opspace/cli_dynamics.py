@@ -13,6 +13,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .dynamics_study import (
+    CUTOFF,
+    EFFORT_FRACTION,
+    HARMONICS,
+    MARGIN,
+    PERIOD,
+    PERIODS,
+    SPEED_FRACTION,
+    identify_dynamics,
+    plot,
+)
 from .errors import OpspaceError, ScenarioError
 
 DESCRIPTION = """\
@@ -67,16 +78,6 @@ def _fraction(text: str) -> float:
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """Add the ``identify-dynamics`` subcommand to an argparse subparsers object."""
-    from .dynamics_study import (
-        CUTOFF,
-        EFFORT_FRACTION,
-        HARMONICS,
-        MARGIN,
-        PERIOD,
-        PERIODS,
-        SPEED_FRACTION,
-    )
-
     p = sub.add_parser("identify-dynamics", help="identify the robot's inertial parameters "
                        "and friction from an excitation run",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -148,8 +149,6 @@ def summary(ident) -> str:
 
 def cmd_identify_dynamics(a) -> int:
     """Run ``opspace identify-dynamics`` with parsed arguments ``a``; return the exit code."""
-    from .dynamics_study import identify_dynamics, plot
-
     if a.harmonics < 2:
         raise ScenarioError("--harmonics", a.harmonics, "at least 2 (the last harmonic is "
                             "fixed by the start at rest)")

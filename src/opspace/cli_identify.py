@@ -10,8 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-from .cli import _duration as _seconds  # a finite number of seconds > 0
+from .cli_common import positive_seconds
 from .errors import OpspaceError, ScenarioError, UsageError
+from .identify import plot
+from .impedance_study import IdentificationFailed, identify
 from .scenario import DEFAULT_SCENARIO
 
 DESCRIPTION = f"""\
@@ -57,7 +59,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--amplitude", metavar="N[,N...]", default=None,
                    help="pulse force [N]: one value, or one per axis (default: K x 0.05 m, "
                         "a 5 cm static displacement)")
-    p.add_argument("--hold", type=_seconds, metavar="S", default=None,
+    p.add_argument("--hold", type=positive_seconds, metavar="S", default=None,
                    help="each pulse is on for S seconds, then off for S (default: 4 time "
                         "constants of the asked model's slowest pole, 0.2 to 5 s)")
     p.add_argument("--t-first", type=_nonnegative_seconds, metavar="S", default=None,
@@ -122,9 +124,6 @@ def table(ident) -> str:
 
 def cmd_identify(a) -> int:
     """Run ``opspace identify`` with parsed arguments ``a``; return the exit code."""
-    from .identify import plot
-    from .impedance_study import IdentificationFailed, identify
-
     axes, amp = _axes(a.axes), _amplitudes(a.amplitude)
     name = a.scenario or DEFAULT_SCENARIO
     stem = Path(name).stem if name.endswith(".toml") else name

@@ -6,16 +6,26 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+import traceback
 from pathlib import Path
 
+from .cli_common import OneLineErrorParser, duration_option, integer_option
 from .errors import OpspaceError, UsageError
+from .sweep import MAX_STUDY_SEED, MAX_WORKERS, EngineError
+from .tune import (
+    COST_HELP,
+    MAX_TRIALS,
+    MAX_TUNE_DRAWS,
+    STUDY_NAME,
+    format_summary,
+    make_tuning,
+    parse_weights,
+    run_tuning,
+)
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     """The ``tune`` subcommand on the argparse subparsers ``sub``."""
-    from .sweep import MAX_STUDY_SEED, MAX_WORKERS
-    from .tune import COST_HELP, MAX_TRIALS, MAX_TUNE_DRAWS, STUDY_NAME
-
     t = sub.add_parser(
         "tune", help="tune the controller's gains with Optuna over a Monte-Carlo set",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -81,8 +91,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def _weights(items: list[str]) -> dict[str, float]:
-    from .tune import parse_weights
-
     table = {}
     for a in items:
         if "=" not in a:
@@ -98,24 +106,17 @@ def _weights(items: list[str]) -> dict[str, float]:
 
 def cmd_tune(a) -> int:
     """``opspace tune``: validate the options, run the study, print the best gains."""
-    from .cli import _duration
-    from .sweep import MAX_STUDY_SEED, MAX_WORKERS, EngineError, _int_option
-    from .tune import MAX_TRIALS, MAX_TUNE_DRAWS, format_summary, make_tuning, run_tuning
-
     try:
         import optuna  # noqa: F401 - the tuner's search: an extra
     except ImportError:
         raise UsageError("opspace tune needs Optuna: pip install 'opspace[tune]'") from None
-    trials = _int_option(a.trials, "--trials", 1, MAX_TRIALS)
-    draws = _int_option(a.draws, "--draws", 1, MAX_TUNE_DRAWS)
-    seed = _int_option(a.seed, "--seed", 0, MAX_STUDY_SEED)
-    workers = _int_option(a.workers, "--workers", 1, MAX_WORKERS)
+    trials = integer_option(a.trials, "--trials", 1, MAX_TRIALS)
+    draws = integer_option(a.draws, "--draws", 1, MAX_TUNE_DRAWS)
+    seed = integer_option(a.seed, "--seed", 0, MAX_STUDY_SEED)
+    workers = integer_option(a.workers, "--workers", 1, MAX_WORKERS)
     overrides = list(a.overrides)
     if a.duration is not None:
-        try:
-            overrides.insert(0, f"duration={_duration(a.duration)!r}")
-        except argparse.ArgumentTypeError as exc:
-            raise UsageError(f"argument --duration: {exc}") from None
+        overrides.insert(0, f"duration={duration_option(a.duration)!r}")
     if not a.study or not a.study.strip():
         raise UsageError(f"--study {a.study!r}: must be a non-empty name")
     cj = None
@@ -162,11 +163,7 @@ def cmd_tune(a) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``opspace tune ...`` alone (``argv`` without the word ``tune``), with the errors of
     :func:`opspace.cli.main`: a user mistake is one line on stderr and exit code 2."""
-    import traceback
-
-    from .cli import _Parser
-
-    p = _Parser(prog="opspace")
+    p = OneLineErrorParser(prog="opspace")
     sub = p.add_subparsers(dest="command")
     add_parser(sub)
     a = None

@@ -30,15 +30,20 @@ import json
 import math
 import os
 import shlex
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .control.config import uses_delay_estimate
 from .errors import ScenarioError, UsageError
+from .metrics import compute_metrics
 from .progress import Progress
+from .scenario import Scenario, apply_override, load_raw, load_scenario
+from .schema import MAX_DELAY_STEPS
+from .simulate import simulate
+from .verdict import VERDICTS
 
 MAX_DRAWS = 100_000
 MAX_WORKERS = 1024
@@ -108,7 +113,8 @@ def distributions_help() -> str:
 
 
 # -- the draws -----------------------------------------------------------------------------
-def _key_of(assignment: str) -> str:
+def override_key(assignment: str) -> str:
+    """The dotted key of a ``KEY=VALUE`` override."""
     return assignment.split("=", 1)[0].strip()
 
 
@@ -129,9 +135,6 @@ def draw_overrides(data: dict, seed: int, pinned: set[str]) -> list[str]:
                                                     and b["friction"] == "scaled"):
             continue
         if d.kind == "delay":
-            from .control.config import uses_delay_estimate
-            from .schema import MAX_DELAY_STEPS
-
             value = min(value, MAX_DELAY_STEPS)
             if c.get("delay_estimate") == -1 and "controller.delay_estimate" not in pinned \
                     and uses_delay_estimate(c, p["measurement"]["wrench"] == "observer"):
@@ -146,10 +149,6 @@ def draw_overrides(data: dict, seed: int, pinned: set[str]) -> list[str]:
 def run_draw(raw: dict, source: str, overrides: list[str]) -> dict:
     """Run one draw (in a worker): the scenario table ``raw`` with ``overrides``; returns
     its metrics, verdict and wall time. Never raises: a failure is an ``error`` draw."""
-    from .metrics import compute_metrics
-    from .scenario import Scenario, apply_override
-    from .simulate import simulate
-
     t0 = time.perf_counter()
     try:
         r = copy.deepcopy(raw)
@@ -214,7 +213,7 @@ class Study:
 
     def draw(self, i: int) -> dict:
         seed = self.seed + i
-        pinned = {_key_of(a) for a in self.base_overrides}
+        pinned = {override_key(a) for a in self.base_overrides}
         return {"index": i, "seed": seed, "drawn": draw_overrides(self.data, seed, pinned)}
 
     def params(self) -> dict:
@@ -233,8 +232,6 @@ class Study:
 
 def make_study(scenario: str, seed: int, draws: int, overrides: list[str]) -> Study:
     """Validate everything a study needs (bad input: a one-line error, before any run)."""
-    from .scenario import load_raw, load_scenario
-
     if not 1 <= draws <= MAX_DRAWS:
         raise UsageError(f"--draws {draws}: must be an integer in [1, {MAX_DRAWS}]")
     if not 0 <= seed <= MAX_STUDY_SEED:
@@ -295,7 +292,7 @@ class EngineError(RuntimeError):
     """The engine (cluster, scheduler, worker processes) failed."""
 
 
-class _Engine:
+class DrawEngine:
     """Submit draws, iterate over (spec, result) as they finish; a context manager."""
 
     def __init__(self, workers: int | None, scheduler: str | None, log=print):
@@ -403,7 +400,7 @@ def run_study(st: Study, out: Path, workers: int | None = None, scheduler: str |
     run_s = 0.0
     if todo:
         bar = Progress(st.draws, label="draws", after=0.5) if progress else None
-        with _Engine(workers, scheduler, log=log) as eng:
+        with DrawEngine(workers, scheduler, log=log) as eng:
             engine_info = {"kind": eng.kind, "workers": eng.workers, "start_s": eng.start_s}
             if scheduler:
                 engine_info["scheduler"] = scheduler
@@ -466,8 +463,6 @@ def metric_row(meaning: str, vals: list) -> dict:
 
 def summarize(st: Study, draws: list[dict]) -> dict:
     """Percentiles of every scalar metric, verdict counts, the worst draw."""
-    from .verdict import VERDICTS
-
     metrics = {}
     for name, meaning in SCALARS:
         vals = [d["scalars"].get(name) for d in draws]
@@ -578,66 +573,3 @@ def markdown_table(summary: dict, names: tuple[str, ...] | None = None) -> str:
     n = summary["draws"]
     verdicts = ", ".join(f"`{k}` {v} ({100 * v / n:.1f} %)" for k, v in summary["verdicts"].items())
     return "\n".join(rows) + f"\n\nverdicts of the {n} draws: {verdicts}"
-
-
-def _int_option(text, opt: str, lo: int, hi: int) -> int | None:
-    if text is None:
-        return None
-    try:
-        v = int(str(text).strip())
-    except ValueError:
-        raise UsageError(f"argument {opt}: {text!r}: must be an integer in [{lo}, {hi}]") \
-            from None
-    if not lo <= v <= hi:
-        raise UsageError(f"argument {opt}: {text!r}: must be an integer in [{lo}, {hi}]")
-    return v
-
-
-def cmd_sweep(a) -> int:
-    """``opspace sweep``: the CLI entry (see :mod:`opspace.cli`)."""
-    import argparse
-
-    from .cli import _duration
-
-    a.draws = _int_option(a.draws, "--draws", 1, MAX_DRAWS)
-    a.seed = _int_option(a.seed, "--seed", 0, MAX_STUDY_SEED)
-    a.workers = _int_option(a.workers, "--workers", 1, MAX_WORKERS)
-    if a.duration is not None:
-        try:
-            a.duration = _duration(a.duration)
-        except argparse.ArgumentTypeError as exc:
-            raise UsageError(f"argument --duration: {exc}") from None
-    overrides = list(a.overrides)
-    if a.duration is not None:  # before the --set ones, which win
-        overrides.insert(0, f"duration={a.duration!r}")
-    st = make_study(a.scenario, a.seed, a.draws, overrides)
-    if a.workers is not None and not 1 <= a.workers <= MAX_WORKERS:
-        raise UsageError(f"--workers {a.workers}: must be an integer in [1, {MAX_WORKERS}]")
-    out = Path(a.out) if a.out else Path("runs") / f"sweep-{st.data['name']}-s{a.seed}"
-    print(f"sweep of {st.data['name']} ({st.source}): {a.draws} draws, seed {a.seed}, "
-          f"into {out}")
-    try:
-        summary = run_study(st, out, workers=a.workers, scheduler=a.scheduler,
-                            plots=not a.no_plots, progress=not a.quiet)
-    except KeyboardInterrupt:
-        n = len(list((out / "draws").glob("draw_*.json")))
-        print(f"opspace: sweep interrupted; {n} draws stored in {out / 'draws'}: run the same "
-              "command again to resume", file=sys.stderr)
-        return 130
-    except EngineError as exc:
-        print(f"opspace: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
-    print(format_table(summary))
-    t = summary["timing"]
-    if t["ran"]:
-        print(f"engine {summary['engine']['kind']} ({summary['engine']['workers']} workers): "
-              f"{t['ran']} draws run in {t['run_s']:.2f} s (+{t['engine_start_s']:.2f} s "
-              f"start), {t['draw_wall_mean_s']:.3f} s per draw inside a worker, "
-              f"overhead {t['overhead_per_draw_s']:.3f} s per draw"
-              + (f"; {t['resumed']} stored draws reused" if t["resumed"] else ""))
-    else:
-        print(f"all {t['resumed']} draws were already stored; nothing run")
-    print(f"wrote {out / 'sweep.json'}, {out / 'draws.csv'}, {out / 'draws'}/"
-          + (f" and {len(summary['plots'])} plots in {out / 'plots'}" if summary["plots"]
-             else ""))
-    return 0

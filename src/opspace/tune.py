@@ -38,8 +38,11 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import sweep
+from .control.registry import controller_type
 from .errors import OpspaceError, ScenarioError, UsageError
 from .progress import Progress
+from .scenario import load_scenario
 
 MAX_TRIALS = 100_000
 MAX_TUNE_DRAWS = 1000
@@ -193,8 +196,6 @@ def parse_space(table: dict, ctype: str, path: str = "space", n: int = 0
     """The ``[space]`` table (``NAME = {low, high, log}``, ``NAME`` a field or
     ``FIELD[i,j,...]``, joints 1..``n``) for controller type ``ctype``; one-line
     :class:`ScenarioError` naming ``space.NAME[.key]``."""
-    from .control.registry import controller_type
-
     fields = {f.name: f for f in controller_type(ctype).fields}
     tunable = sorted(n for n, f in fields.items() if _tunable(f))
     if not isinstance(table, dict) or not table:
@@ -343,9 +344,7 @@ def draw_parts(result: dict, chattering_joints: tuple[int, ...] | None = None
     """The raw (unweighted) parts of one draw's result (:func:`opspace.sweep.run_draw`),
     each capped by :data:`CAPS` (a failed draw or non-finite metric: the cap); the
     chattering part over ``chattering_joints`` (1-based) only, when given."""
-    from .sweep import scalars
-
-    s = scalars(result.get("metrics"))
+    s = sweep.scalars(result.get("metrics"))
     if chattering_joints is not None:
         hf = (((result.get("metrics") or {}).get("chattering") or {}).get("hf_share"))
         s["hf_share_max"] = (max(float(hf[j - 1]) for j in chattering_joints)
@@ -417,12 +416,9 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
                 space_file: str | None = None, weights: dict[str, float] | None = None,
                 chattering_joints: tuple[int, ...] | None = None) -> Tuning:
     """Validate everything a tuning needs (a one-line error before any run)."""
-    from .scenario import load_scenario
-    from .sweep import _key_of, make_study
-
     if not 1 <= draws <= MAX_TUNE_DRAWS:
         raise UsageError(f"--draws {draws}: must be an integer in [1, {MAX_TUNE_DRAWS}]")
-    st = make_study(scenario, seed, draws, overrides)
+    st = sweep.make_study(scenario, seed, draws, overrides)
     table, wtable, ttable = load_space_file(space_file) if space_file else (None, {}, {})
     w = parse_weights(wtable, f"{space_file}: weights" if space_file else "weights")
     targets = parse_targets(ttable, f"{space_file}: targets") or None
@@ -435,7 +431,7 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
                          f"distinct joints in 1..{n}, e.g. 5,6,7")
     space = (parse_space(table, ctype, f"{space_file}: space", n) if table is not None
              else default_space(st.data))
-    pinned = {_key_of(a) for a in overrides}
+    pinned = {sweep.override_key(a) for a in overrides}
     for p in space:
         if p.key in pinned:
             raise UsageError(f"--set {p.key}: is a tuned gain; remove it from the --set "
@@ -467,8 +463,6 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
 def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
     """Run the trial with gains ``params`` on the tuning's M draws (serially, or through the
     sweep's ``engine``); returns cost, weighted parts, raw part means, verdicts, wall time."""
-    from .sweep import run_draw
-
     st = tn.study
     specs = tn.specs()
     t0 = time.perf_counter()
@@ -476,7 +470,7 @@ def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
     results: dict[int, dict] = {}
     if engine is None:
         for s in specs:
-            results[s["index"]] = run_draw(st.raw, st.source,
+            results[s["index"]] = sweep.run_draw(st.raw, st.source,
                                            st.base_overrides + gains + s["drawn"])
             if on_draw:
                 on_draw(len(results))
@@ -558,12 +552,10 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
     best.toml, tune.json and the plot into ``out``; return the summary (tune.json)."""
     import optuna
 
-    from .sweep import MAX_WORKERS, _Engine
-
     if not 1 <= trials <= MAX_TRIALS:
         raise UsageError(f"--trials {trials}: must be an integer in [1, {MAX_TRIALS}]")
-    if not 1 <= workers <= MAX_WORKERS:
-        raise UsageError(f"--workers {workers}: must be an integer in [1, {MAX_WORKERS}]")
+    if not 1 <= workers <= sweep.MAX_WORKERS:
+        raise UsageError(f"--workers {workers}: must be an integer in [1, {sweep.MAX_WORKERS}]")
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -584,7 +576,7 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
     t_start = time.perf_counter()
     ran, engine_info = 0, {"kind": "serial", "workers": 1, "start_s": 0.0}
     bar = Progress(trials, label="trials", after=0.5) if progress and done < trials else None
-    eng = _Engine(workers, None, log=log) if workers > 1 and done < trials else None
+    eng = sweep.DrawEngine(workers, None, log=log) if workers > 1 and done < trials else None
     interrupted, failure = False, None
     try:
         if eng is not None:
@@ -669,8 +661,6 @@ def summarize(tn: Tuning, study, storage: str, study_name: str) -> dict:
 
 def write_best(tn: Tuning, summary: dict, path: Path) -> None:
     """The full scenario with the best gains (what ``opspace run`` takes)."""
-    from .scenario import load_scenario
-
     st, best = tn.study, summary["best"]
     sc = load_scenario(st.scenario, st.base_overrides + tn.overrides(best["params"]))
     head = [f"# opspace tune: the best of {summary['complete']} trials (#{best['number']}, "

@@ -12,6 +12,20 @@ from pathlib import Path
 
 from ..errors import ScenarioError, UsageError
 from ..schema import MAX_STEPS
+from .driver import UdpRobotDriver
+from .franka_driver import FRANKA_DEADLINE, FrankaUnavailable
+from .realtime import RealtimeRunner, RuntimeLimits
+from .robot_server import LinkFaults
+from .session import (
+    ServerProcess,
+    compare_simulated,
+    controller_factory,
+    franka_driver,
+    load_for_link,
+    make_server,
+    save_run,
+    write_report,
+)
 
 SERVE_HELP = """\
 The robot server prints `listening on HOST:PORT` when it is ready, runs the plant in real
@@ -139,9 +153,6 @@ def add_parsers(sub) -> None:
 
 
 def cmd_serve(a) -> int:
-    from .robot_server import LinkFaults
-    from .session import make_server
-
     if not a.allow_remote and not a.host.startswith("127.") and a.host != "localhost":
         raise UsageError(f"--host = {a.host!r}: the simulated robot binds to a loopback "
                          "address (127.x.x.x); pass --allow-remote to bind elsewhere")
@@ -181,15 +192,6 @@ def cmd_serve(a) -> int:
 
 
 def cmd_rt(a) -> int:
-    from .realtime import RealtimeRunner, RuntimeLimits
-    from .session import (
-        ServerProcess,
-        controller_factory,
-        load_for_link,
-        save_run,
-        write_report,
-    )
-
     franka = a.franka is not None
     if franka and (a.server or a.rate is not None):
         raise UsageError(f"--franka = {a.franka!r}: runs at the robot's own rate against the "
@@ -216,8 +218,6 @@ def cmd_rt(a) -> int:
         address = (host, int(port))
     deadline = a.deadline
     if deadline is None and franka:
-        from .franka_driver import FRANKA_DEADLINE
-
         deadline = FRANKA_DEADLINE
     limits = RuntimeLimits(torque_rate=a.torque_rate, deadline=deadline)
     make = controller_factory(sc, ov)
@@ -227,9 +227,6 @@ def cmd_rt(a) -> int:
     server = None
     sp = None
     if franka:
-        from .franka_driver import FrankaUnavailable
-        from .session import franka_driver
-
         try:
             driver = franka_driver(a.franka, sc, a.start_tolerance, warn=lambda m: print(
                 f"warning: {m}", file=sys.stderr, flush=True), move_to_start=a.move_to_start)
@@ -237,8 +234,6 @@ def cmd_rt(a) -> int:
             raise UsageError(f"--franka = {a.franka!r}: {exc}") from None
         target = ("--franka", a.franka)
     else:
-        from .driver import UdpRobotDriver
-
         if address is None:
             sp = ServerProcess(T + 30.0, a.scenario, a.overrides, a.rate).__enter__()
             address = sp.address
@@ -260,8 +255,6 @@ def cmd_rt(a) -> int:
                   f"{', '.join(f.name for f in files)}", flush=True)
     r = runner.report
     if franka and a.compare != "none" and not r.get("interrupted"):
-        from .session import compare_simulated
-
         print(f"simulating the same scenario for {T:g} s on plant.engine = {a.compare} ...",
               flush=True)
         r["simulated"] = compare_simulated(a.scenario, a.overrides, T, a.compare,

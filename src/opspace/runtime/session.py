@@ -15,9 +15,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.config import uses_delay_estimate
 from ..errors import ScenarioError
+from ..metrics import compute_metrics
+from ..plots import plot_result
 from ..result import Result
+from ..scenario import load_scenario
+from ..simulate import attach_reference, impedance_history, run_scenario
 from .driver import UdpRobotDriver
+from .franka_driver import (
+    FRANKA_DEADLINE,
+    FRANKA_ROBOTS,
+    FRANKA_TS,
+    FrankaDriver,
+    FrankaOptions,
+    FrankyBackend,
+)
 from .realtime import RealtimeRunner, RuntimeLimits
 from .robot_server import DEFAULT_HOST, LinkFaults, RobotServer
 
@@ -31,8 +44,6 @@ def load_for_link(scenario: str | None, overrides=(), rate: float | None = None,
     scenario with the chapter-6 experiment is refused (the runtime is its own supervisor).
     ``robot``: "server" (opspace's robot server simulates the scenario's own plant) or
     "franka" (a Franka: 7 joints at its 1 kHz; the scenario's plant is not used)."""
-    from ..scenario import load_scenario
-
     ov = list(overrides)
     if rate is not None:
         if not (np.isfinite(rate) and 1.0 <= rate <= 10000.0):
@@ -54,8 +65,6 @@ def check_franka_scenario(sc) -> None:
     """Refuse, in one line, a scenario a Franka cannot run: its robot must be a Franka's
     model (its gravity is what the runtime subtracts, its limits what it keeps) and its
     period the robot's 1 ms."""
-    from .franka_driver import FRANKA_ROBOTS, FRANKA_TS
-
     r = sc.data["robot"]
     if r["urdf"] is not None or r["name"] not in FRANKA_ROBOTS:
         raise ScenarioError("robot.name", r["urdf"] or r["name"],
@@ -78,8 +87,6 @@ def make_server(scenario: str | None, overrides=(), rate: float | None = None,
     sc, ov = load_for_link(scenario, overrides, rate)
     d = robot_delay_for(sc) if robot_delay is None else int(robot_delay)
     if sc.data["plant"]["delay"] != d:
-        from ..scenario import load_scenario
-
         sc = load_scenario(scenario, [*ov, f"plant.delay={d}"])
     built = sc.build()
     Ts = sc.data["Ts"]
@@ -156,8 +163,6 @@ def compare_simulated(scenario: str | None, overrides, duration: float, engine: 
     """The same scenario simulated for ``duration`` on ``engine`` ("own" or "mujoco"): its
     impedance tracking error beside the robot's (``robot_metrics``, from :func:`save_run`),
     and the ratio of their rms errors, each on its worst axis."""
-    from ..simulate import run_scenario
-
     ov = [*overrides, f"duration={float(duration)!r}", f"plant.engine={engine!r}"]
     try:
         res, _ = run_scenario(scenario, ov)
@@ -179,9 +184,6 @@ def controller_factory(sc, overrides):
     (:func:`~opspace.control.config.uses_delay_estimate`: a prediction, a filtered channel
     or the wrench observer); elsewhere the controller ignores any delay and the builder
     refuses an estimate >= 1, so the scenario's own is kept."""
-    from ..control.config import uses_delay_estimate
-    from ..scenario import load_scenario
-
     name = sc.source if sc.source not in ("", "<dict>") else sc.name
     used = uses_delay_estimate(sc.data["controller"], wrench_observer=(
         sc.data["plant"]["measurement"]["wrench"] == "observer"))
@@ -200,8 +202,6 @@ def franka_driver(host: str, sc, start_tolerance: float = 0.1, warn=None,
     """The :class:`~opspace.runtime.franka_driver.FrankaDriver` for a scenario: the robot's
     own wrench estimate when the scenario measures ``robot``, the start pose checked against
     its ``robot.q0``; ``options``: more :class:`FrankaOptions` fields."""
-    from .franka_driver import FrankaDriver, FrankaOptions
-
     me = sc.data["plant"]["measurement"]
     opts = FrankaOptions(wrench=me["wrench"] == "robot", start_q=tuple(sc.data["robot"]["q0"]),
                          start_tolerance=start_tolerance, move_to_start=move_to_start,
@@ -216,8 +216,6 @@ def franka_driver(host: str, sc, start_tolerance: float = 0.1, warn=None,
 
 
 def _franky_backend():
-    from .franka_driver import FrankyBackend
-
     return FrankyBackend()  # raises FrankaUnavailable without franky-control
 
 
@@ -231,8 +229,6 @@ def run_on_franka(host: str, scenario: str | None = None, overrides=(),
     whatever the session's end (a fault, the safe hold, Ctrl-C); a failure to connect raises
     ConnectionError. ``limits`` default: the runtime's, with the Franka's deadline
     (:data:`~opspace.runtime.franka_driver.FRANKA_DEADLINE`)."""
-    from .franka_driver import FRANKA_DEADLINE
-
     sc, ov = load_for_link(scenario, overrides, None, robot="franka")
     T = sc.data["duration"] if duration is None else float(duration)
     limits = limits or RuntimeLimits(deadline=FRANKA_DEADLINE)
@@ -270,9 +266,6 @@ def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
     response from the state at the start, so that the run has the metrics and plots of a
     simulation (``pose`` from the controller's model: the measured joints' end-effector).
     None if the controller never ran."""
-    from ..result import Result
-    from ..simulate import attach_reference, impedance_history
-
     log = runner.log
     if log is None or runner.sup is None or runner.sup.phase == "warmup":
         return None
@@ -326,8 +319,6 @@ def write_report(out: Path, runner: RealtimeRunner, server: dict | None) -> Path
 def robot_metrics(runner: RealtimeRunner, sc) -> dict | None:
     """The metrics of the controller's part of a run (:func:`result_from_log`), or None if
     the controller never ran."""
-    from ..metrics import compute_metrics
-
     res = result_from_log(runner, sc)
     return None if res is None else compute_metrics(res)
 
@@ -343,9 +334,6 @@ def save_run(out: Path, runner: RealtimeRunner, server: dict | None, sc=None,
     np.savez_compressed(npz, **(runner.log.arrays() if runner.log is not None else {}))
     files = [npz, write_report(out, runner, server)]
     if sc is not None:
-        from ..metrics import compute_metrics
-        from ..plots import plot_result
-
         res = result_from_log(runner, sc)
         if res is not None:
             res.meta["metrics"] = metrics = compute_metrics(res)
