@@ -1,11 +1,11 @@
 """The friction compensation law (opspace.control.friction_compensation) against closed forms
-and the belief's own friction model (opspace.plant.friction)."""
+and the belief's own friction model (opspace.friction)."""
 
 import numpy as np
 import pytest
 
 from opspace.control.friction_compensation import FrictionCompensation, smooth_friction
-from opspace.plant.friction import FrictionModel
+from opspace.friction import FrictionModel
 from opspace.robots import load_robot
 
 

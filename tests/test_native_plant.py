@@ -8,6 +8,7 @@ carries them apart."""
 import numpy as np
 import pytest
 
+from opspace import native
 from opspace.plant import Plant, TorqueFilter, Wrench
 from opspace.plant.torque_filter import F1, F2
 from opspace.robots import load_robot
@@ -158,10 +159,8 @@ def test_the_compiled_stop_test_is_end_stops_near(yumi, rng):
 
 
 def test_the_compiled_friction_is_the_friction_model(yumi, rng):
-    from opspace.plant.native_plant import friction
-
     fm = yumi.friction
-    fr = friction(fm)
+    fr = native.friction(fm)
     th = fm.p.qd_th
     for _ in range(500):
         q = rng.uniform(-2.0, 2.0, yumi.n)

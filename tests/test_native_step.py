@@ -3,7 +3,7 @@
 default (every compiled path on: the op-space SMPC's whole step, the kinematics pass, the
 task stack's step 1, the joint-limit bounds, the filtered channel's step, and the stack's
 closed forms), the reference the same controller with every compiled path off
-(:func:`opspace.native.disabled`: the Python code, whose closed forms
+(:func:`opspace.native.reference_path`: the Python code, whose closed forms
 ``tests/test_step_reference.py`` checks against SciPy's SVD solution and the QP chain).
 
 At every step of a scenario's run (closed loop, 150 periods) the controller is copied just
@@ -27,6 +27,7 @@ weighted daqp steps differed by up to 9e-8 on fig5_13_smpc3's start.)"""
 from __future__ import annotations
 
 import copy
+import threading
 
 import numpy as np
 import pytest
@@ -77,8 +78,13 @@ def _compare(ctrl, log):
                 return solve(s_)
 
             st.solve, twos = spy, st.step_two_hits
-        with native.disabled():
+        compiled_before = getattr(ref, "compiled_steps", 0)
+        with native.reference_path():
             tau_ref = type(ref).step(ref, meas)
+        # the reference really is the Python step: no compiled step, no core built
+        assert getattr(ref, "compiled_steps", 0) == compiled_before
+        assert getattr(ref, "_core", None) is None
+        assert getattr(getattr(ref, "channel", None), "_core", None) is None
         scale = max(1.0, float(np.abs(tau_ref).max()))
         err = float(np.abs(np.asarray(tau) - tau_ref).max()) / scale
         rel_ref, rel_fast = _relaxed(ref), _relaxed(ctrl)
@@ -190,11 +196,39 @@ def test_a_replaced_part_is_followed_by_the_compiled_step():
             ctrl.switching, ctrl.null_space = Sign(np.full(7, 5.0)), "none"
         ref = copy.deepcopy(ctrl)
         tau = fast_step(meas)
-        with native.disabled():
+        compiled_before = ref.compiled_steps
+        with native.reference_path():
             tau_ref = type(ref).step(ref, meas)
+        assert ref.compiled_steps == compiled_before and ref._core is None
         log.append(float(np.abs(tau - tau_ref).max()) / max(1.0, float(np.abs(tau_ref).max())))
         return tau
 
     ctrl.step = step
     simulate(plant, ctrl, 0.04)
     assert ctrl.compiled_steps >= 30 and max(log) <= TOL, (ctrl.compiled_steps, max(log))
+
+
+def test_the_reference_path_is_scoped_to_its_block_and_context():
+    """``native.reference_path()`` turns the compiled paths off inside its block only, and
+    only in the context that opened it: another thread keeps them, and after the block
+    (left normally, by an exception or nested) the same controller steps compiled again."""
+    plant, ctrl = _panda_smpc()
+    assert native.enabled()
+    in_thread = []
+    with native.reference_path():
+        assert not native.enabled()
+        with native.reference_path():
+            assert not native.enabled()
+        assert not native.enabled()  # the outer block still holds
+        worker = threading.Thread(target=lambda: in_thread.append(native.enabled()))
+        worker.start()
+        worker.join()
+        simulate(plant, ctrl, 0.01)
+    assert in_thread == [True]
+    assert ctrl.compiled_steps == 0 and ctrl._core is None
+    assert native.enabled()
+    with pytest.raises(RuntimeError), native.reference_path():
+        raise RuntimeError
+    assert native.enabled()
+    simulate(plant, ctrl, 0.01)
+    assert ctrl.compiled_steps > 0

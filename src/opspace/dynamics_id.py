@@ -11,7 +11,7 @@ The joint torque is linear in the parameters (docs/equations.md §18.1-18.4)::
   frame's origin);
 * ``diag(qdd)`` (n, n): the armature (the drives' reflected inertia) of each joint;
 * ``Y_f`` (n, 3 n): the friction levels ``(tc, ts, kv)`` of each joint in the plant's model
-  (:mod:`opspace.plant.friction`): for ``|qd| >= qd_th`` the columns
+  (:mod:`opspace.friction`): for ``|qd| >= qd_th`` the columns
   ``(1 - e^(-a |qd|)) sgn(qd)``, ``e^(-a |qd|) sgn(qd)``, ``qd``; inside the band the line
   through their values at ``+-qd_th``. The Stribeck rate ``a`` and the band ``qd_th`` enter
   nonlinearly and are the prior's (the robot's friction model, or ``a = 20 s/rad``,
@@ -45,8 +45,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from .friction import FrictionParams
 from .model import RobotModel
-from .plant.friction import FrictionParams
 
 #: the friction shape when the prior has no friction model: Stribeck rate [s/rad], band
 #: half-width [rad/s] (the shipped robots' values)

@@ -30,8 +30,8 @@ import pinocchio as pin
 import tomli_w
 
 from .errors import ScenarioError
+from .friction import FrictionParams
 from .model import RobotModel
-from .plant.friction import FrictionParams
 
 FORMAT = "opspace-identified-model"
 

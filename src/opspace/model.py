@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from . import native
 from .errors import ModelError
-from .plant.friction import FrictionModel, FrictionParams
+from .friction import FrictionModel, FrictionParams
 from .rotations import (
     euler_rate_matrix,
     euler_rate_matrix_dot,
@@ -332,13 +333,13 @@ class RobotModel:
 
     def _native_twin(self):
         """The compiled twin with the end-effector frame, or None (no extension, a joint
-        type it does not rebuild, or :attr:`native_kinematics` off). Built on first use from
+        type it does not rebuild, :attr:`native_kinematics` off or a
+        :func:`opspace.native.reference_path` block open). Built on first use from
         the Pinocchio model as it is then (see :meth:`model_changed`)."""
-        if not self.native_kinematics:
+        if not (self.native_kinematics and native.enabled()):
             return None
         twin = self._twin
         if twin is None:
-            from . import native
             if not native.supports(self.model):
                 self._twin = False
                 return None

@@ -11,9 +11,14 @@ Without the extension (:data:`AVAILABLE` False) everything runs in Python.
 from __future__ import annotations
 
 import contextlib
+import contextvars
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+
+if TYPE_CHECKING:
+    from .friction import FrictionModel
 
 try:
     from . import _native
@@ -79,28 +84,43 @@ def dynamics(model: pin.Model):
                             np.array(model.gravity.linear), np.array(model.armature, float))
 
 
-@contextlib.contextmanager
-def disabled():
-    """Inside the block every compiled path of the control step is off: the op-space SMPC's
-    whole step (``OpSpaceSMPC.native_step``), the kinematics pass
-    (``RobotModel.native_kinematics``), the task stack's step 1 (``TaskStack.native``), the
-    joint-limit bounds (``JointLimits.native``) and the filtered channel's step
-    (``FilteredTorqueChannel.native``) run their Python references (the class defaults are
-    restored after). The plant's period has its own switch, ``Plant(native=False)``."""
-    from .control.filtered_channel import FilteredTorqueChannel
-    from .control.joint_limits import JointLimits
-    from .control.opspace_smpc import OpSpaceSMPC
-    from .control.stack import TaskStack
-    from .model import RobotModel
+def friction(model: FrictionModel):
+    """The compiled twin of a friction model (``_native.Friction``: ``torque``,
+    ``dtorque_dqd`` of one state, as :meth:`FrictionModel.torque` computes them)."""
+    p, fr = model.p, _native.Friction()
+    fr.qd_th, fr.band_slope, fr.tc = p.qd_th, model.band_slope, p.tc
+    fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
+    fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
+    return fr
 
-    switches = ((RobotModel, "native_kinematics"), (TaskStack, "native"),
-                (JointLimits, "native"), (FilteredTorqueChannel, "native"),
-                (OpSpaceSMPC, "native_step"))
-    saved = [getattr(cls, name) for cls, name in switches]
+
+#: True inside a :func:`reference_path` block, in that block's context only
+_REFERENCE_PATH = contextvars.ContextVar("opspace_native_reference_path", default=False)
+
+
+@contextlib.contextmanager
+def reference_path():
+    """Inside the block every compiled path of the control step is off: the op-space SMPC's
+    whole step (``OpSpaceSMPC._step_core``), the kinematics pass
+    (``RobotModel._native_twin``), the task stack's closed forms (``TaskStack._step_one``,
+    ``_step_two``), the joint-limit bounds (``JointLimits.bounds``) and the filtered
+    channel's step (``FilteredTorqueChannel.step``) run their Python references. Scoped to
+    the block and to its context (the thread or asyncio task that opens it; another thread
+    keeps the compiled paths); each class's own switch (``OpSpaceSMPC.native_step``,
+    ``RobotModel.native_kinematics``, ``TaskStack.native``, ``JointLimits.native``,
+    ``FilteredTorqueChannel.native``) turns its path off on its own. The plant's period has
+    its own switch, ``Plant(native=False)``."""
+    token = _REFERENCE_PATH.set(True)
     try:
-        for cls, name in switches:
-            setattr(cls, name, False)
         yield
     finally:
-        for (cls, name), value in zip(switches, saved, strict=True):
-            setattr(cls, name, value)
+        _REFERENCE_PATH.reset(token)
+
+
+def enabled() -> bool:
+    """True where the control step may take its compiled paths: the extension is there and
+    no :func:`reference_path` block is open in this context."""
+    return AVAILABLE and not _REFERENCE_PATH.get()
+
+
+disabled = reference_path

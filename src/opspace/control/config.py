@@ -44,9 +44,10 @@ import numpy as np
 
 from ..errors import ConfigError, QPError, ScenarioError, UnknownNameError
 from ..impedance import ImpedanceModel
-from ..model import RobotModel, task_indices
+from ..model import TASK_COORDINATES, RobotModel, task_indices
 from ..schema import MAX_DELAY_STEPS, Field, N, check_value, validate_section
 from .base import Controller
+from .cartesian_impedance import CartesianImpedance
 from .filtered_channel import ACCELERATION_SOURCES, FL_REFERENCES, FilteredTorqueChannel
 from .friction_compensation import FRICTION_VELOCITIES, FrictionCompensation
 from .inverse_dynamics import InverseDynamicsController
@@ -786,7 +787,6 @@ class OpSpaceCommonParams(ControllerConfig):
         kin0 = model.kinematics(ctx.q0)
         still = np.linalg.norm(kin0.J_task(idx), axis=1) < 1e-9
         if still.any():
-            from ..model import TASK_COORDINATES
             names = [TASK_COORDINATES[i] for i in idx[still]]
             raise ScenarioError("robot.task", [TASK_COORDINATES[i] for i in idx],
                                 f"{', '.join(names)} cannot move on {model.name} (a zero "
@@ -993,8 +993,6 @@ class CartesianImpedanceConfig(ControllerConfig):
                                 check="nonnegative", maximum=1e3)
 
     def _build(self, p, model, ctx):
-        from .cartesian_impedance import CartesianImpedance
-
         idx, x_d, _ = OpSpaceCommonParams._target(self, {**p, "locked_joints": []}, model,
                                                   ctx)
         limit = 1.0 / ctx.Ts

@@ -198,7 +198,7 @@ class FilteredTorqueChannel:
         (n,) at the (predicted) state ``(q, qd)``: :meth:`state`, then
         :meth:`jerk_for_acceleration`, :meth:`torque_for_jerk` and :meth:`push`, in one
         call (compiled where :attr:`native` applies)."""
-        core = self._native_core() if self.native else None
+        core = self._native_core() if self.native and native.enabled() else None
         if core is None:
             qdd, x3 = self.state(q, qd, meas_q, meas_qd, dt, ext=ext)
             v = self.jerk_for_acceleration(q, qd, qdd, a, dt)
@@ -228,13 +228,12 @@ class FilteredTorqueChannel:
             return None
         if self._core is not None and self._core_twin is twin:
             return self._core
-        from ..plant.native_plant import friction
         c = native._native.ChannelCore(twin)
         m, fl, est = self.model, self.fl, self.estimate
         c.n_scale = float(m.n_scale)
         c.friction, c.friction_rate = fl.friction, fl._friction_rate
         if fl.friction:
-            c.fr = friction(m.friction)
+            c.fr = native.friction(m.friction)
         c.inv_alpha_v, c.beta_v = fl._inv_alpha, fl.beta
         c.alpha, c.beta, c.Ts = self.alpha, self.beta, self.Ts
         c.one_minus_a, c.b, c.discrete = self._one_minus_a, self._b, self.discrete

@@ -114,7 +114,7 @@ class JointLimits:
         if not (type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == (n,)
                 and qd.shape == (n,) and q.dtype == np.float64 and qd.dtype == np.float64):
             return self.bounds_array(q, qd)
-        if self.native and native.AVAILABLE:
+        if self.native and native.enabled():
             lb, ub = np.empty(n), np.empty(n)
             native._native.joint_limit_bounds(self.q_min, self.q_max, self.qd_max,
                                               self.qdd_max, self.Ts, q, qd, lb, ub)

@@ -60,7 +60,7 @@ from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .qp import get_solver
 from .stack import TaskStack
-from .switching import SwitchingFunction
+from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting, SwitchingFunction
 from .target_limiter import TargetLimiter
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
 
@@ -318,7 +318,7 @@ class OpSpaceSMPC(Controller):
     native_step = True
 
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
-        if self.native_step and not self._varying:
+        if self.native_step and not self._varying and native.enabled():
             core = self._step_core()
             if core is not None:
                 tau = self._step_compiled(core, meas, dt)
@@ -335,7 +335,7 @@ class OpSpaceSMPC(Controller):
         torque by inverse dynamics (with friction at the predicted velocity) or the filtered
         channel's compiled step; with every compiled part it uses switched on."""
         st = self.stack
-        if not (st.closed_form and st.native and st.lexicographic and native.AVAILABLE):
+        if not (st.closed_form and st.native and st.lexicographic and native.enabled()):
             return None
         if self.limits is not None and not self.limits.native:
             return None
@@ -379,9 +379,6 @@ class OpSpaceSMPC(Controller):
     def _build_core(self, twin, ch_core):
         """A ``_native.SMPCCore`` for this controller's structure, or None if it has a part
         the compiled step does not take (then every step is the Python one)."""
-        from .constraints import LockedJoints as _Locked
-        from .constraints import OrientationHold as _Hold
-        from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting
         n, st = self.n, self.stack
         if type(self) is not OpSpaceSMPC or len(st.tasks) != 2:
             return None
@@ -394,8 +391,8 @@ class OpSpaceSMPC(Controller):
         if tuple(st.constraints) != self._own_constraints:
             return None  # extra constraints (extra tasks: above): the Python step composes them
         for c in st.constraints:  # (its own LockedJoints, OrientationHold: changed since?)
-            mine = c.joints if type(c) is _Locked else c.angles
-            if not np.array_equal(mine, self.locked if type(c) is _Locked else self.hold_idx):
+            mine = c.joints if type(c) is LockedJoints else c.angles
+            if not np.array_equal(mine, self.locked if type(c) is LockedJoints else self.hold_idx):
                 return None
         if not (np.all((self.idx >= 0) & (self.idx < 6)) and np.all(self.locked >= 0)
                 and np.all(self.locked < n) and np.all(self.hold_idx >= 0)
@@ -403,7 +400,7 @@ class OpSpaceSMPC(Controller):
             return None  # (negative indices: numpy's, not the compiled step's)
         if any((c.l1, c.l2) != (self.l1, self.l2) for c in st.constraints):
             return None
-        if any(c.priority != imp.priority for c in st.constraints if type(c) is _Hold):
+        if any(c.priority != imp.priority for c in st.constraints if type(c) is OrientationHold):
             return None
         if len(st.bounds) > 1 or (st.bounds and st.bounds[0].limits is not self.limits):
             return None
@@ -455,8 +452,7 @@ class OpSpaceSMPC(Controller):
         if ch_core is not None:
             c.set_channel(ch_core)
         elif fc is not None:
-            from ..plant.native_plant import friction
-            c.friction_comp, c.fc = True, friction(fc._model)
+            c.friction_comp, c.fc = True, native.friction(fc._model)
         return c
 
     def _gains_compiled(self) -> bool:

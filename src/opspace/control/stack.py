@@ -225,7 +225,7 @@ class TaskStack:
         """Step 1 in closed form: :meth:`_equality_optimum` on the lower levels' cost
         :meth:`_lower_cost`, compiled (``opspace._native.step_one``) when :attr:`native` and
         the extension is there, else these Python methods (the reference)."""
-        if not (self.native and native.AVAILABLE):
+        if not (self.native and native.enabled()):
             cost = self._lower_cost(lower) if lower else None
             return self._equality_optimum(cost, eq_rows, lb, ub)
         n = self.n
@@ -534,7 +534,7 @@ class TaskStack:
         F, f = w[:, None] * A, w * b
         if not (np.isfinite(F).all() and np.isfinite(f).all()):
             return None
-        if not (self.native and native.AVAILABLE):
+        if not (self.native and native.enabled()):
             x = self._equality_optimum(None, cons, lb, ub, factor=(F, f))
             return x if isinstance(x, np.ndarray) else None
         E, e = self._stacked(cons)

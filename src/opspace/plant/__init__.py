@@ -2,9 +2,9 @@
 integrator;
 the MuJoCo engine behind the same protocol (:mod:`opspace.plant.protocol`)."""
 
+from ..friction import FrictionModel, FrictionParams
 from .delay import DelayLine
 from .end_stops import EndStops
-from .friction import FrictionModel, FrictionParams
 from .measurement import Measurement, MeasurementOptions, Sensor
 from .mujoco_plant import MujocoPlant
 from .plant import Plant, Wrench

@@ -28,7 +28,7 @@ integration and the end stops.
   :class:`~opspace.plant.end_stops.EndStops` after every MuJoCo step, so :attr:`events` has
   the own plant's format; the force law is MuJoCo's soft constraint, not the own plant's
   spring-damper, so penetrations differ.
-* **Friction** (the truth's :class:`~opspace.plant.friction.FrictionModel`): a generalised
+* **Friction** (the truth's :class:`~opspace.friction.FrictionModel`): a generalised
   force from ``q, qd`` at the start of every MuJoCo step; its positive velocity slope (the
   stiff band ``|qd| < qd_th``, up to ~90 N m s/rad on a wrist joint of ~1e-4 kg m^2) is put
   into ``dof_damping`` for that step, which MuJoCo's Euler integrator takes implicitly, and

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import native
-from .friction import FrictionModel
 from .integrators import ROS2, ROS34PW2, RosenbrockW
 
 if TYPE_CHECKING:
@@ -39,16 +38,6 @@ def stage_fractions(friction: bool) -> list[float]:
     return sorted(out)
 
 
-def friction(model: FrictionModel):
-    """The compiled twin of a friction model (``_native.Friction``: ``torque``,
-    ``dtorque_dqd`` of one state, as :meth:`FrictionModel.torque` computes them)."""
-    p, fr = model.p, native._native.Friction()
-    fr.qd_th, fr.band_slope, fr.tc = p.qd_th, model.band_slope, p.tc
-    fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
-    fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
-    return fr
-
-
 def plant_core(plant: Plant, node_row):
     """The ``_native.PlantCore`` of ``plant``, or None if the extension is missing or the
     model has joints it does not rebuild. ``node_row(s)`` gives the filter's output row
@@ -58,7 +47,7 @@ def plant_core(plant: Plant, node_row):
         return None
     nat = native._native
     on = plant.friction is not None
-    fr = friction(plant.friction) if on else nat.Friction()
+    fr = native.friction(plant.friction) if on else nat.Friction()
     fc = nat.FilterChannel()
     filt = plant.filter
     if filt is not None:

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from .measurement import Measurement
+from .mujoco_plant import MujocoPlant
+from .plant import Plant
 
 if TYPE_CHECKING:
     from ..model import RobotModel
@@ -71,11 +73,7 @@ def make_plant(engine: str, model: RobotModel, Ts: float, substeps: int, *,
     :class:`~opspace.plant.mujoco_plant.MujocoPlant` from ``urdf``, the file ``model`` was
     loaded from), with :class:`~opspace.plant.Plant`'s keyword arguments ``kw``."""
     if engine == "own":
-        from .plant import Plant
-
         return Plant(model, Ts, substeps, **kw)
     if engine == "mujoco":
-        from .mujoco_plant import MujocoPlant
-
         return MujocoPlant(model, Ts, substeps, urdf=urdf, **kw)
     raise ValueError(f"plant engine {engine!r}: one of {', '.join(ENGINES)}")

@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UnknownNameError
+from ..friction import FrictionParams
 from ..model import RobotModel
-from ..plant.friction import FrictionParams
 from . import external
 
 HERE = Path(__file__).resolve().parent

@@ -6,7 +6,7 @@ Equations: docs/equations.md §8.7."""
 from __future__ import annotations
 
 from ..joint_limits import JointLimits
-from ..tasks.base import BoundConstraint, StepState, _check_order, _need
+from ..tasks.base import BoundConstraint, StepState, check_order, require_fields
 
 
 class JointLimitBounds(BoundConstraint):
@@ -17,8 +17,8 @@ class JointLimitBounds(BoundConstraint):
         self.limits = limits
 
     def bounds(self, s: StepState):
-        _check_order(self, s)
+        check_order(self, s)
         if s.order == 2:
             return self.limits.bounds(s.q, s.qd)
-        _need(s, self, "qdd")
+        require_fields(s, self, "qdd")
         return self.limits.jerk_bounds(s.q, s.qd, s.qdd)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tasks.base import EqualityConstraint, StepState, _check_order, _need
+from ..tasks.base import EqualityConstraint, StepState, check_order, require_fields
 
 
 class LockedJoints(EqualityConstraint):
@@ -51,11 +51,11 @@ class LockedJoints(EqualityConstraint):
         return l1 + l2 + l3, l1 * l2 + l2 * l3 + l1 * l3, l1 * l2 * l3
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         k = self.joints
         err = s.q[k] - self.q_lock[k]
         if s.order == 2:
             return self.A, -(self.l1 + self.l2) * s.qd[k] - self.l1 * self.l2 * err
-        _need(s, self, "qdd")
+        require_fields(s, self, "qdd")
         c2, c1, c0 = self.coefficients()
         return self.A, -c2 * s.qdd[k] - c1 * s.qd[k] - c0 * err

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tasks.base import EqualityConstraint, StepState, _check_order, _need
+from ..tasks.base import EqualityConstraint, StepState, check_order, require_fields
 
 
 def wrap(a: np.ndarray) -> np.ndarray:
@@ -62,9 +62,9 @@ class OrientationHold(EqualityConstraint):
         return l1 + l2 + l3, l1 * l2 + l2 * l3 + l1 * l3, l1 * l2 * l3
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         if s.order == 3:
-            _need(s, self, "kin", "qdd", "jerk")
+            require_fields(s, self, "kin", "qdd", "jerk")
         k, kin = self.angles, s.kin
         JA = kin.JA[k]
         err = wrap(kin.theta[k] - self.theta0[k])

@@ -68,13 +68,14 @@ class StepState:
     jerk: TaskJerk | None = None
 
 
-def _check_order(obj, s: StepState) -> None:
+def check_order(obj, s: StepState) -> None:
+    """Refuse a state at a controller order ``obj`` (a task or constraint) has no rows at."""
     if s.order not in obj.orders:
         raise NotImplementedError(f"{type(obj).__name__} has no rows at controller order "
                                   f"{s.order} (has {obj.orders})")
 
 
-def _need(s: StepState, obj, *names: str) -> None:
+def require_fields(s: StepState, obj, *names: str) -> None:
     """Refuse a state that lacks the fields ``names`` (the order-3 ones are optional)."""
     missing = [k for k in names if getattr(s, k) is None]
     if missing:

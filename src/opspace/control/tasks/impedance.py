@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import StepState, Task, _check_order, _need
+from .base import StepState, Task, check_order, require_fields
 
 
 class ImpedanceTask(Task):
@@ -38,7 +38,7 @@ class ImpedanceTask(Task):
         self.M, self.D, self.K = (np.asarray(a, dtype=float) for a in (M, D, K))
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         A = self.M[:, None] * s.J
         b = s.h - self.M * s.Jd_qd - self.D * s.xd - self.K * s.dx
         return A, b
@@ -60,8 +60,8 @@ class ImpedanceTask3(Task):
         self.P, self.Q, self.R, self.T = (np.asarray(a, dtype=float) for a in (P, Q, R, T))
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
-        _need(s, self, "xdd", "jerk_bias")
+        check_order(self, s)
+        require_fields(s, self, "xdd", "jerk_bias")
         A = self.P[:, None] * s.J
         b = s.h - self.T * s.dx - self.R * s.xd - self.Q * s.xdd - self.P * s.jerk_bias
         return A, b

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import StepState, Task, _check_order
+from .base import StepState, Task, check_order
 
 
 class JointAccelerationTask(Task):
@@ -21,5 +21,5 @@ class JointAccelerationTask(Task):
         self.A = np.eye(n)
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         return self.A, s.extra["v_des"]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import StepState, Task, _check_order, _need
+from .base import StepState, Task, check_order, require_fields
 
 
 class JointVelocityTask(Task):
@@ -41,8 +41,8 @@ class JointVelocityTask(Task):
         return float(self._A[order][0, 0])
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         if s.order == 2:
             return self._A[2], -s.qd
-        _need(s, self, "qdd")
+        require_fields(s, self, "qdd")
         return self._A[3], -(s.qd + self.Ts * s.qdd)

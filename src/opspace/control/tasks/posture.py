@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import StepState, Task, _check_order
+from .base import StepState, Task, check_order
 
 
 class PostureTask(Task):
@@ -27,5 +27,5 @@ class PostureTask(Task):
             self.q_p = np.asarray(q, dtype=float).copy()
 
     def rows(self, s: StepState) -> tuple[np.ndarray, np.ndarray]:
-        _check_order(self, s)
+        check_order(self, s)
         return self.A, -self.kd * s.qd - self.kp * (s.q - self.q_p)
