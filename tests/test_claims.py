@@ -191,14 +191,20 @@ def test_showcase():
 
 
 def test_c15():
-    """The experiment runs every state to DONE, hands over and back without a torque step
-    beyond the torque-rate limit (an abrupt switch does exceed it), tracks x, y, z; the
-    locked joints drift under friction (PARTLY); slower poles suffer more from friction."""
+    """Joint 6 is fixed as on the thesis's arm. Without the friction compensation the
+    experiment runs every state to DONE, hands over and back without a torque step beyond
+    the torque-rate limit (an abrupt switch does exceed it), tracks x, y, z, holds the locked
+    joints; slower poles suffer more from friction. With the thesis's compensation a locked
+    joint breaks away and the experiment stops in a safe hold (PARTLY: the row says why)."""
     f = claim("C15").figures
+    assert f["fixed_dev"] == 0.0
     assert f["all_states"] == 1.0 and f["jump_handover"] < 1.0 and f["jump_return"] < 1.0
     assert f["jump_abrupt"] > f["jump_handover"]
     assert f["rms"] < 0.25 * f["move"] and f["degrade_slow"] > f["degrade_fast"]
-    assert f["locked_nofr"] < f["locked"]
+    assert f["locked"] < 0.1
+    # the part that does not reproduce, as the row states it: a slip, then the safe hold
+    assert f["th_done"] == 0.0 and f["th_locked"] > 0.1 and f["th_slip_joint"] >= 5
+    assert f["th_creep"] < f["qd_th"] and f["th_wind_to"] > f["th_wind_from"]
 
 
 # -- the guide's table -----------------------------------------------------------------------

@@ -53,8 +53,11 @@ HOLD_SETTLE = 0.15  # [s]: the hold's transient (the arm moving at the fault) is
 
 
 def build(*overrides, q0=Q_START, duration=1.0):
-    """The shortened scenario with ``overrides``, the arm starting at ``q0``."""
-    sc = load_scenario("fig6_4_experiment", [f"robot.q0={list(q0)}", *SHORT,
+    """The shortened scenario with ``overrides``, the arm starting at ``q0``. Its plant's
+    joint 6 is free here (the scenario fixes it, as the thesis's arm had it): the state
+    machine's moves and faults are tested on every joint (the fixed joint: test_fixed_joint)."""
+    sc = load_scenario("fig6_4_experiment", ["plant.fixed_joints=[]", f"robot.q0={list(q0)}",
+                                             *SHORT,
                                              f"duration={duration}", *overrides])
     return sc.build(), sc.data["duration"]
 

@@ -674,13 +674,13 @@ WRIST = (5, 6, 7)
 
 def reference_path_run(name: str):
     """``(result, metrics)`` of a catalogue scenario with every compiled part of the control
-    step off (:func:`opspace.native.disabled`: the Python reference), cached."""
+    step off (:func:`opspace.native.reference_path`: the Python reference), cached."""
     from . import native
     from .simulate import run_scenario
 
     key = ("python-reference", name)
     if key not in _RUNS:
-        with native.disabled():
+        with native.reference_path():
             res, _ = run_scenario(name)
         _RUNS[key] = (res, res.meta["metrics"])
     return _RUNS[key]
@@ -779,20 +779,45 @@ NO_FRICTION = ("plant.friction=false", 'model.friction="none"',
 SLOW_POLES = ("controller.D=4.0", "controller.K=4.0")  # a double pole at -2 instead of -5
 
 
+NO_COMPENSATION = ("controller.friction_compensation=false",)
+
+
+def _slip(res, joints, speed: float = 0.1) -> tuple[float, int]:
+    """When a locked joint first slips (``|qd| > speed`` [rad/s]) in IMPEDANCE, and which
+    (0-based); ``(nan, -1)`` if none does."""
+    k0 = int(np.searchsorted(res.t, _state_times(res)["IMPEDANCE"]))
+    fast = np.abs(res.qd[k0:, joints]) > speed
+    if not fast.any():
+        return float("nan"), -1
+    k, j = np.argwhere(fast)[0]
+    return float(res.t[k0 + k]), int(joints[j])
+
+
 def c15() -> Claim:
-    ex, mex, built = run("fig6_4_experiment")
+    # the thesis's conditions (joint 6 mechanically fixed, friction compensated at the
+    # predicted velocity), then the experiment without the compensation, the arm's friction
+    # left to the SMC: the figures of tracking, hand-over and degradation come from the latter
+    th, mth, bth = run("fig6_4_experiment")
+    ex, mex, built = run("fig6_4_experiment", *NO_COMPENSATION)
     nf, mnf, _ = run("fig6_4_experiment", *NO_FRICTION)
-    sl, _, _ = run("fig6_4_experiment", *SLOW_POLES)
+    sl, _, _ = run("fig6_4_experiment", *SLOW_POLES, *NO_COMPENSATION)
     slnf, _, _ = run("fig6_4_experiment", *SLOW_POLES, *NO_FRICTION)
-    ab, _, _ = run("fig6_4_experiment", "experiment.handover_time=0.0")
+    ab, _, _ = run("fig6_4_experiment", "experiment.handover_time=0.0", *NO_COMPENSATION)
     seq = [ev["to"] for ev in ex.meta["events"] if ev.get("kind") == "state"]
+    th_events = [ev for ev in th.meta["events"] if ev.get("kind") == "state"]
     r, rnf = _window_rms(ex), _window_rms(nf)
     e = tracking_error(ex)[_impedance_window(ex)]
-    locked = mex["constraints"]["locked_max_dev"]
+    locked = [int(j) for j in built.controller.inner.locked]
+    t_slip, j_slip = _slip(th, locked)
+    k_imp = int(np.searchsorted(th.t, _state_times(th)["IMPEDANCE"]))
+    k_slip = int(np.searchsorted(th.t, t_slip)) if j_slip >= 0 else k_imp
+    js = max(j_slip, 0)
+    wind = th.tau_cmd[k_imp:k_slip + 1, js]
     f = {"rms_x": r[0], "rms_y": r[1], "rms_z": r[2], "max": float(np.abs(e).max()),
          "rms_nofr": float(np.sqrt(np.mean(rnf ** 2))), "rms": float(np.sqrt(np.mean(r ** 2))),
-         "locked": float(max(locked)), "locked_nofr": float(max(mnf["constraints"]
-                                                               ["locked_max_dev"])),
+         "locked": float(max(mex["constraints"]["locked_max_dev"])),
+         "locked_nofr": float(max(mnf["constraints"]["locked_max_dev"])),
+         "fixed_dev": float(np.abs(ex.q[:, 5] - ex.q[0, 5]).max()),
          "move": float(np.linalg.norm(built.controller.inner.x_d - ex.pose[
              _impedance_window(ex).start, :3])),
          "all_states": float(seq == ["MOVE_TO_START", "SETTLE", "HANDOVER", "IMPEDANCE",
@@ -801,7 +826,15 @@ def c15() -> Claim:
          "jump_return": _torque_jump(ex, "RETURN", "DONE"),
          "jump_abrupt": _torque_jump(ab, "HANDOVER", "IMPEDANCE"),
          "rms_slow": float(np.sqrt(np.mean(_window_rms(sl) ** 2))),
-         "rms_slow_nofr": float(np.sqrt(np.mean(_window_rms(slnf) ** 2)))}
+         "rms_slow_nofr": float(np.sqrt(np.mean(_window_rms(slnf) ** 2))),
+         "th_done": float(th_events[-1]["to"] == "DONE"),
+         "th_locked": float(max(mth["constraints"]["locked_max_dev"])),
+         "th_slip_t": t_slip - _state_times(th)["IMPEDANCE"], "th_slip_joint": j_slip + 1,
+         "th_wind_from": float(wind[0]), "th_wind_to": float(wind[np.argmax(np.abs(wind))]),
+         "th_creep": float(np.median(np.abs(th.qd[k_imp:k_slip, js]))),
+         "qd_th": float(bth.belief.friction_params.qd_th[js]),
+         "th_end_t": float(th_events[-1]["t"]) - _state_times(th)["IMPEDANCE"]}
+    th_end = th_events[-1]
     f["degrade_fast"] = f["rms"] / f["rms_nofr"]
     f["degrade_slow"] = f["rms_slow"] / f["rms_slow_nofr"]
     checks = [
@@ -815,12 +848,27 @@ def c15() -> Claim:
         Check("impedance rms error / the move", f["rms"] / f["move"], "<", 0.25,
               "x, y, z impedance tracked: within a quarter of the motion"),
         Check("locked joints 5-7, max deviation", f["locked"], "<", 0.1,
-              "held: the verdict's 0.1 rad for a locked joint", required=False),
+              "held: the verdict's 0.1 rad for a locked joint"),
         Check("friction's degradation, slow / fast poles", f["degrade_slow"] /
               f["degrade_fast"], ">", 1.0, "the thesis: slower poles + friction degrade "
               "tracking more"),
+        Check("with the friction compensated: every state to DONE", f["th_done"], ">", 0.5,
+              "the thesis ran the experiment with its friction model in the control design",
+              required=False),
+        Check("with the friction compensated: locked joints, max deviation", f["th_locked"],
+              "<", 0.1, "held: the same 0.1 rad", required=False),
     ]
-    text = (f"left YuMi, F2 plant / F1 model, delay 2, friction, `0.9 N`, joints 5-7 locked: "
+    text = (f"left YuMi, F2 plant / F1 model, delay 2, friction, `0.9 N`, joints 5-7 locked and "
+            f"joint 6 mechanically fixed (the plant holds it: {_g(f['fixed_dev'])} rad). With "
+            f"the thesis's friction compensation (at the predicted velocity) locked joint "
+            f"{j_slip + 1} creeps (median {_g(f['th_creep'])} rad/s) inside the friction "
+            f"law's steep band (|qd| < {_g(f['qd_th'])} rad/s), where the compensation is a "
+            f"positive velocity feedback: its commanded torque winds from "
+            f"{_g(f['th_wind_from'])} to {_g(f['th_wind_to'])} N m until the joint breaks away "
+            f"{_g(f['th_slip_t'])} s into the impedance, slips to {_g(f['th_locked'])} rad and "
+            f"the fault monitor stops the experiment ({th_end['to']}, "
+            f"{th_end.get('fault', th_end['reason'])}, {_g(f['th_end_t'])} s in): that part "
+            f"does not reproduce. Without the compensation (the friction left to the SMC): "
             f"MOVE_TO_START -> ... -> DONE; impedance rms error {_g(r[0] * 1e3)} / "
             f"{_g(r[1] * 1e3)} / {_g(r[2] * 1e3)} mm on x / y / z (max {_g(f['max'] * 1e3)} mm, "
             f"a {_g(f['move'] * 1e3)} mm move; without friction {_g(f['rms_nofr'] * 1e3)} mm "

@@ -89,6 +89,11 @@ PLANT = (
     Field("armature", "bool", False, "the drives' reflected inertia (the robot's own, e.g. "
           "the FR3's as franky-sim simulates it) in the truth; the controller's model has "
           "none"),
+    Field("fixed_joints", "vector", [], "joint numbers (1-based) the truth holds rigidly at "
+          "robot.q0, a brake or a joint mechanically fixed (their robot.qd0 must be 0; the "
+          "brake absorbs their torque): the controller is not told, it keeps its own model; "
+          "engine own only, run in Python", length=None, broadcast=False, integer=True,
+          minimum=1, maximum=N),
     Field("engine", "str", "own", "simulation engine: own (Pinocchio) or mujoco (the same "
           "URDF)", choices=ENGINES),
     Field("wrench", "table", None), Field("measurement", "table", None),
@@ -357,6 +362,15 @@ def validate(raw: dict) -> dict:
     require(not (plant["armature"] and (spec is None or not spec.armature)), "plant.armature",
             True, f"robot {model.name!r} has no drive inertia in its description; set it "
             "false")
+    fixed = plant["fixed_joints"]
+    require(len(set(fixed)) == len(fixed) and len(fixed) < n, "plant.fixed_joints", fixed,
+            f"distinct joint numbers between 1 and {n}, leaving at least one joint free")
+    require(not fixed or plant["engine"] == "own", "plant.fixed_joints", fixed,
+            "needs plant.engine = own (the MuJoCo plant has no brake)")
+    moving = [j for j in fixed if robot["qd0"][j - 1] != 0.0]
+    if moving:
+        raise ScenarioError("plant.fixed_joints", fixed, f"robot.qd0 of joint {moving[0]} is "
+                            "not 0: a fixed joint starts at rest")
     plant["wrench"] = validate_section("plant.wrench", plant["wrench"], WRENCH)
     w = plant["wrench"]
     require(w["t_off"] is None or w["t_off"] > w["t_on"], "plant.wrench.t_off", w["t_off"],
@@ -409,6 +423,11 @@ def validate(raw: dict) -> dict:
                     "experiment.q_start", exp["q_start"],
                     f"inside the joint limits [{model.q_min.round(3).tolist()}, "
                     f"{model.q_max.round(3).tolist()}]")
+            off = [j for j in plant["fixed_joints"] if qs[j - 1] != q0[j - 1]]
+            if off:
+                raise ScenarioError("experiment.q_start", exp["q_start"], f"joint {off[0]} is "
+                                    "in plant.fixed_joints: its q_start must be its robot.q0 "
+                                    "(it cannot move)")
     top.update(robot=robot, plant=plant, model=belief, controller={"type": ctype, **ctrl},
                experiment=exp)
     return top
@@ -483,6 +502,8 @@ def build(data: dict) -> Built:
     extra = {"robot_controller": robot_ctrl, "hold_initial": False} if robot_ctrl else {}
     if p["engine"] == "mujoco" and (p["obstacles"] or p["ee_radius"] > 0):
         extra.update(obstacles=p["obstacles"], ee_radius=p["ee_radius"])
+    if p["fixed_joints"]:  # engine own (validate)
+        extra["fixed_joints"] = [int(j) - 1 for j in p["fixed_joints"]]
     plant = make_plant(p["engine"], truth, data["Ts"], data["substeps"], delay=p["delay"],
                        torque_filter=filt, saturate=p["saturate"], wrench=wrench,
                        sensor=MeasurementOptions(**p["measurement"]), q0=q0, qd0=qd0,

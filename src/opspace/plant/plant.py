@@ -31,6 +31,21 @@ Integration: ``substeps`` fixed steps per control period (default
 
 A step in which a joint can reach its end stop is cut into steps that resolve the stop
 (:meth:`Plant.advance`).
+
+Fixed joints (``fixed_joints``, docs/equations.md §3.9): a joint held by its brake or
+mechanically fixed is a rigid holonomic constraint ``q_j = q0_j``. Every dynamics evaluation
+then solves the constrained equations of motion
+
+    B qdd = tau - n + E lambda,   E^T qdd = 0,
+
+i.e. ``qdd_f = B_ff^-1 (tau - n)_f`` on the free joints ``f`` (with the fixed ones at rest),
+the forward dynamics of the reduced arm (:meth:`RobotModel.with_frozen_joints`), and
+``qdd_F = 0``; the brake absorbs ``lambda = B_Ff qdd_f - (tau - n)_F``
+(:attr:`Plant.brake_torque`). In a Rosenbrock step the matrix ``W`` is inverted on the free
+joints only (zero rows and columns for the fixed ones), so every stage leaves a fixed joint's
+position and velocity exactly as they are: the fixed joint does not move at all (the rigid
+limit of a brake: no compliance, no slip). The compiled period has no constraint: a plant
+with fixed joints runs every period in Python (:meth:`Plant._native_core` returns None).
 """
 
 from __future__ import annotations
@@ -136,6 +151,10 @@ class Plant(PlantOutputs):
         its start (the robot's internal loop, no external delay); its torque adds to the
         motor torque after the delay line and the filter (which are on the ``tau_fw``
         channel the command goes through), before saturation.
+    fixed_joints : 0-based indices of joints held rigidly at their start ``q0`` (a brake, or
+        a joint mechanically fixed): the truth is the arm with those joints at rest (see the
+        module docstring); their ``qd0`` must be zero. The controller is not told: it keeps
+        its own model. Such a plant runs in Python only (no compiled period).
 
     Attributes
     ----------
@@ -143,6 +162,7 @@ class Plant(PlantOutputs):
         episode with an end stop (on entering it); cleared by :meth:`reset`.
     end_stop_hits : number of such episodes.
     kink_steps : ROS34PW2 steps redone as ROS2 half-steps (a friction band edge crossed).
+    fixed : the fixed joints (0-based, sorted; empty: none).
     """
 
     #: integrator steps per control period when not given (see the module docstring)
@@ -154,7 +174,7 @@ class Plant(PlantOutputs):
                  sensor: MeasurementOptions | None = None, q0=None, qd0=None,
                  friction: bool = True, hold_initial: bool = True,
                  end_stops: bool | EndStops = True, robot_controller=None,
-                 native: bool = True):
+                 native: bool = True, fixed_joints=()):
         if Ts <= 0 or substeps < 1:
             raise ValueError(f"Ts = {Ts}, substeps = {substeps}: need Ts > 0, substeps >= 1")
         self.model, self.Ts, self.substeps = model, Ts, substeps
@@ -177,6 +197,16 @@ class Plant(PlantOutputs):
         self.hold_initial = hold_initial
         self.q0 = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.qd0 = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float)
+        fixed = [int(j) for j in fixed_joints]
+        if len(set(fixed)) != len(fixed) or any(j < 0 or j >= n for j in fixed) \
+                or len(fixed) >= n:
+            raise ValueError(f"fixed_joints {list(fixed_joints)}: distinct joint indices in "
+                             f"0..{n - 1}, leaving at least one joint free")
+        self.fixed = np.array(sorted(fixed), dtype=int)
+        self._free = np.array([i for i in range(n) if i not in fixed], dtype=int)
+        if np.any(self.qd0[self.fixed] != 0.0):
+            raise ValueError(f"qd0 of the fixed joints {self.fixed.tolist()} must be zero")
+        self._ff = np.ix_(self._free, self._free)
         self._m, self._d, self._f = model.model, model.data, model.frame_id
         self._nodes: _FilterNodes | None = None
         self._M = np.zeros((2 * n, 2 * n))  # ROS34PW2's stage matrix (scratch)
@@ -216,6 +246,42 @@ class Plant(PlantOutputs):
             self.end_stops.reset()
         self.kink_steps = 0  # ROS34PW2 steps redone with ROS2 (friction band edge crossed)
         self.native_periods = 0
+        self._tau_end = np.zeros(self.n)  # the motor torque at the end of the last period
+
+    def _held_aba(self, m, d, q, qd, tau) -> np.ndarray:
+        """Forward dynamics with the fixed joints held (their ``qd`` is zero): the free
+        joints' ``B_ff^-1 (tau - n)_f``, zero on the fixed ones (the module docstring)."""
+        r = tau - pin.rnea(m, d, q, qd, np.zeros(self.n))
+        a = np.zeros(self.n)
+        a[self._free] = np.linalg.solve(self.model.mass_matrix(q)[self._ff], r[self._free])
+        return a
+
+    @property
+    def brake_torque(self) -> np.ndarray:
+        """The torque the brakes of the fixed joints exert now [N m] (n,), zero on free
+        joints: ``lambda = B_Ff qdd_f - (tau - n)_F`` at the present state with the motor
+        torque at the end of the last period (the friction, wrench and any stop force on
+        the fixed joint included in ``tau``)."""
+        out = np.zeros(self.n)
+        if not self.fixed.size:
+            return out
+        q, qd, m, d = self.q, self.qd, self._m, self._d
+        stops = self.end_stops is not None
+        tau = self._generalised_force(q, qd, self._tau_end, self.t, stops)
+        r = tau - pin.rnea(m, d, q, qd, np.zeros(self.n))
+        a = self._held_aba(m, d, q, qd, tau)
+        F = self.fixed
+        out[F] = self.model.mass_matrix(q)[F] @ a - r[F]
+        return out
+
+    def _w_inverse(self, W: np.ndarray) -> np.ndarray:
+        """``W^-1``, on the free joints only when some are fixed (zero rows and columns for
+        the fixed ones: a Rosenbrock stage then leaves them where they are)."""
+        if not self.fixed.size:
+            return np.linalg.inv(W)
+        Wi = np.zeros_like(W)
+        Wi[self._ff] = np.linalg.inv(W[self._ff])
+        return Wi
 
 
     def _motor_torque(self, u: np.ndarray, s: float | None = None) -> np.ndarray:
@@ -336,6 +402,7 @@ class Plant(PlantOutputs):
         self.k += 1
         self.t = self.k * self.Ts  # no drift from summing sub-steps
         self.tau_m = tau_sum / self.substeps
+        self._tau_end = tau_b
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -344,9 +411,10 @@ class Plant(PlantOutputs):
 
     def _native_core(self):
         """The compiled period for this plant's present parts, or None (no extension, a
-        joint type it does not rebuild, a filter of order 0)."""
+        joint type it does not rebuild, a filter of order 0, fixed joints: the compiled
+        period integrates the whole arm and has no constraint to hold one)."""
         filt = self.filter
-        if filt is not None and filt.order == 0:
+        if (filt is not None and filt.order == 0) or self.fixed.size:
             return None
         key = (id(filt), self.h, id(self.friction), self.saturate, id(self.end_stops),
                id(self.model))
@@ -461,7 +529,7 @@ class Plant(PlantOutputs):
         t = self.t + s0 * self.h
         t0, t1, t2 = self._torques(s0, s1, RK4_NODES)
         hh = 0.5 * h
-        aba = pin.aba
+        aba = self._held_aba if self.fixed.size else pin.aba
         touched = None
         if stops:
             es, gf = self.end_stops, self._generalised_force
@@ -556,13 +624,13 @@ class Plant(PlantOutputs):
             on = es.penetration(q) > 0  # in contact now: the stop's terms go into J
             Kd = np.where(on, es.k, 0.0)
             Dd = Dd + np.where(on, es.d, 0.0)
-            Wi = np.linalg.inv(B + np.diag(gh * Dd + gh * gh * Kd))
+            Wi = self._w_inverse(B + np.diag(gh * Dd + gh * gh * Kd))
             WiK = Wi * Kd  # W^-1 K
             M[:n, :n] = gh * (self._eye - (gh * gh) * WiK)
             M[n:, :n] = -(gh * gh) * WiK
             touched = np.zeros(n, dtype=bool)
         else:
-            Wi = np.linalg.inv(B + np.diag(gh * Dd))
+            Wi = self._w_inverse(B + np.diag(gh * Dd))
             M[:n, :n] = gh * self._eye
             M[n:, :n] = 0.0
             touched = None
@@ -572,6 +640,7 @@ class Plant(PlantOutputs):
         y = np.concatenate((q, qd))
         U = np.empty((R.stages, 2 * n))
         gf = self._generalised_force
+        fd = self._held_aba if self.fixed.size else pin.aba
         ac, alpha = self._ac_rows(R, h), R.alpha
         for i in range(R.stages):
             if i == 0:
@@ -580,7 +649,7 @@ class Plant(PlantOutputs):
                 AC = ac[i] @ U[:i]  # rows: sum_j a_ij u_j, sum_j (c_ij / h) u_j
                 Yi = y + AC[0]
                 qi, vi = Yi[:n], Yi[n:]
-            acc = pin.aba(m, d, qi, vi, gf(qi, vi, taus[i], t + alpha[i] * h, stops))
+            acc = fd(m, d, qi, vi, gf(qi, vi, taus[i], t + alpha[i] * h, stops))
             F = np.concatenate((vi, acc))
             U[i] = M @ (F if i == 0 else F + AC[1])
             if stops:
