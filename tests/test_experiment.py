@@ -1,4 +1,4 @@
-"""The experiment of thesis chapter 6 (opspace.runtime.experiment.ExperimentController) in
+"""The experiment of thesis chapter 6 (opspace.experiment.controller.ExperimentController) in
 closed loop with the plant: the nominal pass through every state, the bumpless hand-over
 and return, one injected fault of each kind (and the state machine's timeout) ending in
 the safe hold, and stale measurements.
@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 
 from opspace.errors import StepContractError
+from opspace.experiment.controller import STATE_INDEX
+from opspace.experiment.faults import FAULT_KINDS
+from opspace.experiment.state_machine import State
 from opspace.measurement import Measurement
-from opspace.runtime.experiment import STATE_INDEX
-from opspace.runtime.faults import FAULT_KINDS
-from opspace.runtime.state_machine import State
 from opspace.scenario import load_scenario
 from opspace.simulate import simulate
 

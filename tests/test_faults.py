@@ -1,4 +1,4 @@
-"""FaultMonitor (opspace.runtime.faults): each check fires exactly at its threshold."""
+"""FaultMonitor (opspace.experiment.faults): each check fires exactly at its threshold."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from opspace.runtime.faults import (
+from opspace.experiment.faults import (
     ALL_FAULT_KINDS,
     CHECK_ORDER,
     FAULT_KINDS,

@@ -1,11 +1,11 @@
-"""Online trajectory generation (opspace.runtime.otg): goal, limits, duration, optimality,
+"""Online trajectory generation (opspace.experiment.otg): goal, limits, duration, optimality,
 retargeting, input validation."""
 
 import numpy as np
 import pytest
 import ruckig
 
-from opspace.runtime import JointTrajectory
+from opspace.experiment import JointTrajectory
 
 # tolerance on the limits: relative, for round-off in Ruckig's profile and in the finite
 # differences (the sampled qdd of a jerk-limited profile changes by at most j_max Ts)

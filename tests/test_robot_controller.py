@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from opspace.experiment import JointTrajectory
 from opspace.plant import Plant
 from opspace.plant.robot_controller import RobotSideController, default_gains
 from opspace.robots import load_robot
-from opspace.runtime import JointTrajectory
 
 KP = np.array([10.0, 20.0, 30.0])
 KD = np.array([1.0, 2.0, 3.0])

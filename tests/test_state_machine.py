@@ -1,4 +1,4 @@
-"""ExperimentStateMachine (opspace.runtime.state_machine): every transition of the table,
+"""ExperimentStateMachine (opspace.experiment.state_machine): every transition of the table,
 faults from every state, SAFE_HOLD absorbing, timeouts, the timeline, config validation."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from opspace.runtime.faults import Fault
-from opspace.runtime.state_machine import (
+from opspace.experiment.faults import Fault
+from opspace.experiment.state_machine import (
     TRANSITIONS,
     ExperimentStateMachine,
     Inputs,

@@ -109,7 +109,7 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
 def plot_states(res: Result, path: Path) -> Path:
     """The experiment's state timeline (thesis fig. 6.3's states against time), with the
     robot PID's weight and its gravity share below it."""
-    from .runtime.state_machine import State
+    from .experiment.state_machine import State
 
     names = [s.name for s in State]
     t = res.t

@@ -548,9 +548,9 @@ def _robot_controller(truth: RobotModel, e: dict, q0: np.ndarray, Ts: float):
 
 def _experiment(inner: Controller, robot_ctrl, e: dict, q0: np.ndarray, belief: RobotModel):
     """The experiment's state machine around the scenario's controller."""
-    from .runtime.experiment import ExperimentController
-    from .runtime.faults import FaultLimits
-    from .runtime.state_machine import MachineConfig
+    from .experiment.controller import ExperimentController
+    from .experiment.faults import FaultLimits
+    from .experiment.state_machine import MachineConfig
 
     mc = MachineConfig(settle_pos_tol=e["settle_tol"], settle_speed_tol=e["settle_speed"],
                        settle_dwell=e["settle_dwell"], handover_time=e["handover_time"],

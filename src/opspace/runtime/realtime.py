@@ -5,7 +5,7 @@ needs and a simulation never does (:class:`RealtimeRunner`):
 * **deadline monitoring**: per period, the time from the state's arrival to the command's
   departure (``compute``), its median / p99 / max and the missed deadlines (``compute >
   deadline``, default the period) in the report; the chapter-6
-  :class:`~opspace.runtime.faults.FaultMonitor` (deadline check on) turns persistent misses
+  :class:`~opspace.experiment.faults.FaultMonitor` (deadline check on) turns persistent misses
   into a fault;
 * **a watchdog**: no fresh state for more than ``link_timeout`` (the monitor's
   ``link_lost``) is a fault; so is a burst of bad packets (``link_degraded``: more than
@@ -48,13 +48,13 @@ import numpy as np
 
 from ..collector import paused
 from ..control.base import Controller
+from ..experiment.controller import hold_command
+from ..experiment.faults import FaultLimits, FaultMonitor
 from ..measurement import Measurement
 from ..metrics import torque_steps
 from ..plant.robot_controller import default_gains
 from ..robots import FRANKA_TORQUE_RATE
 from .driver import DriverState, RobotDriver
-from .experiment import hold_command
-from .faults import FaultLimits, FaultMonitor
 
 #: why the runtime entered its safe hold: the monitor's faults and the runtime's own
 RUNTIME_REASONS = ("link_lost", "non_finite_measurement", "non_finite_command", "end_stop",

@@ -4,14 +4,14 @@ Pure logic, no simulation: the experiment loop calls :meth:`FaultMonitor.check` 
 control period with what it measured, what it commands and how long the controller took.
 The monitor keeps the counters the persistent checks need and returns the first
 :class:`Fault` it finds this period (or None). The state machine
-(:mod:`opspace.runtime.state_machine`) takes any fault to its safe hold.
+(:mod:`opspace.experiment.state_machine`) takes any fault to its safe hold.
 
 Checks, in the order :meth:`FaultMonitor.check` applies them (:data:`CHECK_ORDER`; the
 first one that fires is returned, but every check updates its counters every period):
 
 1. ``link_lost``: no fresh measurement for more than ``N = round(link_timeout / Ts)``
    consecutive periods. First, because it decides the kind of safe hold (a damped stop, see
-   :attr:`~opspace.runtime.state_machine.ExperimentStateMachine.safe_hold_mode`) and with a
+   :attr:`~opspace.experiment.state_machine.ExperimentStateMachine.safe_hold_mode`) and with a
    lost link none of the other data is current.
 2. ``non_finite_measurement``: a NaN or inf in ``q`` or ``qd``.
 3. ``non_finite_command``: a NaN or inf in ``tau`` (checked after the measurement: a

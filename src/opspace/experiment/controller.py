@@ -2,8 +2,8 @@
 :class:`ExperimentController`.
 
 It is the program on the external PC. Each control period it reads the measurement, runs
-the :class:`~opspace.runtime.state_machine.ExperimentStateMachine` with the
-:class:`~opspace.runtime.faults.FaultMonitor`'s verdict, commands the robot's own joint
+the :class:`~opspace.experiment.state_machine.ExperimentStateMachine` with the
+:class:`~opspace.experiment.faults.FaultMonitor`'s verdict, commands the robot's own joint
 controller (:class:`~opspace.plant.robot_controller.RobotSideController`, inside the plant)
 and returns the torque feed-forward ``tau_fw`` [N m] (n,) that goes through the robot's
 delay line and filter:

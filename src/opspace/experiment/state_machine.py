@@ -32,8 +32,8 @@ Each update makes at most one transition, checked in this order:
 3. the state's timeout (MOVE_TO_START, SETTLE, HANDOVER, RETURN) -> SAFE_HOLD with a
    ``Fault("timeout", ...)``: a condition met within its time wins over the timeout.
 
-A timeout is a :class:`~opspace.runtime.faults.Fault` of kind ``"timeout"``
-(:data:`~opspace.runtime.faults.MACHINE_FAULT_KINDS`), so :attr:`~ExperimentStateMachine.fault`
+A timeout is a :class:`~opspace.experiment.faults.Fault` of kind ``"timeout"``
+(:data:`~opspace.experiment.faults.MACHINE_FAULT_KINDS`), so :attr:`~ExperimentStateMachine.fault`
 is always a Fault. SAFE_HOLD is absorbing: only :meth:`~ExperimentStateMachine.reset`
 leaves it. Faults arriving in SAFE_HOLD are appended to :attr:`~ExperimentStateMachine.faults`
 (the first stays :attr:`~ExperimentStateMachine.fault`); a later ``link_lost`` turns a
@@ -210,7 +210,7 @@ class Inputs:
     handover_done : the robot-side controller reports its gain ramp to zero finished; None:
         the machine times it (``handover_time``).
     return_done : likewise for the ramp back up; None: ``return_time``.
-    fault : a fault found this period (:meth:`opspace.runtime.faults.FaultMonitor.check`),
+    fault : a fault found this period (:meth:`opspace.experiment.faults.FaultMonitor.check`),
         or None.
     link_ok : False when the link to the robot is declared lost (a ``link_lost`` fault).
     """
