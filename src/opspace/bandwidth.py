@@ -37,7 +37,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .claims import max_err, rms_err, tv
 from .progress import Progress
+from .simulate import run_scenario
 
 #: rms impedance error [m] at and above which a run has lost the impedance: a quarter of the
 #: motion the impedance prescribes (M = I, D = 10 I, K = 8 I moves the YuMi's hand 0.22 m,
@@ -140,9 +142,6 @@ def run_one(controller: str, cutoff: float, duration: float) -> Row:
     """One run of the sweep (in a worker process). Never raises for a failing run: an
     exception inside the simulation is an ``error`` row."""
     import warnings
-
-    from .claims import max_err, rms_err, tv
-    from .simulate import run_scenario
 
     t0 = time.perf_counter()
     scen = CONTROLLERS[controller][0]

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .control.collision_detector import detect
 from .plant.contact import Box, boxes, penetration
 from .simulate import run_scenario
 
@@ -153,8 +154,6 @@ def collision_detection(scenario: str = "contact_collision", overrides=(),
     CollisionDetector` (its arguments) on the controller's own model, run on the logged
     ``q, qd, tau_m``; the detection's delay after the first contact (the plant's contact
     event), the true contact force then, and the detector's force estimate (K, 3)."""
-    from .control.collision_detector import detect
-
     res, built, obstacles, radius = _run(scenario, overrides)
     ch = contact_channels(res, obstacles, radius)
     det, f_est = detect(built.belief, res.t, res.q, res.qd, res.tau_m, K_O=K_O,

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .control.inverse_dynamics import InverseDynamicsController
 from .dynamics_id import (
     BaseParameters,
     DynamicsRegressor,
@@ -58,6 +59,9 @@ from .excitation import (
 )
 from .identified_model import IdentifiedModel
 from .model import RobotModel
+from .progress import Progress
+from .robots import ROBOTS
+from .scenario import Scenario, apply_override
 
 #: the excitation's defaults: harmonics, base period [s], periods recorded, the position
 #: margin inside each limit [rad], the fractions of the speed and effort limits
@@ -111,8 +115,6 @@ class Recording:
 
 def record(plant, controller, duration: float, progress: bool = False) -> Recording:
     """Run ``controller`` on ``plant`` for ``duration`` [s] from the plant's reset state."""
-    from .progress import Progress
-
     K = int(round(duration / plant.Ts))
     n = plant.n
     t, q, tau, q_true = np.zeros(K), np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, n))
@@ -284,9 +286,6 @@ class DynamicsIdentification:
 def _scenario(robot: str, overrides) -> dict:
     """The identification's scenario table: the robot, its plant as the overrides set it,
     the prior's defaults where the overrides name none."""
-    from .robots import ROBOTS
-    from .scenario import apply_override
-
     raw: dict = {"name": f"identify-{robot}", "robot": {"name": robot},
                  "controller": {"type": "inverse_dynamics", "q_final": 0.0}, "plant": {},
                  "model": {}}
@@ -320,9 +319,6 @@ def identify_dynamics(robot: str, overrides=(), *, harmonics: int = HARMONICS,
     """Identify ``robot``'s dynamics on the plant the scenario overrides describe (the
     module docstring). ``seed`` draws the excitation's starts (and the validation
     motion's, ``seed + 1``)."""
-    from .control.inverse_dynamics import InverseDynamicsController
-    from .scenario import Scenario
-
     raw = _scenario(robot, overrides)
     sc = Scenario(copy.deepcopy(raw), source="identify-dynamics")
     # the scenario's own controller is not used (the excitation has its own); it is built

@@ -22,6 +22,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .runtime.franky_sim import Push
+from .runtime.realtime import PHASES
+from .runtime.session import compare_simulated, robot_metrics, run_on_franka
+from .simulate import run_scenario
+
 #: the two laws on the FR3, by their scenarios
 SCENARIOS = {"smpc": "fr3_impedance", "franka_ros": "fr3_cartesian_impedance"}
 #: the thesis's conditions on the own plant, on top of the scenarios' own truth (the FR3 as
@@ -62,8 +67,6 @@ def on_simulation(scenario: str, overrides=(), duration: float = 5.0,
     """The scenario simulated (``overrides``: e.g. ``plant.engine="mujoco"``, or
     :data:`THESIS`): tracking, torque steps, verdict; with ``push`` the force step on the
     hand (``plant.wrench``) and the stiffness it reveals."""
-    from .simulate import run_scenario
-
     ov = [*overrides, f"duration={float(duration)!r}"]
     if push:
         ov += [f"plant.wrench.value={[0.0, PUSH_FORCE, 0.0, 0.0, 0.0, 0.0]!r}",
@@ -86,9 +89,6 @@ def on_robot(host: str, scenario: str, overrides=(), duration: float = 5.0,
     the study's push when ``push``: :func:`push_schedule`): the runtime's figures, the
     tracking (and with ``compare`` the same scenario simulated on that engine beside it),
     or with ``push`` the stiffness the force step reveals."""
-    from .runtime.realtime import PHASES
-    from .runtime.session import compare_simulated, robot_metrics, run_on_franka
-
     runner, sc = run_on_franka(host, scenario, overrides, duration=duration)
     metrics = robot_metrics(runner, sc)  # the tracking of the robot's run
     r = runner.report
@@ -123,8 +123,6 @@ def on_robot(host: str, scenario: str, overrides=(), duration: float = 5.0,
 def push_schedule():
     """The study's force step for franky-sim (:class:`~opspace.runtime.franky_sim.Push`,
     from the first command on: the warm-up's 0.1 s precede the controller's start)."""
-    from .runtime.franky_sim import Push
-
     force = [0.0, 0.0, 0.0]
     force[PUSH_AXIS] = PUSH_FORCE
     return (Push(PUSH_ON, PUSH_OFF, tuple(force)),)

@@ -43,7 +43,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .control.observed_wrench import ObservedWrench
+from .metrics import compute_metrics
 from .model import RobotModel
+from .robots import load_robot
+from .scenario import REFERENCE_SCENARIO, load_scenario
+from .simulate import simulate
+from .verdict import assess
 
 STUDY_Q0 = (0.0, -0.8, 0.0, 0.9, 0.0, 0.0, 0.0)  # [rad]: hand at ~(0.41, 0.10, 0.50) m
 STEP = (0.4, -0.2, 0.3)  # [N] the force step: (h / K) = (5, -2.5, 3.75) cm at K = 8 N/m
@@ -73,8 +79,6 @@ _OBSERVER_OPTIONS = {"observer": {"filter_dc": "unit"}, "observer_f1": {}}
 
 def study_position(q0=STUDY_Q0) -> np.ndarray:
     """The hand's position [m] (3,) at ``q0`` on the YuMi (the held target ``x_d``)."""
-    from .robots import load_robot
-
     return load_robot("yumi_left").position(np.asarray(q0, dtype=float))
 
 
@@ -128,12 +132,6 @@ def step_run(condition: str, wrench: str, duration: float = DURATION, extra=(),
     """Run one condition with one wrench source; :class:`StepRun` (module docstring).
     ``observer``: keyword options of :class:`~opspace.control.observed_wrench.ObservedWrench`
     (``rows``, ``filter_dc``) for the observer runs, over the wrench source's own."""
-    from .control.observed_wrench import ObservedWrench
-    from .metrics import compute_metrics
-    from .scenario import REFERENCE_SCENARIO, load_scenario
-    from .simulate import simulate
-    from .verdict import assess
-
     ov = overrides(condition, wrench, duration, extra)
     sc = load_scenario(REFERENCE_SCENARIO, ov)
     built = sc.build()

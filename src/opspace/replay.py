@@ -34,6 +34,8 @@ import pinocchio as pin
 
 from .errors import OpspaceError, ScenarioError, UsageError
 from .result import Result
+from .rotations import rot_zyx
+from .scenario import Scenario
 
 #: the most animation frames in one file (10 min at 30 fps; ~20 MB)
 MAX_FRAMES = 18000
@@ -159,8 +161,6 @@ def target_pose(controller, model, q0: np.ndarray) -> tuple[np.ndarray, np.ndarr
         return None
     x = np.asarray(model.pose(q0), dtype=float).copy()  # (6,) x, y, z, roll, pitch, yaw
     x[idx] = x_d
-    from .rotations import rot_zyx
-
     return x[:3], model.R_ref @ rot_zyx(x[3:])
 
 
@@ -307,8 +307,6 @@ def write_replay(result: Result | str | Path, path: str | Path, fps: float = 30.
         if not sc:
             raise ScenarioError("model", None, "give the robot model: the result has no "
                                 "scenario (meta['scenario']) to build it from")
-        from .scenario import Scenario
-
         built = Scenario(sc).build()
     if model is None:
         model = built.truth
