@@ -7,7 +7,7 @@ import pytest
 
 from opspace.control.filter_estimate import FilterEstimate
 from opspace.plant.delay import DelayLine
-from opspace.plant.torque_filter import F1, F2, TorqueFilter
+from opspace.torque_filter import F1, F2, TorqueFilter
 
 
 def _plant_channel(num, den, n, d, Ts, hold, cmds):

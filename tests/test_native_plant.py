@@ -10,8 +10,8 @@ import pytest
 
 from opspace import native
 from opspace.plant import Plant, TorqueFilter, Wrench
-from opspace.plant.torque_filter import F1, F2
 from opspace.robots import load_robot
+from opspace.torque_filter import F1, F2
 
 
 class _Hold:

@@ -5,10 +5,10 @@ import pinocchio as pin
 import pytest
 
 from opspace.plant import DelayLine, FrictionModel, Plant, TorqueFilter, Wrench
-from opspace.plant.torque_filter import F1, F2
 from opspace.robots import YUMI_FRICTION, load_robot, planar2
 from opspace.scenario import load_scenario
 from opspace.simulate import simulate
+from opspace.torque_filter import F1, F2
 
 
 # -- torque filters -------------------------------------------------------------------------

@@ -62,7 +62,7 @@ struct Friction {
 };
 
 /// The torque filter's exact zero-order-hold step and its output at fractions of a sub-step
-/// (opspace.plant.torque_filter.TorqueFilter, opspace.plant.plant._FilterNodes).
+/// (opspace.torque_filter.TorqueFilter, opspace.plant.plant._FilterNodes).
 struct FilterChannel {
   int order = 0;            // 0: no filter
   Mat Ad;                   // (order, order)

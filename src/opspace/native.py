@@ -121,6 +121,3 @@ def enabled() -> bool:
     """True where the control step may take its compiled paths: the extension is there and
     no :func:`reference_path` block is open in this context."""
     return AVAILABLE and not _REFERENCE_PATH.get()
-
-
-disabled = reference_path

@@ -263,7 +263,7 @@ class ControllerConfig:
         controller; ``plant_delay``: what ``delay_estimate = -1`` stands for; ``wrench``: the
         external wrench ``t -> (6,)``, for the ideal impedance model only; ``filter_model``:
         the controller's model ``(num, den)`` of the torque filter (what a filter-aware
-        controller linearises; e.g. ``opspace.plant.torque_filter.F1``). The controller
+        controller linearises; e.g. ``opspace.torque_filter.F1``). The controller
         keeps this configuration as ``controller.config``."""
         return self.build_with_impedance(model, Ts=Ts, q0=q0, task=task,
                                          plant_delay=plant_delay, wrench=wrench,

@@ -2,7 +2,7 @@
 
 :class:`MujocoPlant` implements :class:`~opspace.plant.protocol.PlantProtocol` like the own
 :class:`~opspace.plant.Plant`, with the same torque channel around the engine: the same
-:class:`~opspace.plant.delay.DelayLine`, :class:`~opspace.plant.torque_filter.TorqueFilter`
+:class:`~opspace.plant.delay.DelayLine`, :class:`~opspace.torque_filter.TorqueFilter`
 and saturation at the model's effort limits, the same ``hold_initial`` start, the same
 :class:`~opspace.measurement.Sensor` and the same :class:`~opspace.plant.Wrench`. What
 MuJoCo does itself: the rigid-body dynamics (from the URDF, not from Pinocchio), the
@@ -55,13 +55,13 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ScenarioError
+from ..torque_filter import TorqueFilter
 from .contact import EE_GEOM, Box, add_to_spec, contact_wrench
 from .delay import DelayLine
 from .end_stops import EndStops
 from .measurement import MeasurementOptions, Sensor
 from .outputs import PlantOutputs
 from .plant import Wrench
-from .torque_filter import TorqueFilter
 
 if TYPE_CHECKING:
     from ..model import RobotModel

@@ -51,21 +51,19 @@ with fixed joints runs every period in Python (:meth:`Plant._native_core` return
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
+from ..model import RobotModel
+from ..torque_filter import TorqueFilter
 from .delay import DelayLine
 from .end_stops import EndStops
 from .integrators import RK4_NODES, ROS2, ROS34PW2, RosenbrockW
 from .measurement import MeasurementOptions, Sensor
+from .native_plant import plant_core
 from .outputs import PlantOutputs
-from .torque_filter import TorqueFilter
-
-if TYPE_CHECKING:
-    from ..model import RobotModel
 
 
 class Wrench:
@@ -419,7 +417,6 @@ class Plant(PlantOutputs):
         key = (id(filt), self.h, id(self.friction), self.saturate, id(self.end_stops),
                id(self.model))
         if self._core_key != key:
-            from .native_plant import plant_core
             nodes = _FilterNodes(filt, self.h) if filt is not None else None
             self._core = plant_core(self, nodes._row if nodes is not None else None)
             self._core_key = key
@@ -467,8 +464,6 @@ class Plant(PlantOutputs):
                 continue
             if type(part) is not cls or any(m in vars(part) for m in methods):
                 return False
-        from ..model import RobotModel
-
         model = self.model
         return "pose" not in vars(model) and type(model).pose is RobotModel.pose
 
