@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import native
 from .metrics import tail, total_variation_rate, tracking_error
+from .simulate import run_scenario
 
 STATUSES = ("reproduced", "partly reproduced", "not reproduced")
 
@@ -84,8 +86,6 @@ _RUNS: dict = {}
 
 def run(name: str, *overrides: str):
     """``(result, metrics, built)`` of a catalogue scenario, cached for the process."""
-    from .simulate import run_scenario
-
     key = (name, tuple(overrides))
     if key not in _RUNS:
         res, built = run_scenario(name, overrides)
@@ -675,9 +675,6 @@ WRIST = (5, 6, 7)
 def reference_path_run(name: str):
     """``(result, metrics)`` of a catalogue scenario with every compiled part of the control
     step off (:func:`opspace.native.reference_path`: the Python reference), cached."""
-    from . import native
-    from .simulate import run_scenario
-
     key = ("python-reference", name)
     if key not in _RUNS:
         with native.reference_path():

@@ -16,6 +16,7 @@ import numpy as np
 import tomli_w
 
 from .control.base import Controller
+from .control.observed_wrench import ObservedWrench
 from .control.registry import CONTROLLERS, BuildContext, controller_type
 from .errors import ModelError, ScenarioError, UnknownNameError
 from .identified_model import belief_from_file
@@ -24,6 +25,7 @@ from .model import TASK_COORDINATES, RobotModel, task_indices
 from .plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
 from .plant.contact import MAX_OBSTACLES
 from .plant.protocol import ENGINES, make_plant
+from .plant.robot_controller import RobotSideController, default_gains
 from .robots import ROBOTS, home_position, load_robot, start_configuration
 from .schema import (
     MAX_DELAY_STEPS,
@@ -516,8 +518,6 @@ def build(data: dict) -> Built:
                        wrench_observer=p["measurement"]["wrench"] == "observer")
     controller, imp = ct.build(params, belief, ctx)
     if p["measurement"]["wrench"] in ("observer", "robot"):  # robot: the observer beside it
-        from .control.observed_wrench import ObservedWrench
-
         de = c.get("delay_estimate", -1)
         controller = ObservedWrench(
             controller, K_O=p["measurement"]["observer_gain"],
@@ -539,8 +539,6 @@ def _q_start(e: dict, q0: np.ndarray) -> np.ndarray:
 def _robot_controller(truth: RobotModel, e: dict, q0: np.ndarray, Ts: float):
     """The robot's own joint controller (chapter 6): PID at ``pid_bandwidth`` designed at
     q_start, with the robot's own gravity model (the truth's: the manufacturer's model)."""
-    from .plant.robot_controller import RobotSideController, default_gains
-
     kp, kd, ki = default_gains(truth, _q_start(e, q0), omega=np.asarray(e["pid_bandwidth"]),
                                Ts=Ts)
     return RobotSideController(truth.n, kp, kd, ki, gravity=truth.gravity)
