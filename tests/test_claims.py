@@ -41,7 +41,8 @@ PARTLY = {"C2": {"sigmoid / saturation steady TV",
           "C11": {"rms error FL / no FL (evidently)"},
           "C12": {"torque TV 4-step / 2-step"},
           "C13": {"3rd-order rms / 2nd-order through FL"},
-          "C15": {"locked joints 5-7, max deviation"}}
+          "C15": {"with the friction compensated: every state to DONE",
+                  "with the friction compensated: locked joints, max deviation"}}
 # (S: its wrist checks, not required since their share moves with round-off
 # (claims.showcase's docstring), hold on the compiled run now: 0.074 / 0.07 / 0.05)
 # (C10's "smoothed / plain < 1" is within 1% of its bound here: marginal, not pinned)

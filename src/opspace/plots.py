@@ -4,22 +4,30 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .metrics import tracking_error  # noqa: E402
-from .result import Result  # noqa: E402
+from .experiment.state_machine import State
+from .metrics import tracking_error
+from .result import Result
 
 POSE_NAMES = ("x [m]", "y [m]", "z [m]", "roll [rad]", "pitch [rad]", "yaw [rad]")
+
+
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend, imported where a plot is drawn (its
+    import costs the command line ~0.6 s of start-up)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _grid(k: int, title: str, width: float = 11.0):
     cols = 2 if k > 3 else 1
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(width, 1.9 * rows + 0.8), sharex=True,
+    fig, axes = pyplot().subplots(rows, cols, figsize=(width, 1.9 * rows + 0.8), sharex=True,
                              squeeze=False)
     fig.suptitle(title)
     axes = axes.ravel()
@@ -33,7 +41,7 @@ def _finish(fig, axes, path: Path) -> Path:
         ax.set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -109,8 +117,6 @@ def plot_result(res: Result, out_dir: str | Path) -> list[Path]:
 def plot_states(res: Result, path: Path) -> Path:
     """The experiment's state timeline (thesis fig. 6.3's states against time), with the
     robot PID's weight and its gravity share below it."""
-    from .experiment.state_machine import State
-
     names = [s.name for s in State]
     t = res.t
     fig, axes = _grid(2, f"{res.meta.get('name', '')}: experiment states")
@@ -132,7 +138,7 @@ def plot_phase_plane(res: Result, path: Path) -> Path:
     k = sig.shape[1]
     cols = min(k, 4)
     rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 2.8 * rows), squeeze=False)
+    fig, axes = pyplot().subplots(rows, cols, figsize=(3.0 * cols, 2.8 * rows), squeeze=False)
     fig.suptitle(f"{res.meta.get('name', '')}: sliding-variable phase plane")
     axes = axes.ravel()
     for i in range(k):
@@ -147,5 +153,5 @@ def plot_phase_plane(res: Result, path: Path) -> Path:
         ax.set_visible(False)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
+    pyplot().close(fig)
     return path

@@ -19,6 +19,9 @@ from .control.base import Controller
 from .control.observed_wrench import ObservedWrench
 from .control.registry import CONTROLLERS, BuildContext, controller_type
 from .errors import ModelError, ScenarioError, UnknownNameError
+from .experiment.controller import ExperimentController
+from .experiment.faults import FaultLimits
+from .experiment.state_machine import MachineConfig
 from .identified_model import belief_from_file
 from .impedance import ImpedanceModel
 from .model import TASK_COORDINATES, RobotModel, task_indices
@@ -546,10 +549,6 @@ def _robot_controller(truth: RobotModel, e: dict, q0: np.ndarray, Ts: float):
 
 def _experiment(inner: Controller, robot_ctrl, e: dict, q0: np.ndarray, belief: RobotModel):
     """The experiment's state machine around the scenario's controller."""
-    from .experiment.controller import ExperimentController
-    from .experiment.faults import FaultLimits
-    from .experiment.state_machine import MachineConfig
-
     mc = MachineConfig(settle_pos_tol=e["settle_tol"], settle_speed_tol=e["settle_speed"],
                        settle_dwell=e["settle_dwell"], handover_time=e["handover_time"],
                        experiment_duration=e["impedance_time"], return_time=e["return_time"],
