@@ -20,7 +20,7 @@ import pinocchio as pin
 from timing import scenario_main, stats
 
 from opspace.control.qp import get_solver
-from opspace.scenario import REFERENCE_SCENARIO
+from opspace.sim.scenario import REFERENCE_SCENARIO
 
 
 def floor_times(ctrl, res, qp, kinematics: bool = True) -> dict:

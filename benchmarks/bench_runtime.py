@@ -14,11 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 
-from opspace.metrics import compute_metrics
 from opspace.runtime.realtime import RuntimeLimits
 from opspace.runtime.session import load_for_link, result_from_log, run_over_link
-from opspace.scenario import REFERENCE_SCENARIO
-from opspace.simulate import run_scenario
+from opspace.sim.metrics import compute_metrics
+from opspace.sim.scenario import REFERENCE_SCENARIO
+from opspace.sim.simulate import run_scenario
 
 
 def tracking_rms_mm(metrics) -> float | None:

@@ -25,7 +25,7 @@ reference of the claims; the JSON keeps the label ``default``):
     friction-free plant's at the scenario's sub-steps: equal accuracy, measured in the run.
 (c) **the whole loop** of the default scenario at Ts = 1 ms and at 250 Hz (``Ts=0.004``),
     simulated s per wall s from ``Result.meta["wall_time_s"]``: ``simulate`` as it runs by
-    default, its periods compiled where they can be (``opspace.fused``), and, for
+    default, its periods compiled where they can be (``opspace.sim.fused``), and, for
     comparison, the per-period Python loop of (a) at 1 kHz.
 (d) **the 2-DOF loop vs OpenSMC**: opspace's joint SMC + super-twisting on ``planar2``
     (``fig2_9_smc_sta`` with the robot, start and target of ``fig5_4_*``) and OpenSMC's
@@ -60,8 +60,8 @@ from timing import report, stats, time_calls
 import opspace
 from opspace.robots import ROBOTS, load_robot
 from opspace.robots.planar2 import DEFAULT as PLANAR2
-from opspace.scenario import REFERENCE_SCENARIO, load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import REFERENCE_SCENARIO, load_scenario
+from opspace.sim.simulate import simulate
 
 CONTROLLERS = {  # label: (scenario, floor)
     "default": (REFERENCE_SCENARIO, "one RNEA + one Jacobian and Jd qd + one bare daqp solve"),
@@ -106,7 +106,7 @@ def run(scenario: str, overrides, duration: float, fused: bool = True):
 
 def loop_speed(res, Ts: float) -> dict:
     """Simulated s per wall s of a run (the periods it completed), and the share of them
-    run compiled (``opspace.fused``)."""
+    run compiled (``opspace.sim.fused``)."""
     sim = res.meta["steps"] * Ts
     wall = res.meta["wall_time_s"]
     return {"Ts_s": Ts, "simulated_s": sim, "wall_s": wall, "sim_s_per_wall_s": sim / wall,

@@ -18,8 +18,8 @@ import numpy as np
 import pinocchio as pin
 from timing import report, stats, time_calls
 
-from opspace.scenario import REFERENCE_SCENARIO, load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import REFERENCE_SCENARIO, load_scenario
+from opspace.sim.simulate import simulate
 
 
 def main() -> None:

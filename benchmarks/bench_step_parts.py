@@ -23,8 +23,8 @@ import time
 import numpy as np
 from timing import report
 
-from opspace.scenario import REFERENCE_SCENARIO, load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import REFERENCE_SCENARIO, load_scenario
+from opspace.sim.simulate import simulate
 
 SKIP = 200
 

@@ -40,8 +40,8 @@ def scenario_main(doc: str, default_scenario: str, measure) -> None:
     ``--duration`` [s], ``--json FILE``; ``measure(built, result)`` gives the figures."""
     import argparse
 
-    from opspace.scenario import load_scenario
-    from opspace.simulate import simulate
+    from opspace.sim.scenario import load_scenario
+    from opspace.sim.simulate import simulate
 
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--scenario", default=default_scenario)

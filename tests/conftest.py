@@ -31,8 +31,8 @@ def random_state(model, rng, scale=1.0):
 
 def run_cached(name, *overrides):
     """(result, metrics, built) of a scenario run, cached per session (shared with the
-    claims, :func:`opspace.claims.run`)."""
-    from opspace.claims import run
+    claims, :func:`opspace.studies.claims.run`)."""
+    from opspace.studies.claims import run
 
     return run(name, *overrides)
 

@@ -1,5 +1,5 @@
 """The torque-filter bandwidth sweep (issue 9, item 9): where each controller loses the
-impedance. The bounds are :data:`opspace.bandwidth.RMS_LOST`'s (a quarter of the 0.22 m
+impedance. The bounds are :data:`opspace.studies.bandwidth.RMS_LOST`'s (a quarter of the 0.22 m
 motion the impedance prescribes, see there)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from opspace.bandwidth import (
+from opspace.studies.bandwidth import (
     DEFAULT_CUTOFFS,
     RMS_LOST,
     Row,

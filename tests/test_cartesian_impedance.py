@@ -15,18 +15,18 @@ import pytest
 from scipy.optimize import root
 from scipy.spatial.transform import Rotation
 
-from opspace.cli import main
+from opspace.cli.commands import main
 from opspace.control.cartesian_impedance import (
     CartesianImpedance,
     orientation_error,
     quat_from_matrix,
 )
 from opspace.control.config import CartesianImpedanceConfig, config_from_section
-from opspace.errors import ConfigError, ScenarioError
-from opspace.measurement import Measurement
+from opspace.core.errors import ConfigError, ScenarioError
+from opspace.core.measurement import Measurement
 from opspace.robots import load_robot
-from opspace.scenario import Scenario, load_raw, load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import Scenario, load_raw, load_scenario
+from opspace.sim.simulate import simulate
 
 Ts = 0.001
 Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # the Panda's "ready" pose
@@ -318,8 +318,8 @@ def test_panda_smpc_scenario_under_cartesian_impedance_ends_at_the_rest_point(la
     b = Scenario(raw).build()
     assert isinstance(b.controller, CartesianImpedance)
     res = simulate(b.plant, b.controller, raw["duration"], impedance=b.impedance)
-    from opspace.metrics import compute_metrics
-    from opspace.verdict import assess
+    from opspace.sim.metrics import compute_metrics
+    from opspace.sim.verdict import assess
 
     verdict = assess(res, compute_metrics(res))
     assert verdict["verdict"] == "ok", verdict

@@ -1,5 +1,5 @@
 """The thesis's claims (docs/claims.md's table), asserted on the figures of
-:mod:`opspace.claims`.
+:mod:`opspace.studies.claims`.
 
 Each claim's checks carry their bounds and the reasons for them; a claim's required checks
 must hold. A check with ``required=False`` is the thesis's statement where it does not
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from doc_numbers import agree
 
-from opspace import claims
+from opspace.studies import claims
 
 ROOT = Path(__file__).resolve().parent.parent
 _CACHE: dict = {}

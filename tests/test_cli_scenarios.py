@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import tomli_w
 
-from opspace.cli import main
-from opspace.result import Result
-from opspace.scenario import Scenario, _drop_none, catalogue, load_scenario
-from opspace.verdict import EXIT_CODES
+from opspace.cli.commands import main
+from opspace.sim.result import Result
+from opspace.sim.scenario import Scenario, _drop_none, catalogue, load_scenario
+from opspace.sim.verdict import EXIT_CODES
 
 BASE = "fig2_4a_id_exact"
 
@@ -132,7 +132,7 @@ def main_out(argv, capsys) -> str:
 
 
 def test_default_names_the_default_scenario(capsys, tmp_path):
-    from opspace.scenario import DEFAULT_SCENARIO
+    from opspace.sim.scenario import DEFAULT_SCENARIO
 
     assert main_out(["show", "default"], capsys) == main_out(["show", DEFAULT_SCENARIO],
                                                              capsys)
@@ -321,7 +321,7 @@ def test_a_bug_outside_the_run_shows_its_traceback(capsys, monkeypatch, tmp_path
 
 
 def test_a_bug_in_the_metrics_still_saves_the_run(capsys, monkeypatch, tmp_path):
-    import opspace.cli as cli
+    import opspace.cli.commands as cli
 
     def broken(res):
         raise ZeroDivisionError("metrics bug")
@@ -344,7 +344,7 @@ def test_show_validates_like_run(capsys):
 
 
 def test_the_exit_code_is_the_verdicts(capsys, monkeypatch, tmp_path):
-    import opspace.cli as cli
+    import opspace.cli.commands as cli
 
     real = cli.compute_metrics
 
@@ -371,7 +371,7 @@ def test_a_good_run_says_ok_and_exits_0(capsys, tmp_path):
 def test_the_exit_codes_are_documented(capsys):
     import re
 
-    import opspace.cli as cli
+    import opspace.cli.commands as cli
 
     for argv in (["--help"], ["run", "--help"]):
         with pytest.raises(SystemExit) as e:
@@ -397,7 +397,7 @@ def test_argument_errors_are_one_line(capsys):
 def test_an_exception_inside_a_step_keeps_the_run(tmp_path):
     """A controller that raises mid-run: the simulation returns what it logged, with an
     'error' event naming the exception (never a lost result)."""
-    from opspace.simulate import simulate
+    from opspace.sim.simulate import simulate
 
     b = load_scenario(BASE, ["duration=0.05"]).build()
     orig, calls = b.controller.step, {"n": 0}

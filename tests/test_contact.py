@@ -6,10 +6,10 @@ wiping's friction against Coulomb's law."""
 import numpy as np
 import pytest
 
-from opspace.errors import ScenarioError
+from opspace.core.errors import ScenarioError
 from opspace.plant.contact import Box, penetration
 from opspace.robots import ROBOTS, load_robot
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 pytest.importorskip("mujoco")
 
@@ -90,7 +90,7 @@ def test_wall_press_force_is_K_depth():
     position reached within 1% (the controller enforces it with the measured force; the
     rest is the 0.5 s mean's transient), no ripple in steady contact (std < 1% of the
     force: no chattering), and one contact start (no bounce)."""
-    from opspace.contact_study import wall_press
+    from opspace.studies.contact_study import wall_press
 
     r = wall_press(overrides=["duration=1.3"], window=0.4)
     assert r["success"]
@@ -108,7 +108,7 @@ def test_collision_is_detected_soon_and_only_after_contact():
     contact (the impact at ~0.4 m/s gives tens of newtons at once: the observer's lag
     ``1/K_O`` = 20 ms bounds the time to a force well above the threshold), never before
     it; without the wall the same motion raises no alarm."""
-    from opspace.contact_study import collision_detection
+    from opspace.studies.contact_study import collision_detection
 
     r = collision_detection(overrides=["duration=0.3"])
     assert r["first_contact"] is not None and not r["false_alarm"]
@@ -124,7 +124,7 @@ def test_wiping_keeps_the_normal_force_and_coulombs_friction():
     controller's 10% model error), the contact is never lost after its first 0.1 s, and
     MuJoCo's tangential force is Coulomb's ``mu f_n`` (median ratio within 5%: the
     elliptic cone makes it exact in sliding)."""
-    from opspace.contact_study import wiping
+    from opspace.studies.contact_study import wiping
 
     r = wiping(overrides=["duration=1.0"])
     assert r["success"]

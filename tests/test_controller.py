@@ -6,7 +6,7 @@ import pinocchio as pin
 from opspace.control.inverse_dynamics import InverseDynamicsController
 from opspace.control.reference import JointReference
 from opspace.plant import Measurement
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 
 def test_controller_never_touches_the_plant_model():

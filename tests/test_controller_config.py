@@ -27,11 +27,11 @@ from opspace.control.config import (
     config_from_section,
 )
 from opspace.control.registry import CONTROLLERS
-from opspace.errors import ConfigError, ScenarioError
-from opspace.measurement import Measurement
+from opspace.core.errors import ConfigError, ScenarioError
+from opspace.core.measurement import Measurement
+from opspace.core.schema import Field
 from opspace.robots import load_robot
-from opspace.scenario import catalogue, load_raw, load_scenario
-from opspace.schema import Field
+from opspace.sim.scenario import catalogue, load_raw, load_scenario
 
 KEYWORDS = [(ctype, f) for ctype, cls in CONFIGS.items() for f in cls.schema()]
 IDS = [f"{ctype}.{f.name}" for ctype, f in KEYWORDS]

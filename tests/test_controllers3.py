@@ -29,11 +29,11 @@ from scipy.integrate import solve_ivp
 
 from opspace.control.config import BuildContext, check_impedance3
 from opspace.control.filtered_channel import FilteredTorqueChannel
-from opspace.errors import ScenarioError
-from opspace.impedance import ImpedanceModel, ideal_response
+from opspace.core.errors import ScenarioError
+from opspace.core.impedance import ImpedanceModel, ideal_response
+from opspace.core.torque_filter import F1
 from opspace.robots import load_robot
-from opspace.scenario import CATALOGUE, load_scenario
-from opspace.torque_filter import F1
+from opspace.sim.scenario import CATALOGUE, load_scenario
 
 ALPHA, BETA = 74.93, 72.9  # F1(s) = 74.93 / (s + 72.9), docs/equations.md §3.2
 H = 1e-5  # [s] step of the reference central differences

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from opspace.cli import main
+from opspace.cli.commands import main
 from opspace.control.config import (
     CONFIGS,
     JointSMCConfig,
@@ -16,9 +16,9 @@ from opspace.control.config import (
     PredictionParams,
     uses_delay_estimate,
 )
-from opspace.errors import ConfigError, ScenarioError
+from opspace.core.errors import ConfigError, ScenarioError
 from opspace.robots import load_robot
-from opspace.scenario import catalogue, load_scenario
+from opspace.sim.scenario import catalogue, load_scenario
 
 #: the command that used to run with prediction "none", the estimate doing nothing
 COMMAND = ["panda_smpc", "--set", "plant.delay=2", "--set", "controller.delay_estimate=2"]
@@ -143,7 +143,7 @@ def test_the_runtime_sets_the_estimate_only_where_it_is_used():
 
 
 def test_the_sweep_draws_the_estimate_only_where_it_is_used():
-    from opspace.sweep import draw_overrides
+    from opspace.studies.sweep import draw_overrides
 
     keys = lambda data: [x.split("=")[0] for x in draw_overrides(data, 3, set())]  # noqa: E731
     used = load_scenario("fig4_14_smpc_friction").data  # prediction euler

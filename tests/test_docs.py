@@ -45,7 +45,7 @@ def _subcommands() -> set[str]:
     for ``run``)."""
     import argparse
 
-    from opspace.cli import _parser
+    from opspace.cli.commands import _parser
 
     sub = next(a for a in _parser()._actions if isinstance(a, argparse._SubParsersAction))
     return set(sub.choices)

@@ -1,5 +1,5 @@
-"""The dynamics identification's parts (opspace.dynamics_id, opspace.excitation,
-opspace.identified_model), each against an independent reference: the plant's friction
+"""The dynamics identification's parts (opspace.studies.dynamics_id, opspace.studies.excitation,
+opspace.core.identified_model), each against an independent reference: the plant's friction
 model, Pinocchio's inverse dynamics and mass matrix, the planar arm's closed-form base
 parameters, exact recovery from noise-free data, the intervals' coverage over seeds."""
 
@@ -9,7 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from opspace.dynamics_id import (
+from opspace.core.errors import ScenarioError
+from opspace.core.identified_model import IdentifiedModel, read
+from opspace.robots import ROBOTS, load_robot
+from opspace.studies.dynamics_id import (
     DynamicsRegressor,
     base_parameters,
     consistency,
@@ -17,10 +20,12 @@ from opspace.dynamics_id import (
     estimate,
     pseudo_inertia,
 )
-from opspace.errors import ScenarioError
-from opspace.excitation import ExcitationLimits, FourierExcitation, design_excitation, violation
-from opspace.identified_model import IdentifiedModel, read
-from opspace.robots import ROBOTS, load_robot
+from opspace.studies.excitation import (
+    ExcitationLimits,
+    FourierExcitation,
+    design_excitation,
+    violation,
+)
 
 
 def _truth(name="yumi_left", armature=True):

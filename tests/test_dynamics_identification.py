@@ -1,4 +1,4 @@
-"""The identification procedure end to end (opspace.dynamics_study, `opspace
+"""The identification procedure end to end (opspace.studies.dynamics_study, `opspace
 identify-dynamics`): on the own plant the identified gravity torque is the truth's to 0.5 %
 (noise-free) and inside its interval (encoder noise), the model predicts the torque of a
 motion it never saw as well as the truth does, and the momentum observer on it reveals the
@@ -11,11 +11,11 @@ import json
 import numpy as np
 import pytest
 
-from opspace.cli import main
-from opspace.dynamics_study import LEVEL, identify_dynamics
-from opspace.identified_model import read
-from opspace.observer_study import step_run
-from opspace.scenario import load_scenario
+from opspace.cli.commands import main
+from opspace.core.identified_model import read
+from opspace.sim.scenario import load_scenario
+from opspace.studies.dynamics_study import LEVEL, identify_dynamics
+from opspace.studies.observer_study import step_run
 
 #: the issue's own bound on the identified gravity torque from noise-free data (RMS relative)
 GRAVITY_BOUND = 0.005

@@ -21,13 +21,13 @@ import time
 import numpy as np
 import pytest
 
-from opspace.errors import StepContractError
+from opspace.core.errors import StepContractError
+from opspace.core.measurement import Measurement
 from opspace.experiment.controller import STATE_INDEX
 from opspace.experiment.faults import FAULT_KINDS
 from opspace.experiment.state_machine import State
-from opspace.measurement import Measurement
-from opspace.scenario import load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import simulate
 
 Q_START = [0.0, 0.0, 0.0, 0.0, 0.0, math.pi / 2, 0.0]  # the scenario's q_start
 SHORT = ("experiment.impedance_time=0.3", "experiment.a_max=5.0", "experiment.j_max=50.0")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from opspace.cli import main
+from opspace.cli.commands import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,7 +52,7 @@ def test_the_extension_runs_with_the_pinocchio_it_was_built_against():
     naming the version to install."""
     import pinocchio
 
-    from opspace import native
+    from opspace.core import native
 
     if not native.AVAILABLE:
         pytest.skip("the extension is not built")

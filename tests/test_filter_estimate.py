@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from opspace.control.filter_estimate import FilterEstimate
+from opspace.core.torque_filter import F1, F2, TorqueFilter
 from opspace.plant.delay import DelayLine
-from opspace.torque_filter import F1, F2, TorqueFilter
 
 
 def _plant_channel(num, den, n, d, Ts, hold, cmds):

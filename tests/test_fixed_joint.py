@@ -19,11 +19,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from opspace.errors import ScenarioError
+from opspace.core.errors import ScenarioError
 from opspace.plant import Plant
 from opspace.robots import load_robot
-from opspace.scenario import load_scenario
-from opspace.simulate import run_scenario
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import run_scenario
 
 Ts = 1e-3
 FIXED = 5  # 0-based: yumi_left's joint 6, as in fig6_4_experiment

@@ -1,13 +1,13 @@
 """``fr3_impedance``: the Franka Research 3 under op-space SMPC keeps its commanded torque
-within what a real Franka accepts, and ``opspace.metrics.torque_steps`` that measures it."""
+within what a real Franka accepts, and ``opspace.sim.metrics.torque_steps`` that measures it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from opspace.metrics import TORQUE_STEP_MAX, torque_steps
-from opspace.simulate import run_scenario
+from opspace.sim.metrics import TORQUE_STEP_MAX, torque_steps
+from opspace.sim.simulate import run_scenario
 
 #: A real Franka aborts a motion (libfranka's controller_torque_discontinuity) when the
 #: commanded torque of any joint changes by more than 1 N m from one 1 ms period to the next

@@ -38,7 +38,6 @@ import pytest
 pytest.importorskip("franky", reason="franky-control (the Franka's protocol) not installed")
 pytest.importorskip("franky_sim", reason="franky-sim not installed")
 
-from opspace import franka_study as fs  # noqa: E402
 from opspace.runtime.franky_sim import FrankySim  # noqa: E402
 from opspace.runtime.realtime import PHASES  # noqa: E402
 from opspace.runtime.session import (  # noqa: E402
@@ -46,6 +45,7 @@ from opspace.runtime.session import (  # noqa: E402
     load_for_link,
     run_on_franka,
 )
+from opspace.studies import franka_study as fs  # noqa: E402
 
 #: wall-clock timing against a simulator in real time: run alone (tools/run_tests)
 pytestmark = pytest.mark.realtime

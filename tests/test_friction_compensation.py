@@ -1,11 +1,11 @@
 """The friction compensation law (opspace.control.friction_compensation) against closed forms
-and the belief's own friction model (opspace.friction)."""
+and the belief's own friction model (opspace.core.friction)."""
 
 import numpy as np
 import pytest
 
 from opspace.control.friction_compensation import FrictionCompensation, smooth_friction
-from opspace.friction import FrictionModel
+from opspace.core.friction import FrictionModel
 from opspace.robots import load_robot
 
 
@@ -75,7 +75,7 @@ def test_no_friction_model_adds_nothing_and_bad_arguments_are_refused(params):
 
 # -- in the controllers -------------------------------------------------------------------
 def test_the_scenario_default_is_the_thesis_compensation_at_the_predicted_velocity():
-    from opspace.scenario import load_scenario
+    from opspace.sim.scenario import load_scenario
 
     c = load_scenario("fig4_14_smpc_friction").build().controller
     assert c.friction_compensation.velocity == "model"
@@ -98,8 +98,8 @@ def test_the_scenario_default_is_the_thesis_compensation_at_the_predicted_veloci
     ("fig4_14_smpc_friction", ["controller.friction_band=0"], "controller.friction_band"),
 ])
 def test_bad_friction_settings_are_one_line_errors(name, overrides, field):
-    from opspace.errors import ScenarioError
-    from opspace.scenario import load_scenario
+    from opspace.core.errors import ScenarioError
+    from opspace.sim.scenario import load_scenario
 
     with pytest.raises(ScenarioError) as e:
         load_scenario(name, overrides).build()
@@ -113,7 +113,7 @@ def test_the_planned_velocity_compensation_does_not_chatter_where_the_predicted_
     velocity the compensation is a feed-forward. Bound: the wrist's share at least halved (the
     chatter is the compensation's own: without its feedback it must largely go), the run ok
     and its tracking no worse (measured over 3 s: 0.78 -> 0.12, 33 -> 20 mm)."""
-    from opspace.simulate import run_scenario
+    from opspace.sim.simulate import run_scenario
 
     runs = {v: run_scenario("fig4_14_smpc_friction", ["duration=1.5",
                                                       f"controller.friction_velocity='{v}'"]

@@ -1,4 +1,4 @@
-"""The compiled periods (``opspace.fused``, ``_native.run_periods``) against the per-period
+"""The compiled periods (``opspace.sim.fused``, ``_native.run_periods``) against the per-period
 Python loop, ``simulate(..., fused=False)``, the reference: on every scenario of the
 catalogue the two runs log the same numbers bit for bit (every array of the result but the
 measured times, its events and outcome) and leave the plant and the controller in the same
@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from opspace import fused, native
-from opspace.scenario import REFERENCE_SCENARIO, catalogue, load_scenario
-from opspace.simulate import simulate
+from opspace.core import native
+from opspace.sim import fused
+from opspace.sim.scenario import REFERENCE_SCENARIO, catalogue, load_scenario
+from opspace.sim.simulate import simulate
 
 DURATION = 0.25  # [s]: the default's start transient (its step-2 steps) is in it
 pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")

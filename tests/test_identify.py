@@ -1,6 +1,7 @@
-"""Impedance identification (:mod:`opspace.identify`, the run :mod:`opspace.impedance_study`)
-against independent references: the ideal impedance model's exact response, where the answer
-is known, and a controller run whose applied wrench is known, against the impedance asked."""
+"""Impedance identification (:mod:`opspace.sim.identify`, the run
+:mod:`opspace.studies.impedance_study`) against independent references: the ideal impedance
+model's exact response, where the answer is known, and a controller run whose applied wrench is
+known, against the impedance asked."""
 
 from __future__ import annotations
 
@@ -9,13 +10,13 @@ import json
 import numpy as np
 import pytest
 
-from opspace.cli_common import OneLineErrorParser
-from opspace.cli_identify import add_parser, cmd_identify
-from opspace.errors import OpspaceError
-from opspace.identify import StepExcitation, fit_axis
-from opspace.impedance import ImpedanceModel, ideal_response
-from opspace.impedance_study import identify
-from opspace.metrics import compute_metrics
+from opspace.cli.common import OneLineErrorParser
+from opspace.cli.identify import add_parser, cmd_identify
+from opspace.core.errors import OpspaceError
+from opspace.core.impedance import ImpedanceModel, ideal_response
+from opspace.sim.identify import StepExcitation, fit_axis
+from opspace.sim.metrics import compute_metrics
+from opspace.studies.impedance_study import identify
 
 # an impedance with three distinct coefficients (a swapped or mis-scaled one shows)
 M_, D_, K_, XD = 2.0, 15.0, 60.0, 0.3
@@ -112,7 +113,7 @@ def test_the_metric_fits_the_runs_own_wrench(uncertain_x):
 
 
 def test_no_metric_without_a_force():
-    from opspace.simulate import run_scenario
+    from opspace.sim.simulate import run_scenario
 
     res, _ = run_scenario("impedance_wrench", ["duration=0.05", "plant.wrench.value=0.0"])
     assert "identified_impedance" not in res.meta["metrics"]
@@ -185,7 +186,7 @@ def test_without_the_wrench_measured_the_smc_rejects_the_force():
 def test_a_run_too_short_for_the_fit_keeps_its_metrics():
     """13 steps of a 3rd-order run with a force: too few samples for its 5 coefficients; the
     fit is left out, the metrics (and the verdict) are there (once a ValueError lost them)."""
-    from opspace.simulate import run_scenario
+    from opspace.sim.simulate import run_scenario
 
     res, _ = run_scenario("fig5_13_smpc3", ["duration=0.013",
                                             "plant.wrench.value=[1.0, 0, 0, 0, 0, 0]"])
@@ -196,7 +197,7 @@ def test_a_run_too_short_for_the_fit_keeps_its_metrics():
 def test_a_failed_identification_run_is_kept_and_exits_1(tmp_path, capsys, monkeypatch):
     """A run that fails (here: made to report a divergence) is not bad input: its result is
     saved in OUT and the exit code is 1, with one line on stderr."""
-    import opspace.impedance_study as study
+    import opspace.studies.impedance_study as study
 
     real = study.simulate
 

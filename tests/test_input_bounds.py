@@ -17,10 +17,10 @@ import math
 import pytest
 import tomli_w
 
-from opspace.cli import _parser, main
+from opspace.cli.commands import _parser, main
 from opspace.control.registry import CONTROLLERS
-from opspace.scenario import SECTIONS, _drop_none, catalogue, load_raw, load_scenario
-from opspace.schema import MAX_DELAY_STEPS, MAX_STEPS, Field, N
+from opspace.core.schema import MAX_DELAY_STEPS, MAX_STEPS, Field, N
+from opspace.sim.scenario import SECTIONS, _drop_none, catalogue, load_raw, load_scenario
 
 BASE = "fig2_4a_id_exact"  # inverse dynamics, yumi_left, Ts = 1 ms: fast to build and run
 TINY = "0.002"  # two control steps
@@ -185,7 +185,7 @@ def test_huge_duration_and_controller_delay_are_refused_not_a_memory_error(capsy
 
 
 def test_controller_delay_minus_one_means_the_plants(capsys):
-    from opspace.scenario import load_scenario as ls
+    from opspace.sim.scenario import load_scenario as ls
 
     sc = ls("fig3_4_predictive_smc", ["plant.delay=3", "controller.delay_estimate=-1"])
     assert sc.build().controller.d == 3

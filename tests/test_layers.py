@@ -1,6 +1,6 @@
 """The package's import graph, read from its source (AST, nothing imported): the layers hold.
 
-Each module of ``src/opspace`` belongs to one layer, and a module imports only from its own
+Each layer is a subpackage of ``src/opspace``, and a module imports only from its own
 layer or from the layers below it:
 
     core -> control, plant -> experiment -> sim -> runtime -> studies -> cli
@@ -25,22 +25,12 @@ PACKAGE = SRC / "opspace"
 RANK = {"core": 0, "control": 1, "plant": 1, "experiment": 2, "sim": 3, "runtime": 4,
         "studies": 5, "cli": 6, "package": 7}
 
-# the top-level modules of each layer (subpackages map by their name, below)
-TOP_LEVEL = {
-    "core": {"errors", "rotations", "measurement", "schema", "progress", "collector", "native",
-             "_native", "model", "impedance", "identified_model", "friction",
-             "torque_filter"},
-    "sim": {"simulate", "result", "metrics", "verdict", "scenario", "scenarios", "fused",
-            "identify", "plots"},
-    "studies": {"claims", "sweep", "tune", "bandwidth", "contact_study", "observer_study",
-                "smooth_study", "franka_study", "dynamics_study", "dynamics_id", "excitation",
-                "replay", "impedance_study"},
-    "cli": {"cli", "cli_tune", "cli_identify", "cli_dynamics", "cli_common", "__main__"},
-}
-SUBPACKAGES = {"control": "control", "plant": "plant", "experiment": "experiment",
-               "runtime": "runtime", "robots": "core"}
-# modules of a subpackage that belong to another layer than their package
-OVERRIDES = {"opspace.runtime.cli_runtime": "cli"}
+# each layer is a subpackage (robots/: the robot descriptions, core); at the top only the
+# package itself, its ``__main__`` and the compiled extension
+SUBPACKAGES = {"core": "core", "robots": "core", "control": "control", "plant": "plant",
+               "experiment": "experiment", "sim": "sim", "runtime": "runtime",
+               "studies": "studies", "cli": "cli"}
+TOP_LEVEL = {"_native": "core", "__main__": "package"}
 
 
 def _modules() -> dict[str, tuple[pathlib.Path, bool]]:
@@ -60,17 +50,14 @@ MODULES = _modules()
 
 def layer_of(module: str) -> str:
     """The layer of a dotted module name; a module of no layer fails with its name."""
-    if module in OVERRIDES:
-        return OVERRIDES[module]
     parts = module.split(".")
     if len(parts) == 1:
         return "package"
     if parts[1] in SUBPACKAGES:
         return SUBPACKAGES[parts[1]]
-    for layer, names in TOP_LEVEL.items():
-        if parts[1] in names:
-            return layer
-    raise AssertionError(f"{module} belongs to no layer: add it to tests/test_layers.py")
+    if parts[1] in TOP_LEVEL:
+        return TOP_LEVEL[parts[1]]
+    raise AssertionError(f"{module} belongs to no layer: put it in a layer's subpackage")
 
 
 def _imports():
@@ -205,4 +192,5 @@ def test_the_circle_finder_finds_circles(graph, circles):
 def test_the_checks_read_real_imports():
     # the AST reader sees the package's own imports (a reader that saw none would pass all)
     assert len(IMPORTS) > 200
-    assert any(i == "opspace.simulate" and m.startswith("opspace.plant") for i, m, *_ in IMPORTS)
+    assert any(i == "opspace.sim.simulate" and m.startswith("opspace.plant")
+               for i, m, *_ in IMPORTS)

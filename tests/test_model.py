@@ -5,8 +5,8 @@ import pinocchio as pin
 import pytest
 from conftest import random_state
 
+from opspace.core.rotations import euler_rate_matrix, euler_zyx, rot_zyx
 from opspace.robots import planar2
-from opspace.rotations import euler_rate_matrix, euler_zyx, rot_zyx
 
 
 def test_planar2_closed_forms_through_robotmodel(planar, rng):
@@ -127,7 +127,7 @@ def test_inverse_kinematics_reaches_and_reports_unreachable(yumi):
 
 
 def test_bad_frame_names_the_known_frames(yumi):
-    from opspace.errors import ModelError
-    from opspace.model import RobotModel
+    from opspace.core.errors import ModelError
+    from opspace.core.model import RobotModel
     with pytest.raises(ModelError, match="no_such_frame"):
         RobotModel(yumi.model, "no_such_frame")

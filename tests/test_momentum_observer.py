@@ -11,7 +11,7 @@ import pytest
 from opspace.control.momentum_observer import MomentumObserver
 from opspace.plant.plant import Plant, Wrench
 from opspace.plant.robot_controller import default_gains
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 TS = 1e-3
 K_O = 50.0  # [1/s]: a 20 ms time constant

@@ -11,12 +11,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from opspace.errors import ModelError, ScenarioError
-from opspace.metrics import high_frequency_share
-from opspace.model import RobotModel
+from opspace.core.errors import ModelError, ScenarioError
+from opspace.core.model import RobotModel
 from opspace.robots import ROBOTS, external, load_robot, start_configuration
-from opspace.scenario import Scenario, load_scenario
-from opspace.simulate import run_scenario
+from opspace.sim.metrics import high_frequency_share
+from opspace.sim.scenario import Scenario, load_scenario
+from opspace.sim.simulate import run_scenario
 
 PLANAR2_URDF = Path(__file__).resolve().parents[1] / "src/opspace/robots/planar2.urdf"
 YUMI_URDF = Path(__file__).resolve().parents[1] / "src/opspace/robots/yumi_left.urdf"

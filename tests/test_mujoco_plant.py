@@ -9,7 +9,7 @@ give the same tracking metrics on both engines, within bounds stated with their 
 import numpy as np
 import pytest
 
-from opspace.errors import ScenarioError
+from opspace.core.errors import ScenarioError
 from opspace.plant import (
     NAMED_FILTERS,
     MujocoPlant,
@@ -19,8 +19,8 @@ from opspace.plant import (
     Wrench,
 )
 from opspace.robots import ROBOTS, load_robot
-from opspace.scenario import catalogue, load_scenario
-from opspace.simulate import run_scenario
+from opspace.sim.scenario import catalogue, load_scenario
+from opspace.sim.simulate import run_scenario
 
 pytest.importorskip("mujoco")
 

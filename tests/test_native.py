@@ -5,7 +5,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from opspace import native
+from opspace.core import native
 from opspace.robots import ROBOTS, load_robot
 
 

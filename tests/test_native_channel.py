@@ -9,10 +9,10 @@ import pickle
 import numpy as np
 import pytest
 
-from opspace import native
 from opspace.control.filtered_channel import FilteredTorqueChannel
+from opspace.core import native
+from opspace.core.torque_filter import F1
 from opspace.robots import load_robot
-from opspace.torque_filter import F1
 
 pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 

@@ -8,10 +8,10 @@ carries them apart."""
 import numpy as np
 import pytest
 
-from opspace import native
+from opspace.core import native
+from opspace.core.torque_filter import F1, F2
 from opspace.plant import Plant, TorqueFilter, Wrench
 from opspace.robots import load_robot
-from opspace.torque_filter import F1, F2
 
 
 class _Hold:

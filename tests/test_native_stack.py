@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from conftest import joint_limit_states
 
-from opspace import native
 from opspace.control.joint_limits import JointLimits
 from opspace.control.stack import TaskStack
 from opspace.control.tasks import ImpedanceTask, JointVelocityTask
+from opspace.core import native
 
 pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 

@@ -3,7 +3,7 @@
 default (every compiled path on: the op-space SMPC's whole step, the kinematics pass, the
 task stack's step 1, the joint-limit bounds, the filtered channel's step, and the stack's
 closed forms), the reference the same controller with every compiled path off
-(:func:`opspace.native.reference_path`: the Python code, whose closed forms
+(:func:`opspace.core.native.reference_path`: the Python code, whose closed forms
 ``tests/test_step_reference.py`` checks against SciPy's SVD solution and the QP chain).
 
 At every step of a scenario's run (closed loop, 150 periods) the controller is copied just
@@ -32,10 +32,10 @@ import threading
 import numpy as np
 import pytest
 
-from opspace import native
 from opspace.control.base import Controller
-from opspace.scenario import catalogue, load_scenario
-from opspace.simulate import simulate
+from opspace.core import native
+from opspace.sim.scenario import catalogue, load_scenario
+from opspace.sim.simulate import simulate
 
 STEPS = 150  # control periods per scenario, as tests/test_step_reference.py
 TOL = 1e-10  # the issue's bound: fast vs reference torques, on the exact layers' steps

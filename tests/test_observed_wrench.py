@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from opspace.control.observed_wrench import ObservedWrench
-from opspace.metrics import compute_metrics
-from opspace.scenario import load_scenario
-from opspace.simulate import run_scenario, simulate
-from opspace.verdict import assess
+from opspace.sim.metrics import compute_metrics
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import run_scenario, simulate
+from opspace.sim.verdict import assess
 
 # the force acts from 0.5 s; the impedance (M 1, D 40, K 200: slowest pole 6.1 1/s) has
 # settled to e^-6 of its step 1 s later

@@ -1,5 +1,5 @@
 """The impedance shaped with the observer's wrench (issue 11, item 2), against independent
-references: the phantom-force closed form (:func:`opspace.observer_study.phantom_stiffness`)
+references: the phantom-force closed form (:func:`opspace.studies.observer_study.phantom_stiffness`)
 against the momentum observer's own residual at rest; the stiffness a force step reveals on
 the default controller against the ideal impedance model's response to the same step."""
 
@@ -11,7 +11,8 @@ import pytest
 from opspace.control.momentum_observer import MomentumObserver
 from opspace.control.observed_wrench import ObservedWrench
 from opspace.control.opspace_smpc import OpSpaceSMPC
-from opspace.observer_study import (
+from opspace.sim.scenario import REFERENCE_SCENARIO, load_scenario
+from opspace.studies.observer_study import (
     CONDITIONS,
     STEP,
     STUDY_Q0,
@@ -22,7 +23,6 @@ from opspace.observer_study import (
     step_run,
     study_position,
 )
-from opspace.scenario import REFERENCE_SCENARIO, load_scenario
 
 TS = 1e-3
 

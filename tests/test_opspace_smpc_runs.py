@@ -6,7 +6,7 @@ from conftest import run_cached
 
 from opspace.control.qp import QP
 from opspace.plant import Measurement
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 run = run_cached
 

@@ -4,11 +4,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from opspace.core.torque_filter import F1, F2
 from opspace.plant import DelayLine, FrictionModel, Plant, TorqueFilter, Wrench
 from opspace.robots import YUMI_FRICTION, load_robot, planar2
-from opspace.scenario import load_scenario
-from opspace.simulate import simulate
-from opspace.torque_filter import F1, F2
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import simulate
 
 
 # -- torque filters -------------------------------------------------------------------------
@@ -323,7 +323,7 @@ def test_sensor_quantisation_difference_velocity_and_seeded_noise():
 def test_progress_prints_quarters_when_not_a_terminal():
     import io
 
-    from opspace.progress import Progress
+    from opspace.core.progress import Progress
 
     buf = io.StringIO()
     p = Progress(100, label="sim", after=0.0, stream=buf)

@@ -12,7 +12,7 @@ import pytest
 from opspace.plant import Plant
 from opspace.plant.mujoco_plant import mujoco_model
 from opspace.robots import ROBOTS, load_robot
-from opspace.scenario import TOP
+from opspace.sim.scenario import TOP
 
 mujoco = pytest.importorskip("mujoco")
 

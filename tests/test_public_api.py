@@ -21,7 +21,7 @@ import opspace
 #: dropped from or added to opspace.__all__ is a decision, not an accident)
 PUBLIC = {
     "load_robot": "opspace.robots", "ROBOTS": "opspace.robots",
-    "RobotModel": "opspace.model",
+    "RobotModel": "opspace.core.model",
     "Plant": "opspace.plant", "Wrench": "opspace.plant", "TorqueFilter": "opspace.plant",
     "MeasurementOptions": "opspace.plant", "Measurement": "opspace.plant",
     "InverseDynamicsController": "opspace.control.inverse_dynamics",
@@ -40,12 +40,12 @@ PUBLIC = {
     "JointLimitBounds": "opspace.control.constraints",
     "TaskStack": "opspace.control.stack", "JointLimits": "opspace.control.joint_limits",
     "make_switching": "opspace.control.switching",
-    "ImpedanceModel": "opspace.impedance",
-    "simulate": "opspace.simulate", "run_scenario": "opspace.simulate",
-    "Result": "opspace.result",
-    "load_scenario": "opspace.scenario", "Scenario": "opspace.scenario",
-    "compute_metrics": "opspace.metrics",
-    "assess": "opspace.verdict", "EXIT_CODES": "opspace.verdict",
+    "ImpedanceModel": "opspace.core.impedance",
+    "simulate": "opspace.sim.simulate", "run_scenario": "opspace.sim.simulate",
+    "Result": "opspace.sim.result",
+    "load_scenario": "opspace.sim.scenario", "Scenario": "opspace.sim.scenario",
+    "compute_metrics": "opspace.sim.metrics",
+    "assess": "opspace.sim.verdict", "EXIT_CODES": "opspace.sim.verdict",
 }
 
 
@@ -88,16 +88,15 @@ def test_version_and_unknown_names():
     assert {k for k in ns if not k.startswith("__")} | {"__version__"} == set(opspace.__all__)
 
 
-def test_simulate_stays_the_function_after_its_module_is_imported():
-    """``opspace.simulate`` is both a function and a submodule; importing the submodule
-    (``from opspace.simulate import run_scenario``, as the CLI does) must not replace the
-    function with the module."""
+def test_simulate_is_the_function_after_its_module_is_imported():
+    """``opspace.simulate`` is the function, also once its module ``opspace.sim.simulate``
+    is imported (as the command line does)."""
     code = textwrap.dedent("""
         import opspace, sys
-        from opspace.simulate import run_scenario
-        import opspace.cli
+        from opspace.sim.simulate import run_scenario
+        import opspace.cli.commands
         assert callable(opspace.simulate), opspace.simulate
-        assert opspace.simulate is sys.modules["opspace.simulate"].simulate
+        assert opspace.simulate is sys.modules["opspace.sim.simulate"].simulate
         from opspace import simulate
         assert simulate is opspace.simulate
     """)
@@ -110,7 +109,7 @@ def test_import_is_lazy_and_fast():
     the issue; the bound is 0.5 s, some 100x what it measures (~5 ms), so a loaded CI
     machine does not fail it while an eager import (> 1 s) does."""
     code = ("import sys, opspace; heavy = [m for m in ('numpy', 'scipy', 'pinocchio', "
-            "'opspace.model') if m in sys.modules]; print(','.join(heavy))")
+            "'opspace.core.model') if m in sys.modules]; print(','.join(heavy))")
     out = subprocess.run([sys.executable, "-X", "importtime", "-c", code],
                          capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

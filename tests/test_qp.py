@@ -30,7 +30,7 @@ from opspace.control.qp import (
     SafeQPSolver,
     get_solver,
 )
-from opspace.errors import QPError, UnknownNameError
+from opspace.core.errors import QPError, UnknownNameError
 
 NAMES = sorted(SOLVERS)
 #: finite termination: solving a well-posed problem is part of their contract

@@ -9,14 +9,14 @@ import time
 import numpy as np
 import pytest
 
-from opspace.measurement import Measurement
+from opspace.core.measurement import Measurement
 from opspace.runtime.realtime import (
     RuntimeLimits,
     RuntimeSupervisor,
     TaskErrorClip,
     TorqueLimiter,
 )
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +144,7 @@ def test_a_second_clip_on_the_same_controller_keeps_the_true_target(default_cont
 def test_task_error_clip_moves_a_rate_limited_controllers_goal_not_its_x_d():
     """With a target rate limiter the controller's x_d is the limiter's output: the clip
     sets the limiter's goal (set_target) and restores the controller's own target."""
-    from opspace.measurement import Measurement
+    from opspace.core.measurement import Measurement
 
     sc = load_scenario("smooth_target_jump")
     c = sc.build().controller

@@ -1,4 +1,4 @@
-"""The 3-D replay (opspace.replay): one self-contained HTML file, checked by its content.
+"""The 3-D replay (opspace.studies.replay): one self-contained HTML file, checked by its content.
 
 No headless browser is installed here (nor installable offline), so the file is decoded
 back (its msgpack meshcat commands) and compared with independent references: the
@@ -21,8 +21,10 @@ import pytest
 
 pytest.importorskip("meshcat")
 
-from opspace.errors import OpspaceError, UsageError  # noqa: E402
-from opspace.replay import (  # noqa: E402
+from opspace.core.errors import OpspaceError, UsageError  # noqa: E402
+from opspace.sim.result import Result  # noqa: E402
+from opspace.sim.simulate import run_scenario  # noqa: E402
+from opspace.studies.replay import (  # noqa: E402
     COMMANDS_ID,
     ReplayUnavailable,
     bundle_path,
@@ -30,8 +32,6 @@ from opspace.replay import (  # noqa: E402
     require_meshcat,
     write_replay,
 )
-from opspace.result import Result  # noqa: E402
-from opspace.simulate import run_scenario  # noqa: E402
 
 # float32 in the file: |x| < 2 m rounds to < 2^-23 * 2 m = 0.24 um; 1e-6 m leaves 4x margin
 TOL_POS = 1e-6
@@ -327,7 +327,7 @@ def test_page_scripts_run_under_node(wrench_run, tmp_path):
 
 
 def test_opspace_run_replay_writes_the_file(tmp_path):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     assert main(["run", "impedance_wrench", "--duration", "0.1", "--out", str(tmp_path),
                  "--quiet", "--no-plots", "--replay"]) == 0
@@ -351,7 +351,7 @@ def test_a_real_headless_browser_renders_the_replay(tmp_path):
     links' orange, which neither the sky, the grid nor the legend has)."""
     import matplotlib.image as mpimg
 
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     assert main(["run", "impedance_wrench", "--duration", "0.1", "--out", str(tmp_path),
                  "--quiet", "--no-plots", "--replay"]) == 0

@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 
-from opspace.impedance import ImpedanceModel, ideal_response
-from opspace.metrics import compute_metrics, high_frequency_share, total_variation_rate
-from opspace.result import Result
-from opspace.scenario import load_scenario
-from opspace.simulate import simulate
+from opspace.core.impedance import ImpedanceModel, ideal_response
+from opspace.sim.metrics import compute_metrics, high_frequency_share, total_variation_rate
+from opspace.sim.result import Result
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import simulate
 
 
 def test_ideal_response_matches_closed_form():

@@ -440,7 +440,7 @@ def test_hello_from_another_socket_does_not_take_the_session_over(clients):
 # --- the CLI ----------------------------------------------------------------------------
 
 def test_cli_serve_refuses_a_non_loopback_host(capsys):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     code = main(["serve", SCENARIO, "--host", "0.0.0.0", "--max-time", "1"])
     out, err = capsys.readouterr()

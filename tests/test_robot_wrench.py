@@ -9,13 +9,13 @@ import time
 
 import numpy as np
 
-from opspace import franka_study as fs
 from opspace.control.observed_wrench import ObservedWrench
-from opspace.measurement import Measurement
+from opspace.core.measurement import Measurement
 from opspace.runtime.driver import DriverState
 from opspace.runtime.realtime import RealtimeRunner, RuntimeLimits
-from opspace.scenario import load_scenario
-from opspace.simulate import run_scenario
+from opspace.sim.scenario import load_scenario
+from opspace.sim.simulate import run_scenario
+from opspace.studies import franka_study as fs
 
 ROBOT = ['plant.measurement.wrench="robot"']
 
@@ -119,7 +119,7 @@ def test_a_robot_error_ends_the_session_at_once_with_nothing_written_after_it():
 def test_a_scenario_of_another_robot_is_refused_for_a_franka():
     import pytest
 
-    from opspace.errors import ScenarioError
+    from opspace.core.errors import ScenarioError
     from opspace.runtime.session import load_for_link
 
     with pytest.raises(ScenarioError, match="robot.name = 'xarm7': a Franka runs"):

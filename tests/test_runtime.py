@@ -287,7 +287,7 @@ def test_ctrl_c_during_a_run_ends_in_the_safe_hold_and_keeps_the_log(tmp_path):
 
 
 def test_rt_bad_input_is_one_line(capsys):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     assert main(["rt", SCENARIO, "--rate", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -301,7 +301,7 @@ def test_rt_bad_input_is_one_line(capsys):
 
 
 def test_rt_against_a_server_that_is_not_there_is_one_line(capsys, tmp_path):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     assert main(["rt", SCENARIO, "--server", "127.0.0.1:9", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -331,7 +331,7 @@ def test_server_ignores_nothing_it_should_not():
     (["rt", SCENARIO, "--deadline", "nan"], "--deadline"),
 ])
 def test_serve_and_rt_bad_options_are_one_line(capsys, argv, field):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -339,7 +339,7 @@ def test_serve_and_rt_bad_options_are_one_line(capsys, argv, field):
 
 
 def test_rt_against_a_separately_started_server(tmp_path, capsys):
-    from opspace.cli import main
+    from opspace.cli.commands import main
 
     report = tmp_path / "server.json"
     cmd = [sys.executable, "-m", "opspace", "serve", SCENARIO, "--rate", str(RATE),

@@ -42,9 +42,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from opspace.measurement import Measurement
+from opspace.core.measurement import Measurement
 from opspace.runtime.realtime import RuntimeLimits, RuntimeSupervisor
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 #: wall-clock timing over a real link: run alone on the machine (tools/run_tests)
 pytestmark = pytest.mark.realtime

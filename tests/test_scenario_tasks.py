@@ -13,13 +13,13 @@ import pytest
 import tomli_w
 from conftest import run_cached
 
-from opspace.cli import main
+from opspace.cli.commands import main
 from opspace.control.config import OpSpaceSMPCConfig, config_from_section
 from opspace.control.tasks import TASKS, PostureTask
-from opspace.errors import ConfigError
-from opspace.metrics import tracking_error
+from opspace.core.errors import ConfigError
 from opspace.robots import load_robot
-from opspace.scenario import _drop_none, load_raw, load_scenario
+from opspace.sim.metrics import tracking_error
+from opspace.sim.scenario import _drop_none, load_raw, load_scenario
 
 BASE, POSTURE = "fig4_1_smpc_uncertain", "fig4_1_smpc_posture"
 

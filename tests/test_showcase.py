@@ -18,8 +18,8 @@ import pytest
 from conftest import tool_module
 from doc_numbers import agree
 
-from opspace.scenario import load_raw, load_scenario
-from opspace.sweep import run_draw, scalars
+from opspace.sim.scenario import load_raw, load_scenario
+from opspace.studies.sweep import run_draw, scalars
 
 ROOT = Path(__file__).resolve().parent.parent
 STORED = ROOT / "benchmarks" / "results" / "showcase" / "sweep.json"
@@ -55,7 +55,7 @@ def test_two_stored_draws_re_run_to_their_metrics(stored):
     sensitive to the last bits of another machine's arithmetic, so the bounds are those of
     the same run, not of the digits: the tracking error within 20 %, the held angle within
     50 %, the share of power above 10 Hz within 0.2."""
-    from opspace.sweep import make_study
+    from opspace.studies.sweep import make_study
 
     raw, src = load_raw("showcase")
     with (ROOT / "benchmarks" / "results" / "showcase" / "draws.csv").open() as fh:
@@ -81,7 +81,7 @@ def test_the_guide_shows_the_stored_study(stored):
 
 
 def test_the_guide_shows_the_default_run():
-    from opspace.claims import showcase
+    from opspace.studies.claims import showcase
 
     rep = _report()
     part = rep.between(rep.DOC.read_text(), rep.RUN_BEGIN, rep.RUN_END)

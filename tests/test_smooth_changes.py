@@ -1,7 +1,7 @@
 """Smooth gain and target changes: the interpolator and the limiter against
 closed forms, and runs against the ideal impedance model with the same K(t) and x_d(t).
 
-The runs come from ``opspace.smooth_study`` (docs/smooth-changes.md's numbers, printed by
+The runs come from ``opspace.studies.smooth_study`` (docs/smooth-changes.md's numbers, printed by
 ``tools/smooth_report.py``): K 200 -> 600 N/m while the arm moves, and a 0.3 m target jump
 (scenario ``smooth_target_jump``).
 """
@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from opspace import smooth_study as report
 from opspace.control.impedance_schedule import ImpedanceSchedule
 from opspace.control.target_limiter import TargetLimiter
-from opspace.errors import ConfigError, ScenarioError
-from opspace.scenario import Scenario, load_raw
+from opspace.core.errors import ConfigError, ScenarioError
+from opspace.sim.scenario import Scenario, load_raw
+from opspace.studies import smooth_study as report
 
 
 # -- the interpolator ---------------------------------------------------------------------
@@ -230,7 +230,7 @@ def test_set_target_keeps_the_surface_continuous():
     """A 1 cm target jump by set_target (no limiter): the surface S = M x' + int(D x') +
     int(K e) - int(h) + c does not jump (the form (4.3) would, by D dx_d = 0.4 N s); 0.04:
     a tenth of that."""
-    from opspace.simulate import simulate
+    from opspace.sim.simulate import simulate
 
     built = _scenario(target_v_max=None, target_a_max=None, x_d=None).build()
     ctrl, step = built.controller, built.controller.step
@@ -258,7 +258,7 @@ def test_without_changes_the_controller_takes_the_static_path():
     ctrl = built.controller
     assert not ctrl.configured_varying
     assert "imp_K" not in ctrl.signal_shapes()
-    from opspace.simulate import simulate
+    from opspace.sim.simulate import simulate
 
     simulate(built.plant, ctrl, 0.02)
     assert ctrl.impedance_history() is None
@@ -300,7 +300,7 @@ def test_scenario_schedule_is_the_step_api():
     rounding (the scheduled controller runs the integral surface from the start, the other
     switches to it at the set_target; 1e-6 N m: rounding, far below the torques' own
     steps)."""
-    from opspace.simulate import simulate
+    from opspace.sim.simulate import simulate
 
     runs = {}
     for how in ("schedule", "api"):
@@ -329,7 +329,7 @@ def test_scenario_schedule_is_the_step_api():
 
 # -- the history and the reset (review findings) -------------------------------------------
 def test_the_history_is_found_behind_wrappers():
-    from opspace.simulate import impedance_history
+    from opspace.sim.simulate import impedance_history
 
     class Inner:
         def impedance_history(self):
@@ -344,7 +344,7 @@ def test_the_history_is_found_behind_wrappers():
 
 
 def _stepped(name: str, steps: int, each=None):
-    from opspace.measurement import Measurement
+    from opspace.core.measurement import Measurement
 
     sc = Scenario(load_raw(name)[0])
     c = sc.build().controller
@@ -370,7 +370,7 @@ def test_re_setting_the_same_target_every_period_does_not_grow_the_history():
 
 
 def test_a_pending_set_target_is_taken_at_a_reset():
-    from opspace.measurement import Measurement
+    from opspace.core.measurement import Measurement
 
     c, q = _stepped("impedance_wrench", 3)
     goal = np.array(c.x_d, dtype=float) + [0.01, 0.0, 0.0]

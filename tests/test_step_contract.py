@@ -1,12 +1,12 @@
 """The controller step contract outside the simulator (issue 8, item 3).
 
 ``controller.reset(meas)`` then ``controller.step(meas) -> tau`` with time-stamped
-:class:`opspace.measurement.Measurement` s: a step before any reset and a time stamp that does
+:class:`opspace.core.measurement.Measurement` s: a step before any reset and a time stamp that does
 not increase are one-line :class:`StepContractError` s; the integrals over time use the
 measured intervals between stamps (so a jittered control period is integrated over its true
 length); stamps ``k Ts`` give bit-for-bit the torques of integrating with ``Ts``; the event
 list is a bounded ring buffer. The closed loops here are plain Python loops against
-:class:`opspace.plant.Plant`, not :func:`opspace.simulate.simulate`.
+:class:`opspace.plant.Plant`, not :func:`opspace.sim.simulate.simulate`.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from opspace.control.config import (
     OpSpaceSMPCConfig,
 )
 from opspace.control.switching import SuperTwisting
-from opspace.errors import OpspaceError, StepContractError
-from opspace.impedance import ideal_response
-from opspace.measurement import Measurement
+from opspace.core.errors import OpspaceError, StepContractError
+from opspace.core.impedance import ideal_response
+from opspace.core.measurement import Measurement
 from opspace.plant import Plant, Wrench
 from opspace.robots import load_robot
-from opspace.scenario import load_scenario
+from opspace.sim.scenario import load_scenario
 
 TS = 0.001
 Q0_OP = np.array([0.0, -0.8, 0.0, 0.9, 0.0, 0.0, 0.0])  # the impedance_wrench start pose
@@ -304,7 +304,7 @@ print(arm.position(q) - arm.position(q0))            # K^-1 h = (0.02, -0.01, 0.
 
 def test_the_docs_example_runs_and_shapes_the_impedance(capsys):
     """docs/api.md's example (a controller built in Python, driven by a plain loop with no
-    opspace plant and no opspace.simulate: Pinocchio's forward dynamics, jittered control
+    opspace plant and no opspace.sim.simulate: Pinocchio's forward dynamics, jittered control
     periods of 0.8-1.2 ms) runs as written and displaces the flange by ``K^-1 h`` (rtol 1e-4:
     at rest the integral terms make ``K (x - x_d) = h`` exact; the rest is the decayed
     transient). The guide must show exactly this code."""

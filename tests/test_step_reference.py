@@ -47,8 +47,8 @@ from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
 
 from opspace.control.opspace_smpc import OpSpaceSMPC
 from opspace.control.stack import TaskStack
-from opspace.scenario import catalogue, load_scenario
-from opspace.simulate import simulate
+from opspace.sim.scenario import catalogue, load_scenario
+from opspace.sim.simulate import simulate
 
 
 @pytest.fixture(autouse=True)

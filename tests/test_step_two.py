@@ -53,7 +53,7 @@ def test_step_two_is_the_exact_optimum(native):
     closed form, where it answers, is the exact optimum with its active set certified by
     KKT, to 1e-10 relative to max(1, |v|); it answers on half of them and holds bounds
     active on many (coverage, not a claim)."""
-    from opspace import native as nat
+    from opspace.core import native as nat
     if native and not nat.AVAILABLE:
         pytest.skip("the extension is not built")
     st, rng = _stack(native), np.random.default_rng(17)

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from opspace import cli
-from opspace.sweep import DISTRIBUTIONS, draw_overrides
+from opspace.cli import commands as cli
+from opspace.studies.sweep import DISTRIBUTIONS, draw_overrides
 
 pytest.importorskip("distributed")
 
@@ -99,7 +99,7 @@ def test_process_pool_fallback_without_dask(reference, tmp_path, monkeypatch, ca
 
 
 def test_draws_are_seeded_and_stated():
-    from opspace.scenario import load_scenario
+    from opspace.sim.scenario import load_scenario
 
     data = load_scenario("fig4_14_smpc_friction").data  # delay 2, friction on and scaled
     a, b = draw_overrides(data, 3, set()), draw_overrides(data, 3, set())
@@ -145,7 +145,7 @@ def test_bad_scenario_and_foreign_folder_exit_2(reference, capsys):
 @pytest.mark.parametrize("opt", ["--draws", "--seed", "--workers", "--duration"])
 def test_every_numeric_sweep_option(opt, text, tmp_path, capsys):
     """Like tests/test_input_bounds.py's check of every numeric option of `run`; sweep's
-    are checked by opspace.sweep (integers for draws, seed, workers)."""
+    are checked by opspace.studies.sweep (integers for draws, seed, workers)."""
     argv = ["sweep", SCEN, "--out", str(tmp_path / "x"), "--quiet", "--no-plots",
             f"{opt}={text}"]
     if opt != "--draws":

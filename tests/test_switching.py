@@ -10,7 +10,7 @@ from opspace.control.switching import (
     SuperTwisting,
     make_switching,
 )
-from opspace.errors import UnknownNameError
+from opspace.core.errors import UnknownNameError
 
 S = np.array([-1.0, -0.1, 0.0, 0.05, 0.3, 2.0])
 

@@ -27,9 +27,9 @@ import pinocchio as pin
 import pytest
 
 from opspace.control.registry import CONTROLLERS
-from opspace.model import RobotModel
+from opspace.core.model import RobotModel
 from opspace.robots import ROBOTS
-from opspace.scenario import Scenario, load_scenario
+from opspace.sim.scenario import Scenario, load_scenario
 
 #: a small scenario per controller type, chosen to make the belief use as much of the model
 #: as the type can: true friction with a scaled friction belief and friction compensation,
@@ -207,7 +207,7 @@ def _assert_poisoned(model: RobotModel, q: np.ndarray) -> None:
 
 def _closed_loop(built):
     """A fixed sequence of measurements and torques: ``STEPS`` steps of the built closed
-    loop, started as :func:`opspace.simulate.simulate` starts it. Also the plant's motion:
+    loop, started as :func:`opspace.sim.simulate.simulate` starts it. Also the plant's motion:
     (q, qd, tau_m) after each step."""
     plant, ctrl = built.plant, built.controller
     plant.reset()

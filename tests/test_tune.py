@@ -7,12 +7,12 @@ import math
 
 import pytest
 
-from opspace import cli
-from opspace.cli_tune import main as tune_main
+from opspace.cli import commands as cli
+from opspace.cli.tune import main as tune_main
 from opspace.control.switching import SWITCHING_NAMES
-from opspace.scenario import load_raw, load_scenario
-from opspace.sweep import draw_overrides, run_draw
-from opspace.tune import (
+from opspace.sim.scenario import load_raw, load_scenario
+from opspace.studies.sweep import draw_overrides, run_draw
+from opspace.studies.tune import (
     _SWITCHING_SPACE,
     CAPS,
     DEFAULT_WEIGHTS,
@@ -207,7 +207,7 @@ def test_engine_gives_the_serial_cost(tmp_path):
 def test_interrupted_study_continues(tmp_path, monkeypatch, capsys):
     """Ctrl-C inside a trial: exit 130, the complete trials are kept (the interrupted one
     is marked failed) and the same command continues the study."""
-    from opspace import sweep
+    from opspace.studies import sweep
 
     real, calls = sweep.run_draw, []
 
@@ -233,7 +233,7 @@ def test_an_engine_failure_leaves_outputs_of_the_stored_trials(tmp_path, monkeyp
     """The engine fails in the second trial: exit 1 with a one-line error, and tune.json /
     best.toml describe the stored study (the first, complete trial), not an earlier call's;
     the same command then continues."""
-    from opspace import sweep, tune
+    from opspace.studies import sweep, tune
 
     real, calls = tune.evaluate, []
 
@@ -264,7 +264,7 @@ def test_joint_indexed_gains_set_only_their_joints(tmp_path):
     trial's overrides are one W vector with each entry's joints replaced (the others kept
     from the scenario), the baseline is the scenario's own value per group, and the run
     gets exactly that vector."""
-    from opspace.tune import gain_overrides, make_tuning
+    from opspace.studies.tune import gain_overrides, make_tuning
 
     space = _space(tmp_path, '[space]\n"W[5,6,7]" = {low = 10.0, high = 3000.0, log = true}\n'
                              '"u_g" = {low = 0.5, high = 5.0}\n')[1]
@@ -278,7 +278,7 @@ def test_joint_indexed_gains_set_only_their_joints(tmp_path):
     assert sc.data["controller"]["W"] == [2.0, 2.0, 2.0, 2.0, 300.0, 300.0, 300.0]
     # two groups of one field, the scenario's per-joint vector as the rest
     c = {"W": [10.0, 15.0, 15.0, 5.0, 5.0, 5.0, 5.0]}
-    from opspace.tune import Param
+    from opspace.studies.tune import Param
     sp = (Param("W[1,2]", 1.0, 50.0), Param("W[7]", 1.0, 50.0))
     assert gain_overrides(sp, {"W[1,2]": 20.0, "W[7]": 40.0}, c, 7) == [
         "controller.W=[20.0, 20.0, 15.0, 5.0, 5.0, 5.0, 40.0]"]

@@ -1,13 +1,13 @@
-"""The run verdict (opspace.verdict): each verdict from what happened, the most severe wins,
+"""The run verdict (opspace.sim.verdict): each verdict from what happened, the most severe wins,
 the lost-control command of issue 7 is not `ok`, the default scenario is."""
 
 import numpy as np
 import pytest
 from conftest import run_cached
 
-from opspace import verdict as V
-from opspace.metrics import compute_metrics
-from opspace.result import Result
+from opspace.sim import verdict as V
+from opspace.sim.metrics import compute_metrics
+from opspace.sim.result import Result
 
 
 def fake(K=100, n=3, events=(), q=None, err=0.0, coordinate="task", constraints=None):
@@ -121,7 +121,7 @@ def test_the_lost_control_command_is_not_ok():
 
 
 def test_the_default_scenario_is_ok():
-    from opspace.scenario import DEFAULT_SCENARIO
+    from opspace.sim.scenario import DEFAULT_SCENARIO
 
     _, m, _ = run_cached(DEFAULT_SCENARIO)
     assert m["verdict"]["verdict"] == "ok", m["verdict"]

@@ -5,7 +5,7 @@
     .venv/bin/python tools/bandwidth_report.py --cutoffs 5 50 500 --duration 1 \\
         --controllers smpc_ignore smpc_fl
 
-Every number comes from :func:`opspace.bandwidth.bandwidth_sweep` (the function
+Every number comes from :func:`opspace.studies.bandwidth.bandwidth_sweep` (the function
 ``tests/test_bandwidth.py`` asserts on); ``--from-json`` re-prints a saved sweep without
 running it.
 """
@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from opspace.bandwidth import (
+from opspace.studies.bandwidth import (
     CONTROLLERS,
     DEFAULT_CUTOFFS,
     DEFAULT_DURATION,
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     print(table(rows))
     print()
     print(f"lost: verdict not ok, or rms impedance error >= {RMS_LOST:g} m "
-          "(see opspace.bandwidth.RMS_LOST)")
+          "(see opspace.studies.bandwidth.RMS_LOST)")
     for k, c in lowest_holding_cutoff(rows).items():
         print(f"  {k}: " + ("loses the impedance at every cutoff up to the highest"
                             if c is None else f"holds from {c:g} rad/s on"))

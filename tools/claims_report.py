@@ -3,7 +3,7 @@
     .venv/bin/python tools/claims_report.py               # table + checks
     .venv/bin/python tools/claims_report.py --write-docs  # also replace the table in docs/claims.md
 
-Every number comes from :mod:`opspace.claims`, the same functions ``tests/test_claims.py``
+Every number comes from :mod:`opspace.studies.claims`, the same functions ``tests/test_claims.py``
 asserts on; ``tests/test_claims.py::test_docs_claims_table_matches_the_report`` fails when
 the guide's table and this report disagree beyond rounding.
 """
@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from opspace.claims import CLAIMS, table
+from opspace.studies.claims import CLAIMS, table
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the tools' shared helpers
 import doc_blocks  # noqa: E402

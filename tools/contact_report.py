@@ -1,7 +1,8 @@
 """The contact study's numbers and plots for docs/forces-and-contact.md.
 
-Runs :func:`opspace.contact_study.wall_press`, :func:`~opspace.contact_study.wiping` and
-:func:`~opspace.contact_study.collision_detection` on the catalogue's contact scenarios (the
+Runs :func:`opspace.studies.contact_study.wall_press`,
+:func:`~opspace.studies.contact_study.wiping` and
+:func:`~opspace.studies.contact_study.collision_detection` on the catalogue's contact scenarios (the
 functions ``tests/test_contact.py`` asserts on), plus variants: the thesis's hard plant
 conditions (2-step delay with prediction, joint friction with a 5% model error), the
 thesis's impedance mass M = 1 kg, and the contact parameters this project did not choose
@@ -27,8 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from opspace import contact_study as cs  # noqa: E402
 from opspace.plant import contact as contact_params  # noqa: E402
+from opspace.studies import contact_study as cs  # noqa: E402
 
 HARD = ["plant.delay=2", 'controller.prediction="euler"', "plant.friction=true",
         'model.friction="scaled"', "model.friction_scale=0.95",

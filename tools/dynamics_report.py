@@ -1,8 +1,8 @@
 """The tables of docs/dynamics-identification.md: `opspace identify-dynamics` on the YuMi's
 left arm (noise-free and with encoder noise) and on the Panda, on the own plant, and the
 momentum observer's revealed stiffness on the prior's model and on the identified one, by
-:func:`opspace.dynamics_study.identify_dynamics` and
-:func:`opspace.observer_study.step_run` (the functions tests/test_dynamics_identification.py
+:func:`opspace.studies.dynamics_study.identify_dynamics` and
+:func:`opspace.studies.observer_study.step_run` (the functions tests/test_dynamics_identification.py
 asserts on).
 
 Writes ``benchmarks/results/dynamics_id.json`` and the guide's block between
@@ -29,8 +29,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import doc_blocks  # noqa: E402
 
-from opspace.dynamics_study import LEVEL, identify_dynamics  # noqa: E402
-from opspace.observer_study import step_run  # noqa: E402
+from opspace.studies.dynamics_study import LEVEL, identify_dynamics  # noqa: E402
+from opspace.studies.observer_study import step_run  # noqa: E402
 
 BLOCK = "dynamics-id"
 BEGIN, END = doc_blocks.markers(BLOCK)

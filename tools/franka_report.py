@@ -1,7 +1,7 @@
 """The Franka table of docs/runtime.md: opspace's SMPC (``fr3_impedance``) beside franka_ros's
 Cartesian impedance law (``fr3_cartesian_impedance``) on the FR3, against franky-sim through
 the Franka driver and simulated (the own plant, and under the thesis's conditions), by
-:mod:`opspace.franka_study` (the functions ``tests/test_franka_sim.py`` asserts on).
+:mod:`opspace.studies.franka_study` (the functions ``tests/test_franka_sim.py`` asserts on).
 
 Writes ``benchmarks/results/franka.json`` and the guide's block between
 ``<!-- franka-table:begin -->`` and ``<!-- franka-table:end -->``.
@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import doc_blocks  # noqa: E402
 
-from opspace import franka_study as fs  # noqa: E402
 from opspace.runtime.franky_sim import FrankySim  # noqa: E402
+from opspace.studies import franka_study as fs  # noqa: E402
 
 BLOCK = "franka-table"
 BEGIN, END = doc_blocks.markers(BLOCK)

@@ -1,6 +1,7 @@
 """The identification numbers of docs/impedance-identification.md:
-``opspace.impedance_study.identify`` on the reference scenario and on impedance_wrench, with the
-wrench measured and not (the controller then rejects the force as a disturbance).
+``opspace.studies.impedance_study.identify`` on the reference scenario and on
+impedance_wrench, with the wrench measured and not (the controller then rejects the force
+as a disturbance).
 
     .venv/bin/python tools/identify_report.py [--only LABEL ...]
 
@@ -15,9 +16,9 @@ import json
 import time
 from pathlib import Path
 
-from opspace.cli_identify import table
-from opspace.identify import plot
-from opspace.impedance_study import identify
+from opspace.cli.identify import table
+from opspace.sim.identify import plot
+from opspace.studies.impedance_study import identify
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "identify.json"

@@ -7,8 +7,8 @@ observer_stiffness.png``.
     .venv/bin/python tools/observer_report.py --conditions exact model_error --wrenches observer
     .venv/bin/python tools/observer_report.py --from-json benchmarks/results/observer.json
 
-Every number comes from :func:`opspace.observer_study.observer_study` (the runs
-``tests/test_observer_study.py`` asserts on) and :func:`opspace.observer_study.
+Every number comes from :func:`opspace.studies.observer_study.observer_study` (the runs
+``tests/test_observer_study.py`` asserts on) and :func:`opspace.studies.observer_study.
 phantom_stiffness` (the closed form).
 """
 
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from opspace.observer_study import (
+from opspace.studies.observer_study import (
     CONDITIONS,
     DURATION,
     STEP,
@@ -41,7 +41,7 @@ COLORS = {"observer": "tab:orange", "observer_f1": "tab:red", "exact": "tab:blue
 
 def closed_form() -> dict:
     """``K_ph`` [N/m] (3, 3) of the default's model error at the study pose."""
-    from opspace.scenario import REFERENCE_SCENARIO, load_scenario
+    from opspace.sim.scenario import REFERENCE_SCENARIO, load_scenario
 
     b = load_scenario(REFERENCE_SCENARIO, overrides("model_error", "observer")).build()
     K_ph = phantom_stiffness(b.truth, b.belief, np.asarray(STUDY_Q0))

@@ -4,7 +4,7 @@
     .venv/bin/python tools/showcase_report.py --write-docs  # also the guide's parts
     .venv/bin/python tools/showcase_report.py --docs-only   # the guide's parts from the stored
 
-Runs ``opspace sweep showcase --draws 200 --workers 2`` (:func:`opspace.sweep.run_study`,
+Runs ``opspace sweep showcase --draws 200 --workers 2`` (:func:`opspace.studies.sweep.run_study`,
 what ``tests/test_sweep.py`` asserts on; the study resumes in ``--out`` if interrupted) and
 ``opspace run showcase`` (the default run's plots), then stores what the guide shows:
 ``benchmarks/results/showcase/sweep.json`` and ``draws.csv`` (the study) and
@@ -54,8 +54,8 @@ RUN_PLOTS = {"errors.png": "showcase_errors.png", "torques.png": "showcase_torqu
 
 def wrist_row(draws: list[dict]) -> dict:
     """The summary row of :data:`WRIST_HF` over the stored draws (the sweep's rows' form)."""
-    from opspace.claims import WRIST
-    from opspace.sweep import metric_row
+    from opspace.studies.claims import WRIST
+    from opspace.studies.sweep import metric_row
 
     return metric_row(WRIST_HF[1], [
         max(float(d["metrics"]["chattering"]["hf_share"][j - 1]) for j in WRIST)
@@ -64,7 +64,7 @@ def wrist_row(draws: list[dict]) -> dict:
 
 def mc_table(summary: dict) -> str:
     """The guide's Monte-Carlo part: the percentiles' table and the targets' lines."""
-    from opspace.sweep import markdown_table
+    from opspace.studies.sweep import markdown_table
 
     summary = {**summary, "metrics": {**summary["metrics"], **summary["extra_metrics"]}}
     p95 = summary["metrics"]["tracking_max_abs"]["p95"]
@@ -86,15 +86,16 @@ def mc_table(summary: dict) -> str:
 
 
 def run_part(claim) -> str:
-    """The guide's lines of the default run: claim S's text (:func:`opspace.claims.showcase`)."""
+    """The guide's lines of the default run: claim S's text
+    (:func:`opspace.studies.claims.showcase`)."""
     return claim.text + "."
 
 
 def run_and_store(a) -> dict:
     """Run the default run's plots and the study (resumed in ``a.out``); store them."""
-    from opspace.plots import plot_result
-    from opspace.simulate import run_scenario
-    from opspace.sweep import format_table, make_study, run_study
+    from opspace.sim.plots import plot_result
+    from opspace.sim.simulate import run_scenario
+    from opspace.studies.sweep import format_table, make_study, run_study
 
     run_dir = ROOT / "runs" / "showcase"
     res, _ = run_scenario("showcase", [])
@@ -134,7 +135,7 @@ def main(argv=None) -> int:
               else run_and_store(a))
     part = mc_table(stored)
     print(part)
-    from opspace.claims import showcase
+    from opspace.studies.claims import showcase
 
     run_text = run_part(showcase())
     print(run_text)

@@ -2,12 +2,13 @@
 
     .venv/bin/python tools/smooth_report.py            # about 10 s of simulated runs
 
-The runs are :mod:`opspace.smooth_study`'s (what ``tests/test_smooth_changes.py`` asserts on).
+The runs are :mod:`opspace.studies.smooth_study`'s (what ``tests/test_smooth_changes.py``
+asserts on).
 """
 
 from __future__ import annotations
 
-from opspace.smooth_study import (
+from opspace.studies.smooth_study import (
     K_NEW,
     MODES,
     T_CHANGE,

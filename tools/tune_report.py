@@ -3,8 +3,9 @@
     .venv/bin/python tools/tune_report.py            # fig4_14_smpc_friction, 20 x 4 x 1.5 s
     .venv/bin/python tools/tune_report.py --trials 10 --draws 2 --duration 1
 
-Every number comes from :func:`opspace.tune.run_tuning` and :func:`opspace.tune.evaluate`
-(what ``tests/test_tune.py`` asserts on; ``opspace tune`` runs the same). Besides the study,
+Every number comes from :func:`opspace.studies.tune.run_tuning` and
+:func:`opspace.studies.tune.evaluate` (what ``tests/test_tune.py`` asserts on;
+``opspace tune`` runs the same). Besides the study,
 the best gains and the scenario's own are run on ``--holdout`` fresh draws (seeds the study
 never saw), so the report says whether the tuned gains beat the scenario's beyond the draws
 they were tuned on; and one trial's draws run once on the sweep's Dask engine
@@ -21,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from opspace.tune import evaluate, format_summary, make_tuning, run_tuning
+from opspace.studies.tune import evaluate, format_summary, make_tuning, run_tuning
 
 
 def main(argv=None) -> int:
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
                                               f"{rows['scenario_gains']['cost']:.4g}"
                                               if "scenario_gains" in rows else ""))
     if a.engine_workers:
-        from opspace.sweep import DrawEngine
+        from opspace.studies.sweep import DrawEngine
 
         serial = evaluate(tn, best)  # the same trial serially, just before, for the timing
         with DrawEngine(a.engine_workers, None) as eng:

@@ -11,7 +11,7 @@ using namespace opspace_native;
 
 void bind_loop(nb::module_ &m) {
   m.def("run_periods", &run_periods,
-        "simulate._loop's periods k0 .. k1 - 1 compiled (loop_core.hpp; opspace.fused): "
+        "simulate._loop's periods k0 .. k1 - 1 compiled (loop_core.hpp; opspace.sim.fused): "
         "(periods done, stop code, ROS34PW2 steps redone, the plant's step count, the "
         "controller's last stamp and interval). Stop codes: 0 all done, 1 the controller "
         "needs its Python step, 2 the plant is not quiet (neither period begun), 3 a "

@@ -1,5 +1,5 @@
 // A fixed-base chain of 1-DOF joints as a Pinocchio model, rebuilt joint by joint from the
-// Python model's data (opspace.native.dynamics_arguments): the same joint types, placements,
+// Python model's data (opspace.core.native.dynamics_arguments): the same joint types, placements,
 // inertias, armature and gravity, so Pinocchio's C++ algorithms (header-only templates, no
 // library linked) run on the model the Python side loaded from its URDF.
 #pragma once
@@ -37,7 +37,7 @@ inline pinocchio::JointModel joint_of(const std::string &kind, const Eigen::Vect
                               "or prismatic joints only");
 }
 
-/// The Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation (opspace.rotations.euler_zyx).
+/// The Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation (opspace.core.rotations.euler_zyx).
 inline Eigen::Vector3d euler_zyx(const Eigen::Matrix3d &Rr) {
   const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
   return Eigen::Vector3d(std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0)));
@@ -144,7 +144,7 @@ struct Dynamics {
   }
 
   /// RobotModel.kinematics whole: the library pass (kinematics above), then the Z-Y-X Euler
-  /// angles of ``Rref^T R`` and their maps, in the formulas of opspace.rotations:
+  /// angles of ``Rref^T R`` and their maps, in the formulas of opspace.core.rotations:
   /// theta (3,), E (3, 3) with omega = E theta', JA = E^-1 Rref^T J_omega (3, n) and
   /// JdA qd = E^-1 Rref^T (Jd qd)_omega - E^-1 Ed theta' (3,).
   void task_kinematics(const Eigen::Ref<const Vec> &q, const Eigen::Ref<const Vec> &v,
@@ -183,7 +183,7 @@ struct Dynamics {
   }
 
   /// RobotModel.pose: the frame's position [m] and the Z-Y-X Euler angles [rad] of
-  /// ``Rref^T R`` (opspace.rotations.euler_zyx) into ``x`` (6,).
+  /// ``Rref^T R`` (opspace.core.rotations.euler_zyx) into ``x`` (6,).
   void pose(const Eigen::Ref<const Vec> &q, const Eigen::Ref<const RowMat3> &Rref,
             Eigen::Ref<Eigen::Matrix<double, 6, 1>> x) {
     Eigen::Vector3d p;

@@ -1,5 +1,5 @@
-// The simulation loop's period, compiled (opspace.simulate._loop on its fused path,
-// opspace.fused): for each period, the ideal sensor's reading (the true q, qd and, with a
+// The simulation loop's period, compiled (opspace.sim.simulate._loop on its fused path,
+// opspace.sim.fused): for each period, the ideal sensor's reading (the true q, qd and, with a
 // wrench sensor, the zero wrench), Controller.step's measured interval, the op-space SMPC's
 // compiled step (smpc_core.hpp) with OpSpaceSMPC._step_compiled's bookkeeping of the state,
 // the log row, the torque channel's delay line (DelayLine.push) and the plant's quiet period

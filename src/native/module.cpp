@@ -1,5 +1,5 @@
 // opspace._native: the compiled parts of opspace (nanobind). The Python modules that use
-// them (opspace.native) hold the reference implementations the tests compare against.
+// them (opspace.core.native) hold the reference implementations the tests compare against.
 #include <nanobind/nanobind.h>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/stl/string.h>

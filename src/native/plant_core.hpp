@@ -24,7 +24,7 @@ struct Tableau {
 /// np.sign of a float: -1, 0 (of its sign) or 1; NaN stays NaN.
 inline double np_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : v); }
 
-/// Joint friction, eq. (4.20), per joint (opspace.friction.FrictionModel).
+/// Joint friction, eq. (4.20), per joint (opspace.core.friction.FrictionModel).
 struct Friction {
   Vec qd_th, band_slope, tc, dts, kv, eta, q0, neg_a, dslope;  // dslope = -(ts - tc) a
 
@@ -62,7 +62,7 @@ struct Friction {
 };
 
 /// The torque filter's exact zero-order-hold step and its output at fractions of a sub-step
-/// (opspace.torque_filter.TorqueFilter, opspace.plant.plant._FilterNodes).
+/// (opspace.core.torque_filter.TorqueFilter, opspace.plant.plant._FilterNodes).
 struct FilterChannel {
   int order = 0;            // 0: no filter
   Mat Ad;                   // (order, order)

@@ -29,17 +29,21 @@ The public API is the names in ``__all__``, all available as ``opspace.NAME``:
   verdict).
 
 Each name is imported from its module on first use, so ``import opspace`` (which the
-command line does) loads none of NumPy, SciPy or Pinocchio. ``opspace.simulate`` is always
-the function, also after the submodule of the same name is imported; import from the
-submodule by its dotted name (``from opspace.simulate import run_scenario``), it is
-``sys.modules["opspace.simulate"]``.
+command line does) loads none of NumPy, SciPy or Pinocchio.
+
+The package is layered, each layer importing only from those below it (tests/test_layers.py):
+:mod:`opspace.core` (the robot model, rotations, the friction law, errors, the compiled
+extension's bridge) -> :mod:`opspace.control` and :mod:`opspace.plant` (the controllers; the
+simulated robot) -> :mod:`opspace.experiment` (the chapter-6 experiment around a controller)
+-> :mod:`opspace.sim` (scenarios, the simulation loop, metrics, verdict, plots) ->
+:mod:`opspace.runtime` (the real-time runtime, drivers, the robot server) ->
+:mod:`opspace.studies` (claims, sweeps, tuning, identification and the other studies) ->
+:mod:`opspace.cli` (the command line).
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
@@ -47,7 +51,7 @@ __version__ = "0.1.0"
 #: public name -> the module it is imported from (relative to this package)
 _EXPORTS: dict[str, str] = {
     "load_robot": ".robots", "ROBOTS": ".robots",
-    "RobotModel": ".model",
+    "RobotModel": ".core.model",
     "Plant": ".plant", "Wrench": ".plant", "TorqueFilter": ".plant",
     "MeasurementOptions": ".plant", "Measurement": ".plant",
     "InverseDynamicsController": ".control.inverse_dynamics",
@@ -72,12 +76,12 @@ _EXPORTS: dict[str, str] = {
     "JointLimitBounds": ".control.constraints",
     "TaskStack": ".control.stack",
     "JointLimits": ".control.joint_limits",
-    "ImpedanceModel": ".impedance",
-    "simulate": ".simulate", "run_scenario": ".simulate",
-    "Result": ".result",
-    "load_scenario": ".scenario", "Scenario": ".scenario",
-    "compute_metrics": ".metrics",
-    "assess": ".verdict", "EXIT_CODES": ".verdict",
+    "ImpedanceModel": ".core.impedance",
+    "simulate": ".sim.simulate", "run_scenario": ".sim.simulate",
+    "Result": ".sim.result",
+    "load_scenario": ".sim.scenario", "Scenario": ".sim.scenario",
+    "compute_metrics": ".sim.metrics",
+    "assess": ".sim.verdict", "EXIT_CODES": ".sim.verdict",
 }
 
 __all__ = [
@@ -111,19 +115,6 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-class _Package(types.ModuleType):
-    """This package's module type: importing the submodule ``opspace.simulate`` makes
-    Python set the package attribute ``simulate`` to that module; the public function of
-    that name is kept instead (the module stays importable by its dotted name)."""
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in _EXPORTS and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
-
 if TYPE_CHECKING:  # for type checkers and editors; at run time the names load lazily
     from .control.config import (
         CartesianImpedanceConfig,
@@ -156,12 +147,12 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time the names load l
         JointVelocityTask,
         PostureTask,
     )
-    from .impedance import ImpedanceModel
-    from .metrics import compute_metrics
-    from .model import RobotModel
+    from .core.impedance import ImpedanceModel
+    from .core.model import RobotModel
     from .plant import Measurement, MeasurementOptions, Plant, TorqueFilter, Wrench
-    from .result import Result
     from .robots import ROBOTS, load_robot
-    from .scenario import Scenario, load_scenario
-    from .simulate import run_scenario, simulate
-    from .verdict import EXIT_CODES, assess
+    from .sim.metrics import compute_metrics
+    from .sim.result import Result
+    from .sim.scenario import Scenario, load_scenario
+    from .sim.simulate import run_scenario, simulate
+    from .sim.verdict import EXIT_CODES, assess

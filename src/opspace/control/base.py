@@ -29,9 +29,9 @@ from collections import deque
 
 import numpy as np
 
-from ..errors import StepContractError
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core.errors import StepContractError
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 
 
 class EventLog(deque):

@@ -59,9 +59,9 @@ from math import sqrt
 
 import numpy as np
 
-from ..measurement import Measurement
-from ..model import RobotModel
-from ..rotations import euler_zyx, rot_zyx
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
+from ..core.rotations import euler_zyx, rot_zyx
 from .base import Controller
 
 ORIENTATION_ERRORS = ("quaternion", "axis_angle")

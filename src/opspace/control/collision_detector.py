@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import RobotModel
+from ..core.model import RobotModel
 from .momentum_observer import MomentumObserver
 
 
@@ -78,7 +78,7 @@ class CollisionDetector:
 def detect(model: RobotModel, t, q, qd, tau_m, **kw) -> tuple[CollisionDetector, np.ndarray]:
     """Run a :class:`CollisionDetector` (keyword arguments ``kw``) over a logged run: ``t``
     (K,) [s], ``q``, ``qd`` (K, n), ``tau_m`` (K, n) the mean torque over the period after
-    each sample (:class:`~opspace.result.Result`'s). Returns the detector (its ``events``,
+    each sample (:class:`~opspace.sim.result.Result`'s). Returns the detector (its ``events``,
     ``detected``) and the bias-free force estimate (K, 3) [N]."""
     det = CollisionDetector(model, **kw)
     det.reset(t[0], q[0], qd[0])

@@ -1,7 +1,7 @@
 """Controller configurations: typed, validated, immutable objects, one class per controller
 type, the single source of every controller parameter's name, default, bounds and doc.
 
-The scenario schema (the ``[controller]`` section's :class:`~opspace.schema.Field` tuples in
+The scenario schema (the ``[controller]`` section's :class:`~opspace.core.schema.Field` tuples in
 :data:`opspace.control.registry.CONTROLLERS`) is derived from these classes
 (:meth:`ControllerConfig.schema`), so a TOML file and Python code accept exactly the same
 keywords with the same checks. From Python::
@@ -11,7 +11,7 @@ keywords with the same checks. From Python::
     ctrl = cfg.build(model, Ts=0.001, q0=q0)          # model: the controller's own belief
 
 Every keyword is checked when the object is made: an unknown (misspelt) keyword, a value of
-the wrong type or out of its bounds is a one-line :class:`~opspace.errors.ConfigError`
+the wrong type or out of its bounds is a one-line :class:`~opspace.core.errors.ConfigError`
 naming it (``formulation="hirarchical"`` fails). What depends on the robot (vector lengths,
 joint numbers, reachability of the target, the impedance's poles against ``Ts``) is checked
 by :meth:`ControllerConfig.build`, with the scenario's messages.
@@ -42,10 +42,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ConfigError, QPError, ScenarioError, UnknownNameError
-from ..impedance import ImpedanceModel
-from ..model import TASK_COORDINATES, RobotModel, task_indices
-from ..schema import MAX_DELAY_STEPS, Field, N, check_value, validate_section
+from ..core.errors import ConfigError, QPError, ScenarioError, UnknownNameError
+from ..core.impedance import ImpedanceModel
+from ..core.model import TASK_COORDINATES, RobotModel, task_indices
+from ..core.schema import MAX_DELAY_STEPS, Field, N, check_value, validate_section
 from .base import Controller
 from .cartesian_impedance import CartesianImpedance
 from .filtered_channel import ACCELERATION_SOURCES, FL_REFERENCES, FilteredTorqueChannel
@@ -89,7 +89,7 @@ class BuildContext:
 
 def param(kind: str, default: Any, doc: str = "", **bounds) -> Any:
     """A configuration field declared by its schema: ``kind``, the scenario ``default``, the
-    ``doc`` (unit in ``[...]``) and the bounds of :class:`~opspace.schema.Field`."""
+    ``doc`` (unit in ``[...]``) and the bounds of :class:`~opspace.core.schema.Field`."""
     spec = Field("?", kind, default, doc, **bounds)
     return dataclasses.field(default=_canonical(spec, _validated("?", spec, default)),
                              metadata={"schema": spec})
@@ -263,7 +263,7 @@ class ControllerConfig:
         controller; ``plant_delay``: what ``delay_estimate = -1`` stands for; ``wrench``: the
         external wrench ``t -> (6,)``, for the ideal impedance model only; ``filter_model``:
         the controller's model ``(num, den)`` of the torque filter (what a filter-aware
-        controller linearises; e.g. ``opspace.torque_filter.F1``). The controller
+        controller linearises; e.g. ``opspace.core.torque_filter.F1``). The controller
         keeps this configuration as ``controller.config``."""
         return self.build_with_impedance(model, Ts=Ts, q0=q0, task=task,
                                          plant_delay=plant_delay, wrench=wrench,
@@ -274,7 +274,7 @@ class ControllerConfig:
                              wrench: Callable | None = None, filter_model: tuple | None = None
                              ) -> tuple[Controller, ImpedanceModel | None]:
         """:meth:`build`, and the ideal impedance model the controller imposes (the
-        yardstick of the tracking metrics, :func:`opspace.impedance.ideal_response`)."""
+        yardstick of the tracking metrics, :func:`opspace.core.impedance.ideal_response`)."""
         name = type(self).__name__
         try:
             Ts = float(Ts)

@@ -18,7 +18,7 @@ Differentiating ``B qdd + N + tau_f = x3`` once along the motion (5.12) and subs
 
 gives ``qddd = v`` (a chain of three integrators per joint, relative degree 3), to be closed
 by a linear outer loop (:mod:`opspace.control.outer_loop`). Here ``B``, ``N = n_scale (C qd +
-g)`` and ``tau_f`` are the controller's belief (its :class:`~opspace.model.RobotModel`),
+g)`` and ``tau_f`` are the controller's belief (its :class:`~opspace.core.model.RobotModel`),
 ``alpha``, ``beta`` its filter model, ``Bd qdd + Nd`` is ``d/dt (B qdd + N)`` at constant
 ``qdd`` and ``tau_fd = d/dt tau_f``.
 
@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import RobotModel
+from ..core.model import RobotModel
 
 METHODS = ("analytic", "numerical")
 

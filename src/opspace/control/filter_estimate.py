@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..torque_filter import TorqueFilter
+from ..core.torque_filter import TorqueFilter
 
 
 class FilterEstimate:

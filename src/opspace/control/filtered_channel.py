@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import native
-from ..model import RobotModel
+from ..core import native
+from ..core.model import RobotModel
 from .feedback_linearization import FeedbackLinearization
 from .filter_estimate import FilterEstimate
 from .outer_loop import K_CARE_THESIS, LinearOuterLoop

@@ -1,6 +1,6 @@
 """Friction compensation: which friction torque a controller adds, evaluated at which velocity.
 
-The belief's friction law (thesis 4.20, :mod:`opspace.friction`) has a linear band
+The belief's friction law (thesis 4.20, :mod:`opspace.core.friction`) has a linear band
 ``|qd| < qd_th`` (0.01 rad/s) whose slope is steep: ``ts / qd_th``, 80 N m s/rad on the
 YuMi's wrist joint 7, whose inertia is about 2e-4 kg m^2. Added at the *predicted* velocity
 (``"model"``, the thesis's choice and this project's default), the compensation is a positive
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..friction import FrictionModel, FrictionParams
+from ..core.friction import FrictionModel, FrictionParams
 
 #: the friction compensation modes (controller field ``friction_velocity``)
 FRICTION_VELOCITIES = ("model", "desired")

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 from .base import Controller
 from .reference import JointReference
 

@@ -11,7 +11,7 @@ jerk-free trajectory ``q(t) = q + qd t + qdd t^2 / 2``, ``qd(t) = qd + qdd t``: 
 ``qddd = 0``, ``d/dt (J qdd + Jd qd) = Jd qdd + Jdd qd + Jd qdd``. :func:`task_jerk` takes
 that derivative by a central difference of the library's exact ``x''`` (Pinocchio's
 ``J`` and classical ``Jd qd``; ``J_A``, ``Jd_A qd`` for the Euler angles,
-:meth:`opspace.model.RobotModel.kinematics`) at ``t = +-h``: two extra kinematics passes.
+:meth:`opspace.core.model.RobotModel.kinematics`) at ``t = +-h``: two extra kinematics passes.
 
 Step ``h`` [s] (default :func:`default_step`): the central difference has truncation error
 ``h^2 / 6 |x^(5)|`` and rounding error ``~ eps |x''| / h``; with the trajectory's rate
@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..model import Kinematics, RobotModel
+    from ..core.model import Kinematics, RobotModel
 
 _ALL = np.arange(6)
 #: ``h * w`` [-]: the step of the central difference times the trajectory's rate
@@ -49,7 +49,7 @@ STEP_SCALE = 1e-5
 class TaskJerk:
     """End-effector acceleration and jerk bias, full 6-vectors in the task-coordinate order
     ``(x, y, z, roll, pitch, yaw)`` (position in the world frame [m/s^2, m/s^3], Euler
-    angles of :meth:`opspace.model.RobotModel.pose` [rad/s^2, rad/s^3]).
+    angles of :meth:`opspace.core.model.RobotModel.pose` [rad/s^2, rad/s^3]).
 
     acc: ``x''`` = ``J qdd + Jd qd`` (position), ``J_A qdd + Jd_A qd`` (Euler angles);
     bias: the task jerk at ``qddd = 0``, ``2 Jd qdd + Jdd qd`` (position),

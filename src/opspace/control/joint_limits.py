@@ -49,7 +49,7 @@ import math
 
 import numpy as np
 
-from .. import native
+from ..core import native
 
 
 class JointLimits:

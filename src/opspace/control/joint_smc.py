@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 from .base import Controller
 from .constraints import JointLimitBounds
 from .joint_limits import JointLimits

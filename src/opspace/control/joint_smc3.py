@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 from .filtered_channel import FilteredTorqueChannel
 from .joint_limits import JointLimits
 from .joint_smc import JointSMC

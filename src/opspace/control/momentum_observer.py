@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..model import RobotModel
+from ..core.model import RobotModel
 
 
 class MomentumObserver:

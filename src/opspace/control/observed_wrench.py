@@ -17,7 +17,7 @@ wrench is handed over as zero while its mean is taken; from then on that mean is
 
 Rows (``rows``): "all" hands the controller the whole estimated wrench; "force" only its
 force rows (the moments zero). What is left of the model's error in the residual after the
-bias is a phantom wrench (:func:`opspace.observer_study.phantom_stiffness`); a controller
+bias is a phantom wrench (:func:`opspace.studies.observer_study.phantom_stiffness`); a controller
 that feeds ``J^T h`` forward (op-space SMPC without a filter model) takes its moment rows,
 which a position-only task impedance does not need, as torque. Measured once by hand on
 ``impedance_wrench`` with ``N_hat = 0.9 N``: "all" ends in the end stops (the wrist's
@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..measurement import Measurement
+from ..core.measurement import Measurement
 from .base import Controller, EventLog
 from .filter_estimate import FilterEstimate
 from .momentum_observer import MomentumObserver

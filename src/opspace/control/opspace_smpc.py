@@ -48,10 +48,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import native
-from ..errors import ConfigError
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core import native
+from ..core.errors import ConfigError
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 from .base import Controller
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold, wrap
 from .friction_compensation import FrictionCompensation
@@ -537,13 +537,13 @@ class OpSpaceSMPC(Controller):
         self._first = False
         self.v_eq_prev = v_eq
 
-    # -- the compiled period (opspace.fused) ----------------------------------------------
+    # -- the compiled period (opspace.sim.fused) ----------------------------------------------
     #: the signals the compiled period logs: this class's without varying gains
     FUSED_SIGNALS = ("sigma", "S", "v_eq", "v_smc", "x_pred", "qp_fallback")
 
     def _fused_begin(self, Ts: float):
         """The compiled core and its arguments for a run of compiled periods
-        (``opspace.fused``; ``Ts`` the plant's period), or None where this controller's
+        (``opspace.sim.fused``; ``Ts`` the plant's period), or None where this controller's
         step would not be the compiled one: ``(core, inputs, state)``, with ``state`` the
         arrays the run advances in place (copies where the Python step replaces them)."""
         if type(self) is not OpSpaceSMPC or not self.native_step or self._varying \

@@ -30,9 +30,9 @@ import dataclasses
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..measurement import Measurement
-from ..model import RobotModel
+from ..core.errors import ConfigError
+from ..core.measurement import Measurement
+from ..core.model import RobotModel
 from .constraints import JointLimitBounds, LockedJoints, OrientationHold
 from .filtered_channel import FilteredTorqueChannel
 from .jerk_kinematics import task_jerk

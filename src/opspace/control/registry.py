@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..errors import UnknownNameError
-from ..impedance import ImpedanceModel
-from ..model import RobotModel
-from ..schema import Field
+from ..core.errors import UnknownNameError
+from ..core.impedance import ImpedanceModel
+from ..core.model import RobotModel
+from ..core.schema import Field
 from .base import Controller
 from .config import (
     CONFIGS,

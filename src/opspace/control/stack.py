@@ -50,7 +50,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import lapack
 
-from .. import native
+from ..core import native
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
 
@@ -291,7 +291,7 @@ class TaskStack:
 
     def answered_run(self, ts: np.ndarray, codes: np.ndarray, na: np.ndarray) -> None:
         """:meth:`closed_form_answered` / :meth:`step_two_answered` for a run of compiled
-        steps (the compiled period, ``opspace.fused``): their stamps ``ts`` [s], answer
+        steps (the compiled period, ``opspace.sim.fused``): their stamps ``ts`` [s], answer
         codes (1: step 1; 2, 3: step 2 with the top task given way or held) and numbers of
         active bounds; ``_active_out`` holds the last step's bounds."""
         last = len(ts) - 1

@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ..errors import UnknownNameError
+from ..core.errors import UnknownNameError
 
 
 class SwitchingFunction(ABC):

@@ -51,7 +51,7 @@ import time
 import numpy as np
 
 from ..control.base import Controller, EventLog
-from ..measurement import Measurement
+from ..core.measurement import Measurement
 from ..plant.robot_controller import RobotSideController
 from .faults import FaultLimits, FaultMonitor
 from .otg import JointTrajectory

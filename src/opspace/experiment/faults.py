@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 
 #: kinds of faults the :class:`FaultMonitor` reports
 FAULT_KINDS = ("non_finite_measurement", "non_finite_command", "torque_saturation",
@@ -182,7 +182,7 @@ LIMIT_REASONS = {
 def _number(obj, name: str, minimum: float, strict: bool = False,
             maximum: float | None = None) -> None:
     """Check that field ``name`` of ``obj`` is a finite real number in its range;
-    :class:`~opspace.errors.ConfigError` (a ValueError) naming field, value and range."""
+    :class:`~opspace.core.errors.ConfigError` (a ValueError) naming field, value and range."""
     v = getattr(obj, name)
     rel = ">" if strict else ">="
     allowed = f"a finite number {rel} {minimum}" + (f" and <= {maximum}" if maximum is not None

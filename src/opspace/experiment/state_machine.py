@@ -62,7 +62,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 from .faults import Fault
 
 #: tolerance of time comparisons [s]
@@ -159,7 +159,7 @@ class MachineConfig:
     ramp_timeout [s] = 2.0: longest time in HANDOVER and in RETURN; > handover_time and
         > return_time.
 
-    Invalid values raise :class:`~opspace.errors.ConfigError` (a ValueError) naming the
+    Invalid values raise :class:`~opspace.core.errors.ConfigError` (a ValueError) naming the
     field, the value and what is allowed.
     """
 

@@ -2,8 +2,8 @@
 integrator;
 the MuJoCo engine behind the same protocol (:mod:`opspace.plant.protocol`)."""
 
-from ..friction import FrictionModel, FrictionParams
-from ..torque_filter import NAMED_FILTERS, TorqueFilter
+from ..core.friction import FrictionModel, FrictionParams
+from ..core.torque_filter import NAMED_FILTERS, TorqueFilter
 from .delay import DelayLine
 from .end_stops import EndStops
 from .measurement import Measurement, MeasurementOptions, Sensor

@@ -57,7 +57,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..model import RobotModel
+    from ..core.model import RobotModel
 
 #: penetration beyond the stop surface [rad] the design promises for a joint leaving its
 #: software limit at full speed under full effort (tests/test_end_stops.py)

@@ -1,6 +1,6 @@
-"""What the controller gets to see of the plant: re-exported from :mod:`opspace.measurement`
+"""What the controller gets to see of the plant: re-exported from :mod:`opspace.core.measurement`
 (the step contract's own module, independent of the simulator)."""
 
-from ..measurement import Measurement, MeasurementOptions, Sensor
+from ..core.measurement import Measurement, MeasurementOptions, Sensor
 
 __all__ = ["Measurement", "MeasurementOptions", "Sensor"]

@@ -2,9 +2,9 @@
 
 :class:`MujocoPlant` implements :class:`~opspace.plant.protocol.PlantProtocol` like the own
 :class:`~opspace.plant.Plant`, with the same torque channel around the engine: the same
-:class:`~opspace.plant.delay.DelayLine`, :class:`~opspace.torque_filter.TorqueFilter`
+:class:`~opspace.plant.delay.DelayLine`, :class:`~opspace.core.torque_filter.TorqueFilter`
 and saturation at the model's effort limits, the same ``hold_initial`` start, the same
-:class:`~opspace.measurement.Sensor` and the same :class:`~opspace.plant.Wrench`. What
+:class:`~opspace.core.measurement.Sensor` and the same :class:`~opspace.plant.Wrench`. What
 MuJoCo does itself: the rigid-body dynamics (from the URDF, not from Pinocchio), the
 integration and the end stops.
 
@@ -28,7 +28,7 @@ integration and the end stops.
   :class:`~opspace.plant.end_stops.EndStops` after every MuJoCo step, so :attr:`events` has
   the own plant's format; the force law is MuJoCo's soft constraint, not the own plant's
   spring-damper, so penetrations differ.
-* **Friction** (the truth's :class:`~opspace.friction.FrictionModel`): a generalised
+* **Friction** (the truth's :class:`~opspace.core.friction.FrictionModel`): a generalised
   force from ``q, qd`` at the start of every MuJoCo step; its positive velocity slope (the
   stiff band ``|qd| < qd_th``, up to ~90 N m s/rad on a wrist joint of ~1e-4 kg m^2) is put
   into ``dof_damping`` for that step, which MuJoCo's Euler integrator takes implicitly, and
@@ -54,8 +54,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ScenarioError
-from ..torque_filter import TorqueFilter
+from ..core.errors import ScenarioError
+from ..core.torque_filter import TorqueFilter
 from .contact import EE_GEOM, Box, add_to_spec, contact_wrench
 from .delay import DelayLine
 from .end_stops import EndStops
@@ -64,7 +64,7 @@ from .outputs import PlantOutputs
 from .plant import Wrench
 
 if TYPE_CHECKING:
-    from ..model import RobotModel
+    from ..core.model import RobotModel
 
 #: distance of the end stops past the position limits [rad] (as :class:`EndStops`)
 STOP_MARGIN = 0.03

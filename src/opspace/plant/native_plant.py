@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import native
+from ..core import native
 from .integrators import ROS2, ROS34PW2, RosenbrockW
 
 if TYPE_CHECKING:

@@ -56,8 +56,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import expm
 
-from ..model import RobotModel
-from ..torque_filter import TorqueFilter
+from ..core.model import RobotModel
+from ..core.torque_filter import TorqueFilter
 from .delay import DelayLine
 from .end_stops import EndStops
 from .integrators import RK4_NODES, ROS2, ROS34PW2, RosenbrockW
@@ -422,10 +422,10 @@ class Plant(PlantOutputs):
             self._core_key = key
         return self._core
 
-    # -- the compiled period (opspace.fused) ----------------------------------------------
+    # -- the compiled period (opspace.sim.fused) ----------------------------------------------
     def _fused_begin(self):
         """The compiled period and the state for a run of compiled periods
-        (``opspace.fused``), or None where a period would leave the compiled quiet path or
+        (``opspace.sim.fused``), or None where a period would leave the compiled quiet path or
         the sensor is not exact (noise, quantisation, differenced velocity, a noisy wrench:
         they draw from NumPy's generator): ``(core, truth twin, has_h, state)``, with
         ``state`` the arrays the run advances in place (copies of those :meth:`advance`

@@ -1,6 +1,6 @@
 """What the simulation loop needs of a plant, and nothing more: :class:`PlantProtocol`.
 
-:func:`opspace.simulate.simulate` talks to its plant only through these members, so any
+:func:`opspace.sim.simulate.simulate` talks to its plant only through these members, so any
 engine that provides them can be the truth of a run: the own :class:`opspace.plant.Plant`
 (Pinocchio, RK4 / Rosenbrock-W) and :class:`opspace.plant.mujoco_plant.MujocoPlant`
 (MuJoCo, from the same URDF) both do (``tests/test_mujoco_plant.py`` checks it with
@@ -18,7 +18,7 @@ from .mujoco_plant import MujocoPlant
 from .plant import Plant
 
 if TYPE_CHECKING:
-    from ..model import RobotModel
+    from ..core.model import RobotModel
 
 
 @runtime_checkable
@@ -35,7 +35,7 @@ class PlantProtocol(Protocol):
     events : what happened in the plant, a list of dicts with at least ``"t"`` and
         ``"kind"`` (e.g. ``{"t", "kind": "end_stop", "joint", "side", "q"}``); cleared by
         :meth:`reset`.
-    model : the true :class:`~opspace.model.RobotModel` (the loop logs the end-effector pose
+    model : the true :class:`~opspace.core.model.RobotModel` (the loop logs the end-effector pose
         and the run's metadata from it; the controller never sees it).
     """
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..model import RobotModel
+    from ..core.model import RobotModel
 
 
 def _per_joint(name: str, value, n: int, minimum: float = 0.0,

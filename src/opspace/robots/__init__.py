@@ -22,7 +22,7 @@ give them to the truth; the URDF, and so the controller's model, has neither).
 
 The Franka arms (``panda``, ``fr3``) also carry their vendor's torque-rate limit
 (``RobotSpec.torque_rate``, :data:`FRANKA_TORQUE_RATE`): a real Franka aborts a motion whose
-commanded torque changes faster (``opspace.metrics.torque_steps`` measures a run against it).
+commanded torque changes faster (``opspace.sim.metrics.torque_steps`` measures a run against it).
 
 Every robot has a start pose (``home``, by joint name; a joint it does not name starts at 0
 clipped to its limits): the default of a scenario's ``robot.q0`` and of the positions of
@@ -37,9 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UnknownNameError
-from ..friction import FrictionParams
-from ..model import RobotModel
+from ..core.errors import UnknownNameError
+from ..core.friction import FrictionParams
+from ..core.model import RobotModel
 from . import external
 
 HERE = Path(__file__).resolve().parent

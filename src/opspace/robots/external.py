@@ -22,7 +22,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..errors import ModelError
+from ..core.errors import ModelError
 
 PACKAGE = "example-robot-data"
 SHARE = Path("share") / "example-robot-data" / "robots"

@@ -46,14 +46,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..collector import paused
 from ..control.base import Controller
+from ..core.collector import paused
+from ..core.measurement import Measurement
 from ..experiment.controller import hold_command
 from ..experiment.faults import FaultLimits, FaultMonitor
-from ..measurement import Measurement
-from ..metrics import torque_steps
 from ..plant.robot_controller import default_gains
 from ..robots import FRANKA_TORQUE_RATE
+from ..sim.metrics import torque_steps
 from .driver import DriverState, RobotDriver
 
 #: why the runtime entered its safe hold: the monitor's faults and the runtime's own

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from ..control.config import uses_delay_estimate
-from ..errors import ScenarioError
-from ..metrics import compute_metrics
-from ..plots import plot_result
-from ..result import Result
-from ..scenario import load_scenario
-from ..simulate import attach_reference, impedance_history, run_scenario
+from ..core.errors import ScenarioError
+from ..sim.metrics import compute_metrics
+from ..sim.plots import plot_result
+from ..sim.result import Result
+from ..sim.scenario import load_scenario
+from ..sim.simulate import attach_reference, impedance_history, run_scenario
 from .driver import UdpRobotDriver
 from .franka_driver import (
     FRANKA_DEADLINE,
@@ -261,7 +261,7 @@ def run_over_link(scenario: str | None = None, overrides=(), rate: float | None 
 
 
 def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
-    """The runtime's log from the controller's start on, as a :class:`~opspace.result.
+    """The runtime's log from the controller's start on, as a :class:`~opspace.sim.result.
     Result` (fresh periods only: their stamps increase strictly) with the ideal impedance
     response from the state at the start, so that the run has the metrics and plots of a
     simulation (``pose`` from the controller's model: the measured joints' end-effector).
@@ -302,7 +302,7 @@ def result_from_log(runner: RealtimeRunner, sc) -> Result | None:
 
 
 class _ModelOnly:
-    """What :func:`~opspace.simulate.attach_reference` needs of a plant: its model."""
+    """What :func:`~opspace.sim.simulate.attach_reference` needs of a plant: its model."""
 
     def __init__(self, model):
         self.model = model

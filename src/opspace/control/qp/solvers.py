@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from opspace.control.qp.problem import QP
-from opspace.errors import QPError, UnknownNameError
+from opspace.core.errors import QPError, UnknownNameError
 
 __all__ = [
     "QPResult",

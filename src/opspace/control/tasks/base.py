@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...model import Kinematics
+from ...core.model import Kinematics
 from ..jerk_kinematics import TaskJerk
 
 

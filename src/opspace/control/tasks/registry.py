@@ -1,5 +1,5 @@
 """Task types by name: what a scenario's ``controller.tasks`` may compose into the op-space
-controller's QP, each with its scenario keys as schema :class:`~opspace.schema.Field`\\ s.
+controller's QP, each with its scenario keys as schema :class:`~opspace.core.schema.Field`\\ s.
 
 An entry ``{type = "posture", priority = 2, weight = 1e-4, kp = 25.0}`` is validated like
 any scenario section (errors name ``controller.tasks[0].kp``) and built into a :class:`Task`
@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...errors import ScenarioError
-from ...schema import Field, N
+from ...core.errors import ScenarioError
+from ...core.schema import Field, N
 from .base import Task
 from .posture import PostureTask
 

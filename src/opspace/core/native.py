@@ -1,0 +1,123 @@
+"""The compiled parts of opspace (``opspace._native``, C++ built at install) and the hand-over
+of Python objects to them.
+
+``opspace._native`` runs Pinocchio's own C++ algorithms (its header-only templates) on a
+model rebuilt joint by joint from the Python model (:func:`dynamics`), so both sides compute
+with the same joint types, placements, inertias, armature and gravity; the Python code it
+stands in for stays the reference the tests compare against (``tests/test_native.py``).
+Without the extension (:data:`AVAILABLE` False) everything runs in Python.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:
+    from .friction import FrictionModel
+
+try:
+    from .. import _native
+except ImportError:  # pragma: no cover - the extension is built at install
+    _native = None
+
+
+class PinocchioMismatch(ImportError):
+    """The extension was compiled against other Pinocchio headers than the Pinocchio that
+    runs: its numbers would not be the Python side's."""
+
+
+def check_pinocchio(built: str, running: str) -> None:
+    """Raise :class:`PinocchioMismatch` (one line: what to install) when the Pinocchio
+    ``running`` is not the one whose headers ``built`` the extension."""
+    if built != running:
+        raise PinocchioMismatch(f"opspace._native was built against Pinocchio {built}, but "
+                                f"Pinocchio {running} is installed: pip install "
+                                f"pin=={built} (or reinstall opspace to rebuild it)")
+
+
+if _native is not None:
+    check_pinocchio(str(_native.PINOCCHIO_VERSION), pin.__version__)
+
+#: whether the compiled extension was built and imports
+AVAILABLE = _native is not None
+
+#: the joint types the compiled side rebuilds (Pinocchio's short names)
+JOINT_KINDS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+               "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+
+
+def supports(model: pin.Model) -> bool:
+    """True if the extension is there and every joint of ``model`` is one it rebuilds."""
+    if not AVAILABLE or model.nq != model.nv:
+        return False
+    return all(model.joints[i].shortname() in JOINT_KINDS for i in range(1, model.njoints))
+
+
+def dynamics(model: pin.Model):
+    """The compiled twin of a Pinocchio model: ``_native.Dynamics`` with ``aba``,
+    ``mass_matrix`` (both triangles) and ``rnea``. Raises ValueError for joint types it does
+    not rebuild (see :func:`supports`)."""
+    if not supports(model):
+        raise ValueError("native dynamics: the extension is missing or the model has joints "
+                         f"other than {', '.join(JOINT_KINDS)}")
+    parents, kinds, axes, rots, trans, masses, levers, inertias = ([] for _ in range(8))
+    for i in range(1, model.njoints):
+        jm = model.joints[i]
+        kind = jm.shortname()
+        axis = np.asarray(jm.extract().axis, dtype=float) if kind.endswith("Unaligned") \
+            else np.zeros(3)
+        place, Y = model.jointPlacements[i], model.inertias[i]
+        parents.append(int(model.parents[i]))
+        kinds.append(kind)
+        axes.append(axis)
+        rots.append(np.array(place.rotation))
+        trans.append(np.array(place.translation))
+        masses.append(float(Y.mass))
+        levers.append(np.array(Y.lever))
+        inertias.append(np.array(Y.inertia))
+    return _native.Dynamics(parents, kinds, axes, rots, trans, masses, levers, inertias,
+                            np.array(model.gravity.linear), np.array(model.armature, float))
+
+
+def friction(model: FrictionModel):
+    """The compiled twin of a friction model (``_native.Friction``: ``torque``,
+    ``dtorque_dqd`` of one state, as :meth:`FrictionModel.torque` computes them)."""
+    p, fr = model.p, _native.Friction()
+    fr.qd_th, fr.band_slope, fr.tc = p.qd_th, model.band_slope, p.tc
+    fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
+    fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
+    return fr
+
+
+#: True inside a :func:`reference_path` block, in that block's context only
+_REFERENCE_PATH = contextvars.ContextVar("opspace_native_reference_path", default=False)
+
+
+@contextlib.contextmanager
+def reference_path():
+    """Inside the block every compiled path of the control step is off: the op-space SMPC's
+    whole step (``OpSpaceSMPC._step_core``), the kinematics pass
+    (``RobotModel._native_twin``), the task stack's closed forms (``TaskStack._step_one``,
+    ``_step_two``), the joint-limit bounds (``JointLimits.bounds``) and the filtered
+    channel's step (``FilteredTorqueChannel.step``) run their Python references. Scoped to
+    the block and to its context (the thread or asyncio task that opens it; another thread
+    keeps the compiled paths); each class's own switch (``OpSpaceSMPC.native_step``,
+    ``RobotModel.native_kinematics``, ``TaskStack.native``, ``JointLimits.native``,
+    ``FilteredTorqueChannel.native``) turns its path off on its own. The plant's period has
+    its own switch, ``Plant(native=False)``."""
+    token = _REFERENCE_PATH.set(True)
+    try:
+        yield
+    finally:
+        _REFERENCE_PATH.reset(token)
+
+
+def enabled() -> bool:
+    """True where the control step may take its compiled paths: the extension is there and
+    no :func:`reference_path` block is open in this context."""
+    return AVAILABLE and not _REFERENCE_PATH.get()
