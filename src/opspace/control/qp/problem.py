@@ -13,7 +13,7 @@ thesis's: it does not change the minimiser.
 Besides ``(H, g)`` the problem keeps the *square-root factors* of the cost, rows ``F v ~ f`` with
 ``1/2 ||F v - f||^2 = 1/2 v^T H v + g^T v + const``. They allow an exactly equivalent, better
 conditioned formulation when the weights differ by many orders of magnitude (the thesis's
-``1e10`` vs ``Ts^2``; see :class:`opspace.control.qp.solvers.SafeQPSolver`): ``cond(F) =
+``1e10`` vs ``Ts^2``; see :class:`opspace.control.qp.safe_solver.SafeQPSolver`): ``cond(F) =
 sqrt(cond(H))``, and the small terms that rounding removes from ``H`` survive in ``F``.
 
 Multiplier convention (used by :meth:`QP.kkt`, :meth:`QP.check` and the backends' duals)::
