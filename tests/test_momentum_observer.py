@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from opspace.control.momentum_observer import MomentumObserver
+from opspace.core.joint_gains import default_gains
 from opspace.plant.plant import Plant, Wrench
-from opspace.plant.robot_controller import default_gains
 from opspace.sim.scenario import load_scenario
 
 TS = 1e-3

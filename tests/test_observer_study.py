@@ -108,10 +108,10 @@ def test_a_unit_dc_filter_model_passes_a_held_torque_and_the_f1_model_does_not()
     tau = np.linspace(-3.0, 3.0, 7)
     for dc, expected in (("model", 74.93 / 72.9), ("unit", 1.0)):
         ow = ObservedWrench(b.controller.inner, delay=0, filter_model=F1, filter_dc=dc)
-        ow.channel.reset(np.zeros(7))
+        ow.applied.filter.reset(np.zeros(7))
         for _ in range(500):  # 0.5 s: F1's pole 72.9 1/s has decayed to e^-36
-            ow.channel.push(tau)
-        assert np.allclose(ow.channel.x3_now, expected * tau, rtol=1e-9, atol=1e-12)
+            ow.applied.filter.push(tau)
+        assert np.allclose(ow.applied.filter.x3_now, expected * tau, rtol=1e-9, atol=1e-12)
     with pytest.raises(ValueError, match="filter_dc = 'half'"):
         ObservedWrench(b.controller.inner, filter_model=F1, filter_dc="half")
 

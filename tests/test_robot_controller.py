@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from opspace.core.joint_gains import default_gains
 from opspace.experiment import JointTrajectory
 from opspace.plant import Plant
-from opspace.plant.robot_controller import RobotSideController, default_gains
+from opspace.plant.robot_controller import RobotSideController
 from opspace.robots import load_robot
 
 KP = np.array([10.0, 20.0, 30.0])

@@ -121,9 +121,9 @@ def main(argv=None) -> int:
           f"(K depth = {wipe['force_expected']:.2f} N)", figs)
     col = cs.collision_detection()
     out["collision"] = _public(col)
-    delay = "not detected" if col["delay"] is None else f"detected {1e3 * col['delay']:.0f} ms"
-    _plot("collision", col, f"unexpected wall: {delay} after the first contact "
-          f"(threshold {col['threshold']:g} N)", figs)
+    delay = "not detected" if col["reaction_delay"] is None else (
+        f"reacted ({col['reaction']}) {1e3 * col['reaction_delay']:.0f} ms")
+    _plot("collision", col, f"unexpected wall: {delay} after the first contact", figs)
 
     if not args.quick:
         v = out["variants"] = {}
@@ -142,6 +142,12 @@ def main(argv=None) -> int:
             overrides=["model.n_scale=0.9"]))
         v["collision_free_motion"] = _public(cs.collision_detection(
             overrides=["plant.obstacles=[]"]))
+        v["collision_free_motion_uncertain_model"] = _public(cs.collision_detection(
+            overrides=["plant.obstacles=[]", "model.n_scale=0.9"]))
+        v["collision_hold"] = _public(cs.collision_detection(
+            overrides=['collision.reaction="hold"']))
+        v["collision_no_reflex"] = _public(cs.collision_detection(
+            overrides=['collision.reaction="none"']))
     path = ROOT / "benchmarks" / "results" / "contact.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=_json) + "\n")

@@ -3,10 +3,9 @@
 
 Each step the :class:`~opspace.control.momentum_observer.MomentumObserver` on the
 controller's own model is given the torque the controller believes reached the joints over
-the last period: its own commands through its model of the delay line and, if it has one,
-the torque filter (:class:`~opspace.control.filter_estimate.FilterEstimate`; the mean of
-the filter's output over the period by the trapezoidal rule), starting, as the plant's
-channel does, full of the torque that holds the start pose. The wrench from the residual
+the last period (:class:`~opspace.control.applied_torque.AppliedTorque`: its own commands
+through its model of the delay line and, if it has one, the torque filter), starting, as
+the plant's channel does, full of the torque that holds the start pose. The wrench from the residual
 (damped least squares through ``J^T``) is handed to the controller as its measurement's
 ``h``.
 
@@ -41,8 +40,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.measurement import Measurement
+from .applied_torque import AppliedTorque
 from .base import Controller, EventLog
-from .filter_estimate import FilterEstimate
 from .momentum_observer import MomentumObserver
 
 
@@ -86,8 +85,7 @@ class ObservedWrench(Controller):
         self.inner = inner
         self.observer = MomentumObserver(inner.model, K_O)
         self.delay = int(delay)
-        self.channel = None if filter_model is None else FilterEstimate(
-            *filter_model, inner.n, inner.Ts, delay=self.delay)
+        self.applied = AppliedTorque(inner.n, inner.Ts, self.delay, filter_model)
         self.bias_time = float(bias_time)
         self._hold = hold or inner.model.gravity
 
@@ -111,11 +109,7 @@ class ObservedWrench(Controller):
     # -- the step contract --------------------------------------------------------------------
     def _reset(self, meas: Measurement) -> None:
         q, qd = np.asarray(meas.q, dtype=float), np.asarray(meas.qd, dtype=float)
-        hold = np.asarray(self._hold(q), dtype=float)
-        if self.channel is not None:
-            self.channel.reset(hold)
-        self._line = [hold.copy() for _ in range(self.delay)]  # commands on their way
-        self._last = hold.copy()  # the torque over the coming period, as known
+        self.applied.reset(np.asarray(self._hold(q), dtype=float))
         self.observer.reset(q, qd)
         self._t0 = float(meas.t)
         self._bias_sum, self._bias_n = np.zeros(6), 0
@@ -124,22 +118,9 @@ class ObservedWrench(Controller):
         self.inner.reset(Measurement(t=meas.t, q=q, qd=qd, h=h0, tau=meas.tau))
         self.signals = self.inner.signals
 
-    def _push(self, tau: np.ndarray) -> None:
-        """Record this step's command: what is applied over the next period."""
-        if self.channel is not None:
-            x3_start = self.channel.x3_now
-            self.channel.push(tau)
-            self._last = 0.5 * (x3_start + self.channel.x3_now)
-            return
-        if self.delay:
-            self._line.append(np.asarray(tau, dtype=float).copy())
-            self._last = self._line.pop(0)
-        else:
-            self._last = np.asarray(tau, dtype=float).copy()
-
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
         q, qd = np.asarray(meas.q, dtype=float), np.asarray(meas.qd, dtype=float)
-        self.observer.update(q, qd, self._last, dt)  # the torque over the period just ended
+        self.observer.update(q, qd, self.applied.last, dt)  # the torque over the period just ended
         h = self.observer.wrench(q)
         if self.rows == "force":
             h[3:] = 0.0
@@ -155,7 +136,7 @@ class ObservedWrench(Controller):
         if self.use == "measured":
             h_in = np.zeros(6) if meas.h is None else np.asarray(meas.h, dtype=float)
         tau = self.inner.step(Measurement(t=meas.t, q=q, qd=qd, h=h_in, tau=meas.tau))
-        self._push(tau)
+        self.applied.push(tau)
         self.signals = self.inner.signals
         self.signals["h_est"] = h_used
         return tau

@@ -51,6 +51,7 @@ import time
 import numpy as np
 
 from ..control.base import Controller, EventLog
+from ..control.hold import hold_command
 from ..core.measurement import Measurement
 from ..plant.robot_controller import RobotSideController
 from .faults import FaultLimits, FaultMonitor
@@ -59,16 +60,6 @@ from .state_machine import ExperimentStateMachine, Inputs, MachineConfig, State
 
 #: the state's number in the logged signal ``state`` (its Enum order)
 STATE_INDEX = {s: i for i, s in enumerate(State)}
-
-
-def hold_command(controller: Controller, q: np.ndarray) -> np.ndarray:
-    """The command [N m] (n,) that holds the arm's weight at ``q`` [rad] in
-    ``controller``'s model, through its filter model if it has one (its ``channel``)."""
-    ch = getattr(controller, "channel", None)
-    z = np.zeros(controller.n)
-    if ch is not None:
-        return ch.hold_command(q, z)
-    return controller.model.inverse_dynamics(q, z, z)
 
 
 class ExperimentController(Controller):

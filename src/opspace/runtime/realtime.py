@@ -47,11 +47,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.base import Controller
+from ..control.hold import HoldLaw
 from ..core.collector import paused
 from ..core.measurement import Measurement
-from ..experiment.controller import hold_command
 from ..experiment.faults import FaultLimits, FaultMonitor
-from ..plant.robot_controller import default_gains
 from ..robots import FRANKA_TORQUE_RATE
 from ..sim.metrics import torque_steps
 from .driver import DriverState, RobotDriver
@@ -184,30 +183,6 @@ class TaskErrorClip:
         """Give the controller its own target back."""
         if self.applies:
             self._set(self.x_d.copy())
-
-
-class HoldLaw:
-    """The runtime's safe hold at ``q_hold``: the controller's hold command (its gravity
-    model through its filter model) plus a critically damped joint PD at ``omega``."""
-
-    def __init__(self, controller: Controller, omega: float, Ts: float):
-        self.c, self.omega, self.Ts = controller, omega, Ts
-        self.q_hold: np.ndarray | None = None
-
-    def set(self, q: np.ndarray) -> None:
-        m = self.c.model
-        self.q_hold = np.clip(np.asarray(q, dtype=float), m.q_min, m.q_max)
-        kp, kd, _ = default_gains(m, self.q_hold, omega=self.omega, integral_ratio=0.0,
-                                  Ts=self.Ts)
-        self.kp, self.kd = kp, kd
-        self.base = hold_command(self.c, self.q_hold)
-
-    def torque(self, q, qd) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            return self.base.copy()
-        return self.base + self.kp * (self.q_hold - q) - self.kd * qd
 
 
 class RuntimeSupervisor:

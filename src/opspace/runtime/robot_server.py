@@ -39,7 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..plant.robot_controller import RobotSideController, default_gains
+from ..core.joint_gains import default_gains
+from ..plant.robot_controller import RobotSideController
 from . import link
 
 #: the address the server binds to unless told otherwise

@@ -16,11 +16,13 @@ import numpy as np
 import tomli_w
 
 from ..control.base import Controller
+from ..control.collision_reflex import CollisionReflex
 from ..control.observed_wrench import ObservedWrench
 from ..control.registry import CONTROLLERS, BuildContext, controller_type
 from ..core.errors import ModelError, ScenarioError, UnknownNameError
 from ..core.identified_model import belief_from_file
 from ..core.impedance import ImpedanceModel
+from ..core.joint_gains import default_gains
 from ..core.model import TASK_COORDINATES, RobotModel, task_indices
 from ..core.schema import (
     MAX_DELAY_STEPS,
@@ -39,7 +41,7 @@ from ..experiment.state_machine import MachineConfig
 from ..plant import NAMED_FILTERS, MeasurementOptions, Plant, TorqueFilter, Wrench
 from ..plant.contact import MAX_OBSTACLES
 from ..plant.protocol import ENGINES, make_plant
-from ..plant.robot_controller import RobotSideController, default_gains
+from ..plant.robot_controller import RobotSideController
 from ..robots import ROBOTS, home_position, load_robot, start_configuration
 
 CATALOGUE = Path(__file__).resolve().parents[1] / "scenarios"
@@ -59,7 +61,7 @@ TOP = (
           maximum=MAX_SUBSTEPS),
     Field("robot", "table", None), Field("plant", "table", None),
     Field("model", "table", None), Field("controller", "table", None),
-    Field("experiment", "table", None),
+    Field("experiment", "table", None), Field("collision", "table", None),
 )
 ROBOT = (
     Field("name", "str", "yumi_left", "shipped robot", choices=tuple(sorted(ROBOTS))),
@@ -194,12 +196,30 @@ EXPERIMENT = (  # thesis chapter 6: the state machine around the controller
           "monitored; a simulation is not real time)", check="nonnegative"),
 )
 
+COLLISION = (  # the collision reflex around the controller (control/collision_reflex.py)
+    Field("reaction", "str", "none", "what a detected collision does: none (no detector), "
+          "hold (the arm stopped where it is), compliant (its weight carried, only damping: "
+          "it yields)", choices=("none", "hold", "compliant")),
+    Field("threshold", "vector", 2.0, "the bias-free external joint torque, seen by the "
+          "momentum observer, that declares a collision [N m] (scalar or per joint)",
+          check="positive", length=N),
+    Field("observer_gain", "float", 50.0, "the momentum observer's gain K_O [1/s]",
+          check="positive"),
+    Field("bias_time", "float", 0.1, "contact-free start over which the residual's bias is "
+          "taken [s]", check="nonnegative"),
+    Field("dwell", "int", 2, "consecutive samples over the threshold", minimum=1,
+          maximum=1000),
+    Field("hold_omega", "float", 10.0, "the reaction's joint bandwidth [rad/s] (hold: its "
+          "PD; compliant: its damping)", check="positive"),
+)
+
 #: every fixed section by dotted path (the controller's fields depend on its type, see
 #: :data:`opspace.control.registry.CONTROLLERS`); "plant.filter" when it is a table
 SECTIONS: dict[str, tuple[Field, ...]] = {
     "": TOP, "robot": ROBOT, "plant": PLANT, "plant.filter": FILTER, "model.filter": FILTER,
     "plant.wrench": WRENCH,
     "plant.measurement": MEASUREMENT, "model": BELIEF, "experiment": EXPERIMENT,
+    "collision": COLLISION,
 }
 
 
@@ -433,8 +453,9 @@ def validate(raw: dict) -> dict:
                 raise ScenarioError("experiment.q_start", exp["q_start"], f"joint {off[0]} is "
                                     "in plant.fixed_joints: its q_start must be its robot.q0 "
                                     "(it cannot move)")
+    col = validate_section("collision", top["collision"], COLLISION, n)
     top.update(robot=robot, plant=plant, model=belief, controller={"type": ctype, **ctrl},
-               experiment=exp)
+               experiment=exp, collision=col)
     return top
 
 
@@ -520,15 +541,21 @@ def build(data: dict) -> Built:
                        filter_model=filter_model,
                        wrench_observer=p["measurement"]["wrench"] == "observer")
     controller, imp = ct.build(params, belief, ctx)
+    de = c.get("delay_estimate", -1)
+    known_delay = p["delay"] if de is None or de == -1 else int(de)  # the controller's
     if p["measurement"]["wrench"] in ("observer", "robot"):  # robot: the observer beside it
-        de = c.get("delay_estimate", -1)
         controller = ObservedWrench(
-            controller, K_O=p["measurement"]["observer_gain"],
-            delay=p["delay"] if de is None or de == -1 else int(de),
+            controller, K_O=p["measurement"]["observer_gain"], delay=known_delay,
             filter_model=filter_model, bias_time=p["measurement"]["observer_bias_time"],
             rows=p["measurement"]["observer_rows"],
             filter_dc=p["measurement"]["observer_filter_dc"],
             use="observer" if p["measurement"]["wrench"] == "observer" else "measured")
+    col = data.get("collision") or {"reaction": "none"}
+    if col["reaction"] != "none":
+        controller = CollisionReflex(
+            controller, col["threshold"], col["reaction"], K_O=col["observer_gain"],
+            bias_time=col["bias_time"], dwell=col["dwell"], delay=known_delay,
+            filter_model=filter_model, hold_omega=col["hold_omega"])
     if robot_ctrl is not None:
         controller = _experiment(controller, robot_ctrl, e, q0, belief)
     return Built(plant=plant, controller=controller, impedance=imp, truth=truth,

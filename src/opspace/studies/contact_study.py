@@ -21,8 +21,17 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.collision_detector import detect
+from ..control.collision_reflex import CollisionReflex
 from ..plant.contact import Box, boxes, penetration
 from ..sim.simulate import run_scenario
+from ..sim.verdict import assess
+
+
+def _reflex_of(controller) -> CollisionReflex | None:
+    """The collision reflex among ``controller`` and the controllers it wraps (``inner``)."""
+    while controller is not None and not isinstance(controller, CollisionReflex):
+        controller = controller.__dict__.get("inner")
+    return controller
 
 
 def _run(scenario: str, overrides=()):
@@ -153,7 +162,9 @@ def collision_detection(scenario: str = "contact_collision", overrides=(),
     """An unexpected collision: the :class:`~opspace.control.collision_detector.
     CollisionDetector` (its arguments) on the controller's own model, run on the logged
     ``q, qd, tau_m``; the detection's delay after the first contact (the plant's contact
-    event), the true contact force then, and the detector's force estimate (K, 3)."""
+    event), the true contact force then, and the detector's force estimate (K, 3). With the
+    scenario's collision reflex (``[collision]``) also when it reacted in the loop, its delay
+    after the first contact, and the contact's starts and force after it."""
     res, built, obstacles, radius = _run(scenario, overrides)
     ch = contact_channels(res, obstacles, radius)
     det, f_est = detect(built.belief, res.t, res.q, res.qd, res.tau_m, K_O=K_O,
@@ -165,7 +176,17 @@ def collision_detection(scenario: str = "contact_collision", overrides=(),
     k_first = None if first is None else int(np.searchsorted(res.t, first - 1e-9))
     x_d = _target(built)
     depth, n_d = penetration(obstacles[:1], radius, x_d) if obstacles else (None, None)
+    reflex = _reflex_of(built.controller)
+    reacted = None if reflex is None else reflex.reacted
+    k_react = None if reacted is None else int(np.searchsorted(res.t, reacted - 1e-9))
     return {"success": bool(res.success), "duration": float(res.t[-1]),
+            "verdict": assess(res, res.meta["metrics"])["verdict"],
+            "reaction": None if reflex is None else reflex.reaction, "reacted": reacted,
+            "reaction_delay": None if first is None or reacted is None else reacted - first,
+            "contact_starts": len(starts),
+            "force_after_reaction": None if k_react is None else float(
+                ch["normal_force"][k_react:].max()),
+            "force_final": float(ch["normal_force"][-1]),
             "target": x_d.tolist(),
             "depth": None if depth is None else float(depth[0]),
             "normal": None if n_d is None else n_d[0].tolist(), "threshold": threshold,
