@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from opspace.runtime.realtime import RuntimeLimits
+from opspace.runtime.limits import RuntimeLimits
 from opspace.runtime.session import load_for_link, result_from_log, run_over_link
 from opspace.sim.metrics import compute_metrics
 from opspace.sim.scenario import REFERENCE_SCENARIO

@@ -10,12 +10,8 @@ import numpy as np
 import pytest
 
 from opspace.core.measurement import Measurement
-from opspace.runtime.realtime import (
-    RuntimeLimits,
-    RuntimeSupervisor,
-    TaskErrorClip,
-    TorqueLimiter,
-)
+from opspace.runtime.limits import RuntimeLimits, TaskErrorClip, TorqueLimiter
+from opspace.runtime.supervisor import RuntimeSupervisor
 from opspace.sim.scenario import load_scenario
 
 

@@ -12,7 +12,8 @@ import numpy as np
 from opspace.control.observed_wrench import ObservedWrench
 from opspace.core.measurement import Measurement
 from opspace.runtime.driver import DriverState
-from opspace.runtime.realtime import RealtimeRunner, RuntimeLimits
+from opspace.runtime.limits import RuntimeLimits
+from opspace.runtime.realtime import RealtimeRunner
 from opspace.sim.scenario import load_scenario
 from opspace.sim.simulate import run_scenario
 from opspace.studies import franka_study as fs

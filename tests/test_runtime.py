@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 
 from opspace.runtime.driver import UdpRobotDriver
-from opspace.runtime.realtime import PHASES, RealtimeRunner, RuntimeLimits
+from opspace.runtime.limits import RuntimeLimits
+from opspace.runtime.realtime import PHASES, RealtimeRunner
 from opspace.runtime.robot_server import LinkFaults
 from opspace.runtime.session import ServerProcess, controller_factory, load_for_link, save_run
 

@@ -43,7 +43,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from opspace.core.measurement import Measurement
-from opspace.runtime.realtime import RuntimeLimits, RuntimeSupervisor
+from opspace.runtime.limits import RuntimeLimits
+from opspace.runtime.supervisor import RuntimeSupervisor
 from opspace.sim.scenario import load_scenario
 
 #: wall-clock timing over a real link: run alone on the machine (tools/run_tests)

@@ -14,7 +14,8 @@ from ..core.errors import ScenarioError, UsageError
 from ..core.schema import MAX_STEPS
 from ..runtime.driver import UdpRobotDriver
 from ..runtime.franka_driver import FRANKA_DEADLINE, FrankaUnavailable
-from ..runtime.realtime import RealtimeRunner, RuntimeLimits
+from ..runtime.limits import RuntimeLimits
+from ..runtime.realtime import RealtimeRunner
 from ..runtime.robot_server import LinkFaults
 from ..runtime.session import (
     ServerProcess,

@@ -9,8 +9,10 @@ fault monitor, the move to the start pose) is :mod:`opspace.experiment`.
 """
 
 from .driver import DriverState, RobotDriver, UdpRobotDriver
-from .realtime import RealtimeRunner, RuntimeLimits, RuntimeSupervisor, TorqueLimiter
+from .limits import RuntimeLimits, TorqueLimiter
+from .realtime import RealtimeRunner
 from .robot_server import LinkFaults, RobotServer
+from .supervisor import RuntimeSupervisor
 
 __all__ = ["RobotDriver", "DriverState", "UdpRobotDriver", "RealtimeRunner", "RuntimeLimits",
            "RuntimeSupervisor", "TorqueLimiter", "RobotServer", "LinkFaults"]

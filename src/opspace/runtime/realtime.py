@@ -12,11 +12,12 @@ needs and a simulation never does (:class:`RealtimeRunner`):
   ``bad_packets`` dropped by the driver within ``bad_window``: duplicated, reordered, late or
   malformed states) and a robot that says it holds by itself while the controller runs
   (``robot_hold``);
-* **torque and torque-rate limits** (:class:`TorqueLimiter`: ``|tau| <= effort_max``,
-  ``|tau_k - tau_{k-1}| <= torque_rate Ts``, default 1000 N m/s per joint as
-  torque-controlled arms enforce) and a **task-error clip** (:class:`TaskErrorClip`: the
-  target an op-space controller sees is kept within ``task_error`` of the end-effector),
-  each logged when it becomes active and counted;
+* **torque and torque-rate limits** (:class:`~opspace.runtime.limits.TorqueLimiter`:
+  ``|tau| <= effort_max``, ``|tau_k - tau_{k-1}| <= torque_rate Ts``, default 1000 N m/s per
+  joint as torque-controlled arms enforce) and a **task-error clip**
+  (:class:`~opspace.runtime.limits.TaskErrorClip`: the target an op-space controller sees is
+  kept within ``task_error`` of the end-effector), each logged when it becomes active and
+  counted;
 * **a measured delay**: every STATE says which command was applied over the period before
   it, so ``d = seq - 1 - applied_seq + robot_delay`` periods is the delay the predictor has
   to bridge; measured over the warm-up it is handed to the controller (``delay =
@@ -46,20 +47,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.base import Controller
-from ..control.hold import HoldLaw
 from ..core.collector import paused
 from ..core.measurement import Measurement
-from ..experiment.faults import FaultLimits, FaultMonitor
-from ..robots import FRANKA_TORQUE_RATE
+from ..experiment.faults import FaultLimits
 from ..sim.metrics import torque_steps
 from .driver import DriverState, RobotDriver
+from .limits import RuntimeLimits
+from .supervisor import RuntimeSupervisor
 
-#: why the runtime entered its safe hold: the monitor's faults and the runtime's own
-RUNTIME_REASONS = ("link_lost", "non_finite_measurement", "non_finite_command", "end_stop",
-                   "torque_saturation", "sliding_divergence", "missed_deadline",
-                   "link_degraded", "robot_hold", "robot_error", "controller_error",
-                   "interrupted")
 #: reasons after which nothing sent reaches the robot: the session ends at once and the
 #: robot's own hold takes over
 ENDS_AT_ONCE = ("link_lost", "robot_error")
@@ -69,268 +64,6 @@ CANDIDATES = 4
 
 #: the runtime's phase in the logged ``phase`` array
 PHASES = ("warmup", "control", "safe_hold")
-
-
-@dataclass(frozen=True)
-class RuntimeLimits:
-    """The runtime's own limits (module docstring), each with its reason:
-
-    torque_rate = 1000 N m/s per joint: the torque-rate limit torque-controlled arms
-        enforce (e.g. Franka's libfranka rate limiter); a larger jump trips their reflexes.
-    task_error = 0.3 m: the largest end-effector position error an op-space controller is
-        given (its target clipped to that distance): past it the impedance spring pulls
-        with ``K * 0.3`` at most; the thesis's moves are 0.1-0.2 m, so it is inactive in
-        them. None: off.
-    bad_packets = 10 in bad_window = 0.2 s: a lost or doubled packet is harmless, ten in
-        200 periods (5 % at 1 kHz) is a link that no longer delivers the state in order.
-    hold_time = 0.2 s: how long the runtime holds the arm after a fault before it ends the
-        session and leaves the arm to the robot's own hold.
-    hold_omega = 10 rad/s: the safe hold's joint PD bandwidth (critically damped on each
-        joint's inertia); soft, because it acts through the link's delay and filter.
-    deadline = None (the period): the compute budget of one period [s].
-    """
-
-    torque_rate: float = FRANKA_TORQUE_RATE
-    task_error: float | None = 0.3
-    bad_packets: int = 10
-    bad_window: float = 0.2
-    hold_time: float = 0.2
-    hold_omega: float = 10.0
-    deadline: float | None = None
-
-
-class TorqueLimiter:
-    """``|tau| <= effort_max`` and ``|tau - tau_prev| <= rate Ts`` per joint, in that
-    order of priority (the rate limit acts on the clipped command and the result is clipped
-    again, so both hold). A non-finite entry is replaced by the previous command's."""
-
-    def __init__(self, effort_max, rate: float, Ts: float):
-        self.effort_max = np.asarray(effort_max, dtype=float)
-        self.step_max = float(rate) * float(Ts)
-        self.clipped = np.zeros(self.effort_max.size, dtype=int)  # periods per joint
-        self.rated = np.zeros(self.effort_max.size, dtype=int)
-        self.acted_clip = self.acted_rate = 0  # periods in which it acted on any joint
-
-    def apply(self, tau: np.ndarray, prev: np.ndarray) -> tuple[np.ndarray, bool, bool]:
-        """The limited command and whether the clip / the rate limit acted."""
-        tau = np.where(np.isfinite(tau), tau, prev)
-        em = self.effort_max
-        c = np.clip(tau, -em, em)
-        clip = c != tau
-        r = np.clip(c, prev - self.step_max, prev + self.step_max)
-        rate = r != c
-        out = np.clip(r, -em, em)
-        self.clipped += clip
-        self.rated += rate
-        self.acted_clip += bool(clip.any())
-        self.acted_rate += bool(rate.any())
-        return out, bool(clip.any()), bool(rate.any())
-
-
-class TaskErrorClip:
-    """Keeps the target ``x_d`` of an op-space controller within ``e_max`` [m] of the
-    end-effector's measured position (the translational task coordinates only): the
-    controller sees ``x + e_max (x_d - x) / |x_d - x|`` while it is farther. Inactive for a
-    controller without ``x_d`` and ``idx`` (its task coordinates). The controller's own
-    target is kept as its ``x_d_target`` (and put back by :meth:`restore`). A controller
-    with a target rate limiter (``limiter``, :meth:`set_target`) gets the clipped target as
-    the limiter's goal: its ``x_d`` is the limiter's output, which the clip must not
-    overwrite."""
-
-    def __init__(self, controller: Controller, e_max: float | None):
-        self.c = controller
-        idx = getattr(controller, "idx", None)
-        # the target as built: kept on the controller (``x_d_target``) the first time, so a
-        # second clip on the same controller does not take a clipped target for the true one
-        self.limited = getattr(controller, "limiter", None) is not None
-        x_d = getattr(controller, "x_d_target", None)
-        if x_d is None:
-            x_d = getattr(controller, "x_target" if self.limited else "x_d", None)
-        self.applies = e_max is not None and idx is not None and x_d is not None
-        if self.applies:
-            idx = np.asarray(idx, dtype=int)
-            self.pos = np.flatnonzero(idx < 3)  # which entries of x_d are positions
-            self.axes = idx[self.pos]
-            self.applies = self.pos.size > 0
-        self.e_max = e_max
-        self.x_d = None if not self.applies else np.array(x_d, dtype=float)
-        if self.applies:
-            controller.x_d_target = self.x_d.copy()
-        self.active_periods = 0
-
-    def apply(self, q: np.ndarray) -> bool:
-        """Set the controller's target for this period; True if it is clipped."""
-        if not self.applies or not np.all(np.isfinite(q)):
-            return False
-        x = self.c.model.pose(q)[self.axes]
-        e = self.x_d[self.pos] - x
-        dist = float(np.linalg.norm(e))
-        target = self.x_d.copy()
-        clipped = dist > self.e_max
-        if clipped:
-            target[self.pos] = x + self.e_max * e / dist
-            self.active_periods += 1
-        self._set(target)
-        return clipped
-
-    def _set(self, target: np.ndarray) -> None:
-        if self.limited:
-            self.c.set_target(target)
-        else:
-            self.c.x_d = target
-
-    def restore(self) -> None:
-        """Give the controller its own target back."""
-        if self.applies:
-            self._set(self.x_d.copy())
-
-
-class RuntimeSupervisor:
-    """The per-period logic of the runtime, without the link (so it can be tested on any
-    state): the controller's command or the safe hold, the fault monitor, the limits.
-
-    controller : any :class:`~opspace.control.base.Controller` (built for the robot's
-    period). limits : :class:`RuntimeLimits`; fault_limits : the monitor's
-    :class:`FaultLimits` (deadline set from ``limits.deadline``). adds_gravity : the robot
-    adds gravity itself (the controller's model gravity is subtracted from its command).
-    robot_effort : the robot's own torque limits (n,) [N m] (None: the model's only): the
-    command is kept within both.
-    """
-
-    def __init__(self, controller: Controller, limits: RuntimeLimits | None = None,
-                 fault_limits: FaultLimits | None = None, adds_gravity: bool = False,
-                 robot_effort: np.ndarray | None = None):
-        self.c = controller
-        self.limits = lim = limits or RuntimeLimits()
-        m, Ts = controller.model, controller.Ts
-        self.Ts = Ts
-        fl = fault_limits or FaultLimits()
-        if lim.deadline is not None:
-            fl = FaultLimits(**{**fl.__dict__, "deadline": lim.deadline})
-        self.monitor = FaultMonitor(Ts, m.effort_max, m.q_min, m.q_max, fl)
-        self.deadline = self.monitor.deadline
-        effort = m.effort_max if robot_effort is None else np.minimum(
-            m.effort_max, np.asarray(robot_effort, dtype=float))  # the robot's too
-        self.limiter = TorqueLimiter(effort, lim.torque_rate, Ts)
-        self.clip = TaskErrorClip(controller, lim.task_error)
-        self.hold = HoldLaw(controller, lim.hold_omega, Ts)
-        self.adds_gravity = bool(adds_gravity)
-        self.events: list[dict] = []
-        self.phase = "warmup"
-        self.reason: str | None = None
-        self.t_hold: float | None = None
-        self.tau_prev = np.zeros(controller.n)
-        self.tau_raw = self.tau_prev
-        self.step_time = np.nan
-        self._active = {"torque_clip": False, "torque_rate": False, "task_error_clip": False}
-        self._last_good_q: np.ndarray | None = None
-        self.drops = None  # () -> str: the link's drop counts, for a link_lost detail
-
-    # -- phases -------------------------------------------------------------------------------
-    def warmup(self, q) -> None:
-        """Hold at ``q`` before the controller starts (the warm-up)."""
-        self.hold.set(q)
-        self.phase = "warmup"
-
-    def start(self, meas: Measurement) -> None:
-        """The controller takes over from this measurement on (its reset)."""
-        self.c.reset(meas)
-        self.monitor.reset()
-        self.phase = "control"
-        self.events.append({"t": float(meas.t), "kind": "control_start"})
-
-    def enter_safe_hold(self, t: float, reason: str, detail: str = "") -> None:
-        """Drop the controller and hold (once; a later reason is logged, not applied)."""
-        if self.phase == "safe_hold":
-            return
-        q = self._last_good_q if self._last_good_q is not None else self.hold.q_hold
-        if q is not None:
-            self.hold.set(q)
-        self.phase, self.reason, self.t_hold = "safe_hold", reason, float(t)
-        self.events.append({"t": float(t), "kind": "safe_hold", "reason": reason,
-                            "detail": detail})
-
-    # -- one period ---------------------------------------------------------------------------
-    def period(self, meas: Measurement, fresh: bool, t_start: float,
-               link_fault: tuple[str, str] | None = None) -> np.ndarray:
-        """This period's command [N m] (n,): finite and within the limits.
-
-        ``meas``: the newest measurement (the last one if not ``fresh``); ``t_start``: the
-        monotonic time the state arrived (the compute time runs from it); ``link_fault``:
-        ``(reason, detail)`` of a fault the link found, or None."""
-        t = float(meas.t)
-        q, qd = np.asarray(meas.q, dtype=float), np.asarray(meas.qd, dtype=float)
-        finite = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
-        mon = self.monitor
-        if finite and np.all(q >= mon.lower) and np.all(q <= mon.upper):
-            self._last_good_q = q.copy()
-        tau = None
-        sigma = None
-        self.step_time = np.nan  # the controller's own step [s] (nan: it did not step)
-        if self.phase == "control":
-            if fresh and finite:
-                self.clip_active = self.clip.apply(q)
-                self._flag("task_error_clip", self.clip_active, t)
-                t_step = time.perf_counter()
-                try:
-                    tau = np.asarray(self.c.step(meas), dtype=float)
-                    self.step_time = time.perf_counter() - t_step
-                except Exception as exc:  # noqa: BLE001 - a failing step: hold, keep the log
-                    self.enter_safe_hold(t, "controller_error", f"{type(exc).__name__}: {exc}")
-                    tau = None
-                else:
-                    if self.adds_gravity and np.all(np.isfinite(tau)):
-                        tau = tau - self.c.model.gravity(q)
-                    sigma = self.c.signals.get("sigma")
-            elif fresh:
-                tau = np.full(self.c.n, np.nan)  # the monitor sees the bad measurement
-            else:
-                tau = self.tau_prev  # nothing new: hold the last command
-        if tau is None:
-            tau = self._hold_torque(q, qd)
-        compute = time.perf_counter() - t_start
-        if self.phase == "control":
-            fault = mon.check(t, q, qd, fresh, tau, sigma=sigma, compute_time=compute)
-            if fault is None and link_fault is not None:
-                self.enter_safe_hold(t, *link_fault)
-            elif fault is not None:
-                detail = fault.detail
-                if fault.kind == "link_lost" and self.drops is not None:
-                    detail += f"; dropped: {self.drops()}"
-                self.enter_safe_hold(t, fault.kind, detail)
-            if self.phase == "safe_hold":
-                tau = self._hold_torque(q, qd)
-        elif self.phase == "warmup":
-            # the hold's own checks (no deadline: the warm-up steps the controller dry)
-            fault = mon.check(t, q, qd, fresh, tau)
-            if fault is not None:
-                self.enter_safe_hold(t, fault.kind, fault.detail + " (warm-up)")
-            elif link_fault is not None:
-                self.enter_safe_hold(t, *link_fault)
-            if self.phase == "safe_hold":
-                tau = self._hold_torque(q, qd)
-        self.tau_raw = tau  # before the limits: what the controller (or the hold) asked
-        out, clip, rate = self.limiter.apply(tau, self.tau_prev)
-        self._flag("torque_clip", clip, t)
-        self._flag("torque_rate", rate, t)
-        if not np.all(np.isfinite(out)):  # cannot happen (limiter replaces them): be sure
-            out = np.zeros(self.c.n)
-        self.tau_prev = out
-        return out
-
-    def _hold_torque(self, q, qd) -> np.ndarray:
-        """The safe hold's command, less the model's gravity where the robot adds it."""
-        tau = self.hold.torque(q, qd)
-        if self.adds_gravity:
-            q = np.asarray(q, dtype=float)
-            tau = tau - self.c.model.gravity(q if np.all(np.isfinite(q)) else self.hold.q_hold)
-        return tau
-
-    def _flag(self, kind: str, active: bool, t: float) -> None:
-        """Log an episode of a limit at its start."""
-        if active and not self._active[kind]:
-            self.events.append({"t": t, "kind": kind})
-        self._active[kind] = active
 
 
 @dataclass

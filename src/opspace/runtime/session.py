@@ -31,7 +31,8 @@ from .franka_driver import (
     FrankaOptions,
     FrankyBackend,
 )
-from .realtime import RealtimeRunner, RuntimeLimits
+from .limits import RuntimeLimits
+from .realtime import RealtimeRunner
 from .robot_server import DEFAULT_HOST, LinkFaults, RobotServer
 
 #: the rates the runtime is measured at [Hz]
