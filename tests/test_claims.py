@@ -206,6 +206,8 @@ def test_c15():
     # the part that does not reproduce, as the row states it: a slip, then the safe hold
     assert f["th_done"] == 0.0 and f["th_locked"] > 0.1 and f["th_slip_joint"] >= 5
     assert f["th_creep"] < f["qd_th"] and f["th_wind_to"] > f["th_wind_from"]
+    # the cause the row names: the same compensation without the delay prediction holds
+    assert f["np_done"] == 1.0 and f["np_locked"] < 0.1 and f["np_rms"] < 0.25 * f["move"]
 
 
 # -- the guide's table -----------------------------------------------------------------------

@@ -11,7 +11,7 @@ import tomli_w
 from opspace.cli.commands import main
 from opspace.sim.result import Result
 from opspace.sim.scenario import Scenario, _drop_none, catalogue, load_scenario
-from opspace.sim.verdict import EXIT_CODES
+from opspace.sim.verdict import EXIT_CODES, UNEXPECTED_OK
 
 BASE = "fig2_4a_id_exact"
 
@@ -153,8 +153,11 @@ def test_list_names_every_catalogue_scenario(capsys):
 
 @pytest.mark.parametrize("name", sorted(catalogue()))
 def test_every_catalogue_scenario_runs_at_reduced_duration(name, tmp_path):
+    # 50 ms is too short for the failures some scenarios show on purpose: an ok there is
+    # the unexpected ok's exit code
+    expected = 0 if "ok" in load_scenario(name).data["expect"] else UNEXPECTED_OK
     assert main(["run", name, "--duration", "0.05", "--out", str(tmp_path), "--quiet",
-                 "--no-plots"]) == 0
+                 "--no-plots"]) == expected
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["success"] is True
     assert all(np.isfinite(m["chattering"]["tv_per_s"]))
@@ -227,18 +230,33 @@ def test_bad_output_folder_is_refused_before_the_run(capsys, tmp_path):
     assert code == 2 and err.startswith(f"opspace: error: --out = '{f}'")
 
 
-def test_a_lost_run_keeps_its_result_and_exits_with_its_verdict(capsys, tmp_path):
+@pytest.mark.parametrize("expect", [None, '["ok"]'])
+def test_a_lost_run_keeps_its_result_and_exits_with_its_verdict(capsys, tmp_path, expect):
     """The 40 ms-delay scenario without prediction loses control: every file is written,
-    the summary prints the verdict, and the exit code is the verdict's (not 0)."""
+    the summary prints the verdict; the scenario expects that loss (its ``expect``), so it
+    exits 0 and says so; told to expect ``ok``, the exit code is the verdict's (not 0)."""
+    sets = [] if expect is None else ["--set", f"expect={expect}"]
     code = main(["run", "fig4_5_smpc_delay_40ms_no_prediction", "--out", str(tmp_path),
-                 "--quiet", "--no-plots"])
+                 "--quiet", "--no-plots", *sets])
     out = capsys.readouterr().out
     v = json.loads((tmp_path / "metrics.json").read_text())["verdict"]
     assert v["verdict"] in ("diverged", "tracking_lost", "limits_hit", "constraint_violated")
-    assert code == v["exit_code"] == EXIT_CODES[v["verdict"]] != 0
     line = next(ln for ln in out.splitlines() if ln.startswith("verdict: "))
     assert line.startswith(f"verdict: {v['verdict']} (") and v["reasons"][0] in line
+    if expect is None:
+        assert code == v["exit_code"] == 0 and v["expected"]
+        assert line.endswith("as this scenario expects (its expect field): exit 0")
+    else:
+        assert code == v["exit_code"] == EXIT_CODES[v["verdict"]] != 0
+        assert not v["expected"] and "expects" not in line
     assert Result.load(tmp_path).q.shape[0] > 10
+
+
+def test_an_ok_where_a_failure_is_expected_exits_7(capsys, tmp_path):
+    assert main(["run", BASE, "--duration", "0.05", "--out", str(tmp_path), "--quiet",
+                 "--no-plots", "--set", 'expect=["limits_hit"]']) == UNEXPECTED_OK
+    assert ("verdict: ok - this scenario expects a failure (its expect field)"
+            in capsys.readouterr().out.splitlines())
 
 
 def _sabotaged(monkeypatch, after: int, what):
@@ -382,6 +400,7 @@ def test_the_exit_codes_are_documented(capsys):
             for verdict, code in EXIT_CODES.items():
                 assert re.search(rf"^\s+{code}\s+{verdict}\b", doc, re.M), (verdict, argv)
             assert re.search(r"^\s+2\s+bad input", doc, re.M)
+            assert re.search(rf"^\s+{UNEXPECTED_OK}\s+unexpected ok", doc, re.M)
     assert 2 not in EXIT_CODES.values()
 
 

@@ -132,3 +132,42 @@ def test_wiping_keeps_the_normal_force_and_coulombs_friction():
     assert r["force_band"] < 0.25
     assert r["contact_ends_after_settle"] == 0
     assert r["friction_ratio"] == pytest.approx(r["mu"], rel=0.05)
+
+
+THESIS_PLANT = ("contact_wall_press_thesis_plant", "contact_wiping_thesis_plant")
+
+
+def test_contact_holds_under_the_thesis_plant():
+    """Under the thesis's plant (a 2-step torque delay, joint friction with a 5% model
+    error, compensated) the wall press settles to one contact (no start 0.2 s or more after
+    the first) with a force std below 5% of its mean and its mean ``K depth`` within 5%;
+    the wiping keeps its contact while it slides (no re-contact, no loss after settling)
+    with a normal force std below 5% of its mean."""
+    from opspace.studies.contact_study import wall_press, wiping
+
+    w = wall_press(THESIS_PLANT[0], overrides=["duration=1.3"], window=0.4)
+    assert w["success"] and w["contact_starts_late"] == 0
+    assert w["force_std"] < 0.05 * w["force_steady"]
+    assert w["force_error"] < 0.05
+    r = wiping(THESIS_PLANT[1], overrides=["duration=1.0"])
+    assert r["success"] and r["sliding_time"] > 0.2 and r["slid"] > 0.08
+    assert r["contact_starts_late"] == 0 and r["contact_ends_after_settle"] == 0
+    assert r["force_std"] < 0.05 * r["force_mean"]
+
+
+def test_in_contact_the_delay_prediction_is_what_chatters():
+    """The explanation the thesis-plant scenarios give, measured: the same wall press with
+    the delay prediction back (``euler``) and the thesis's compensation (at the predicted
+    velocity) re-contacts again and again; with the prediction but no compensation the
+    contact holds but rings, its force std over 10x the no-prediction run's."""
+    from opspace.studies.contact_study import wall_press
+
+    def run(*sets):
+        return wall_press(THESIS_PLANT[0], overrides=["duration=1.3", *sets], window=0.4)
+
+    base = run()
+    thesis = run('controller.prediction="euler"', 'controller.friction_velocity="model"')
+    assert thesis["contact_starts_late"] > 10
+    ringing = run('controller.prediction="euler"', "controller.friction_compensation=false")
+    assert ringing["contact_starts_late"] == 0
+    assert ringing["force_std"] > 10 * base["force_std"]

@@ -20,8 +20,10 @@ bound, and the same rows give way: where the QP's exact layers answer (step 1), 
 constraint (the compiled step hands these back: both are the Python step, on kinematics
 that differ by rounding). The one exemption: a step-2 state whose weighted optimum is set
 by the rounding of its rows, detected as test_step_reference does (2 of ~1000 states
-there), if the two part beyond the bound on it; at most 2 a run. (Measured on the
-catalogue: at most 7.5e-11 over all steps, none exempt. Before step 2 was compiled the
+there), if the two part beyond the bound on it; at most 3 a run (2 % of its steps: a sanity
+cap, each exempt state is checked to be one). (Measured on the catalogue: at most 7.5e-11
+over all steps; exempt: 3 steps of contact_wiping_thesis_plant, whose sphere rests on the
+table from the start, none elsewhere. Before step 2 was compiled the
 weighted daqp steps differed by up to 9e-8 on fig5_13_smpc3's start.)"""
 
 from __future__ import annotations
@@ -115,7 +117,7 @@ def test_fast_step_torques_match_the_reference_step(name):
     e = err[bounded]
     assert e.max() <= TOL, \
         f"{name}: fast vs reference {e.max():.3g} at t = {t[bounded][e.argmax()]}"
-    assert (~bounded).sum() <= 2, f"{name}: {(~bounded).sum()} steps exempt"
+    assert (~bounded).sum() <= 3, f"{name}: {(~bounded).sum()} steps exempt"
 
 
 @pytest.mark.parametrize("name", ["yumi_f2_smpc_fl", "showcase", "fig4_14_smpc_friction",

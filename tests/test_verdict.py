@@ -36,7 +36,23 @@ def verdict_of(res):
 
 def test_a_quiet_run_is_ok_with_exit_code_0():
     v = verdict_of(fake())
-    assert v == {"verdict": "ok", "reasons": [], "exit_code": 0}
+    assert v == {"verdict": "ok", "reasons": [], "expected": True, "exit_code": 0}
+
+
+def test_a_scenario_expecting_a_failure_exits_0_on_it_and_7_on_ok():
+    """``expect`` names the verdicts a scenario shows on purpose: one of them exits 0, an
+    ``ok`` it did not expect exits 7, any other failure keeps its own code."""
+    res = fake(events=[{"t": 0.05, "kind": "non_finite_state"}])
+    res.meta["scenario"] = {"expect": ["diverged", "limits_hit"]}
+    v = verdict_of(res)
+    assert (v["verdict"], v["expected"], v["exit_code"]) == ("diverged", True, 0)
+    quiet = fake()
+    quiet.meta["scenario"] = {"expect": ["limits_hit"]}
+    v = verdict_of(quiet)
+    assert (v["verdict"], v["expected"], v["exit_code"]) == ("ok", False, V.UNEXPECTED_OK)
+    assert V.exit_code("tracking_lost", ["limits_hit"]) == V.EXIT_CODES["tracking_lost"]
+    assert V.exit_code("ok") == 0 and V.exit_code("limits_hit") == 5
+    assert V.UNEXPECTED_OK not in V.EXIT_CODES.values() and V.UNEXPECTED_OK != 2
 
 
 @pytest.mark.parametrize(("event", "expected"), [
@@ -117,7 +133,8 @@ def test_the_lost_control_command_is_not_ok():
     res, m, _ = run_cached("fig4_5_smpc_delay_40ms_no_prediction", "plant.delay=3",
                            "model.n_scale=0.8")
     v = m["verdict"]
-    assert v["verdict"] != "ok" and v["exit_code"] != 0, v
+    # not ok, whatever the scenario expects (it expects this loss: its exit code is 0)
+    assert v["verdict"] != "ok" and V.exit_code(v["verdict"]) != 0, v
 
 
 def test_the_default_scenario_is_ok():

@@ -5,6 +5,8 @@ Runs :func:`opspace.studies.contact_study.wall_press`,
 :func:`~opspace.studies.contact_study.collision_detection` on the catalogue's contact scenarios (the
 functions ``tests/test_contact.py`` asserts on), plus variants: the thesis's hard plant
 conditions (2-step delay with prediction, joint friction with a 5% model error), the
+thesis-plant scenarios (the same plant; no prediction, the friction compensated at the
+planned velocity) and each with the prediction and/or the thesis's compensation back, the
 thesis's impedance mass M = 1 kg, and the contact parameters this project did not choose
 (MuJoCo's stiffer time constants, friction as stiff as the normal). Writes
 ``benchmarks/results/contact.json`` and ``docs/figures/contact_{wall_press,wiping,
@@ -138,6 +140,16 @@ def main(argv=None) -> int:
         v["wiping_friction_as_normal"] = _public(_with_params(
             cs.wiping, friction=contact_params.CONTACT_TIMECONST, overrides=["duration=1.0"]))
         v["wiping_hard_plant"] = _public(cs.wiping(overrides=HARD))
+        # the thesis-plant scenarios, then the parts their controller leaves out put back
+        pred, comp = ['controller.prediction="euler"'], ['controller.friction_velocity="model"']
+        for tag, sets in (("", []), ("_prediction", pred + ["controller.friction_compensation"
+                                                              "=false"]),
+                          ("_thesis_compensation", comp),
+                          ("_prediction_thesis_compensation", pred + comp)):
+            v[f"wall_press_thesis_plant{tag}"] = _public(cs.wall_press(
+                "contact_wall_press_thesis_plant", overrides=sets))
+            v[f"wiping_thesis_plant{tag}"] = _public(cs.wiping(
+                "contact_wiping_thesis_plant", overrides=sets))
         v["collision_uncertain_model"] = _public(cs.collision_detection(
             overrides=["model.n_scale=0.9"]))
         v["collision_free_motion"] = _public(cs.collision_detection(

@@ -13,7 +13,11 @@ file is written first, also for a run that did not end well):
   4    tracking_lost        the impedance tracking error left the loss-of-control bounds
   5    limits_hit           a joint hit its end stop or went past a position limit
   6    constraint_violated  a locked joint or a held Euler angle left its bound
+  7    unexpected ok        the run kept control where its scenario expects a failure
   130  interrupted          Ctrl-C (the partial result is saved)
+
+A scenario that shows a failure on purpose names it in ``expect`` (e.g. ``expect =
+["limits_hit", "tracking_lost"]``): a run ending with one of those exits with 0.
 
 ``opspace list`` and ``opspace show`` exit with 0, 1 or 2 alike. ``--debug`` re-raises an
 exception from inside the run (after saving) and lets any unexpected one propagate.
@@ -64,7 +68,9 @@ exit codes (opspace run: the verdict of the run; files are written first):
   4    tracking_lost        the tracking error left the loss-of-control bounds
   5    limits_hit           a joint hit its end stop or went past a position limit
   6    constraint_violated  a locked joint or a held Euler angle left its bound
+  7    unexpected ok        the run kept control where its scenario expects a failure
   130  interrupted          Ctrl-C (partial result saved)
+  a scenario showing a failure on purpose names it in `expect`: that verdict exits 0
 """
 
 EPILOG = """\
@@ -214,7 +220,12 @@ def _verdict_line(v: dict, shown: int = 3) -> str:
     text = "; ".join(rs[:shown])
     if len(rs) > shown:
         text += f"; and {len(rs) - shown} more in metrics.json"
-    return f"verdict: {v['verdict']}" + (f" ({text})" if text else "")
+    line = f"verdict: {v['verdict']}" + (f" ({text})" if text else "")
+    if v.get("expected") and v["verdict"] != "ok":
+        line += " - as this scenario expects (its expect field): exit 0"
+    elif v.get("expected") is False and v["verdict"] == "ok":
+        line += " - this scenario expects a failure (its expect field)"
+    return line
 
 
 def cmd_run(a) -> int:

@@ -43,6 +43,7 @@ from ..plant.contact import MAX_OBSTACLES
 from ..plant.protocol import ENGINES, make_plant
 from ..plant.robot_controller import RobotSideController
 from ..robots import ROBOTS, home_position, load_robot, start_configuration
+from .verdict import EXPECTABLE_VERDICTS
 
 CATALOGUE = Path(__file__).resolve().parents[1] / "scenarios"
 #: what ``opspace run`` (no name) and ``default`` run: the showcase, tuned gains on
@@ -55,6 +56,9 @@ REFERENCE_SCENARIO = "yumi_f2_smpc_fl"
 TOP = (
     Field("name", "str", "unnamed", "scenario name"),
     Field("description", "str", "", "what it shows"),
+    Field("expect", "strlist", ["ok"], "the verdicts the description says the run ends "
+          "with (opspace run exits 0 on one of them): ok, or the failures a scenario shows "
+          "on purpose", choices=EXPECTABLE_VERDICTS),
     Field("duration", "float", 5.0, "simulated time [s]", check="positive"),
     Field("Ts", "float", 0.001, "control period [s]", minimum=1e-5, maximum=1.0),
     Field("substeps", "int", 2, "integrator steps per control period", minimum=1,

@@ -20,6 +20,12 @@ verdict                 exit what happened
 
 Exit code 2 is reserved for bad input (a one-line error before anything runs).
 
+A scenario that shows a failure on purpose (a loss of control without prediction, a safe
+hold the model predicts) says so in its ``expect`` field, the verdicts its description
+promises: ``opspace run`` then exits 0 when the verdict is one of them, and 7
+(``UNEXPECTED_OK``) when such a scenario ends ``ok`` after all. The verdict's word stays what
+happened, so studies count it alike.
+
 The bounds below mark a *lost* run, not a badly tuned one: they are the size of error at
 which a user would say the controller no longer does what it was asked, far above the
 errors of the thesis's tuned runs (millimetres, milliradians) and above those of its
@@ -46,6 +52,11 @@ EXIT_CODES: dict[str, int] = {
     "ok": 0,
 }
 VERDICTS = tuple(EXIT_CODES)
+#: the verdicts a scenario may expect (its ``expect`` field): the outcomes of a run, not
+#: an exception or Ctrl-C
+EXPECTABLE_VERDICTS = ("ok", "diverged", "tracking_lost", "limits_hit", "constraint_violated")
+#: exit code of a run that ended ok where its scenario expects a failure
+UNEXPECTED_OK = 7
 
 #: task-space position error [m] beyond which tracking is lost: a quarter of the YuMi
 #: arm's reach (~0.56 m) — the arm is no longer near where the impedance puts it
@@ -66,8 +77,10 @@ LIMIT_TOL = 1e-3
 def assess(res: Result, metrics: dict) -> dict:
     """The verdict of ``res`` from its events and ``metrics`` (:func:`compute_metrics`).
 
-    Returns ``{"verdict": str, "reasons": [str, ...], "exit_code": int}``; ``reasons`` lists
-    every finding, most severe first, each with the numbers behind it.
+    Returns ``{"verdict": str, "reasons": [str, ...], "expected": bool, "exit_code": int}``;
+    ``reasons`` lists every finding, most severe first, each with the numbers behind it;
+    ``expected``: whether the verdict is one the scenario's ``expect`` names (``["ok"]``
+    without a scenario), which makes the exit code 0 (see :func:`exit_code`).
     """
     found: dict[str, list[str]] = {v: [] for v in VERDICTS}
     events = res.meta.get("events", [])
@@ -87,7 +100,18 @@ def assess(res: Result, metrics: dict) -> dict:
     _constraints(res, metrics, found)
     verdict = next((v for v in VERDICTS if found[v]), "ok")
     reasons = [r for v in VERDICTS for r in found[v]]
-    return {"verdict": verdict, "reasons": reasons, "exit_code": EXIT_CODES[verdict]}
+    expect = list(res.meta.get("scenario", {}).get("expect", ["ok"]))
+    return {"verdict": verdict, "reasons": reasons, "expected": verdict in expect,
+            "exit_code": exit_code(verdict, expect)}
+
+
+def exit_code(verdict: str, expect=("ok",)) -> int:
+    """The exit code of a run that ended ``verdict`` in a scenario expecting one of
+    ``expect``: 0 when expected; else the verdict's own code, or :data:`UNEXPECTED_OK`
+    for an ``ok`` the scenario did not expect."""
+    if verdict in expect:
+        return 0
+    return UNEXPECTED_OK if verdict == "ok" else EXIT_CODES[verdict]
 
 
 def _tracking(res: Result, metrics: dict, found: dict) -> None:

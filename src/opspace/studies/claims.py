@@ -800,6 +800,8 @@ def c15() -> Claim:
     sl, _, _ = run("fig6_4_experiment", *SLOW_POLES, *NO_COMPENSATION)
     slnf, _, _ = run("fig6_4_experiment", *SLOW_POLES, *NO_FRICTION)
     ab, _, _ = run("fig6_4_experiment", "experiment.handover_time=0.0", *NO_COMPENSATION)
+    # the thesis's compensation without the delay prediction: at the measured velocity
+    npr, mnp, _ = run("fig6_4_experiment", 'controller.prediction="none"')
     seq = [ev["to"] for ev in ex.meta["events"] if ev.get("kind") == "state"]
     th_events = [ev for ev in th.meta["events"] if ev.get("kind") == "state"]
     r, rnf = _window_rms(ex), _window_rms(nf)
@@ -830,7 +832,11 @@ def c15() -> Claim:
          "th_wind_from": float(wind[0]), "th_wind_to": float(wind[np.argmax(np.abs(wind))]),
          "th_creep": float(np.median(np.abs(th.qd[k_imp:k_slip, js]))),
          "qd_th": float(bth.belief.friction_params.qd_th[js]),
-         "th_end_t": float(th_events[-1]["t"]) - _state_times(th)["IMPEDANCE"]}
+         "th_end_t": float(th_events[-1]["t"]) - _state_times(th)["IMPEDANCE"],
+         "np_done": float([ev["to"] for ev in npr.meta["events"]
+                           if ev.get("kind") == "state"][-1] == "DONE"),
+         "np_locked": float(max(mnp["constraints"]["locked_max_dev"])),
+         "np_rms": float(np.sqrt(np.mean(_window_rms(npr) ** 2)))}
     th_end = th_events[-1]
     f["degrade_fast"] = f["rms"] / f["rms_nofr"]
     f["degrade_slow"] = f["rms_slow"] / f["rms_slow_nofr"]
@@ -865,7 +871,12 @@ def c15() -> Claim:
             f"{_g(f['th_slip_t'])} s into the impedance, slips to {_g(f['th_locked'])} rad and "
             f"the fault monitor stops the experiment ({th_end['to']}, "
             f"{th_end.get('fault', th_end['reason'])}, {_g(f['th_end_t'])} s in): that part "
-            f"does not reproduce. Without the compensation (the friction left to the SMC): "
+            f"does not reproduce. The predicted velocity is the cause: it carries the "
+            f"in-flight commands a held joint does not follow; the same compensation without "
+            f"the delay prediction (at the measured velocity) runs to "
+            f"{'DONE' if f['np_done'] else 'a stop'} with the locked joints within "
+            f"{_g(f['np_locked'])} rad, rms error {_g(f['np_rms'] * 1e3)} mm. Without the "
+            f"compensation (the friction left to the SMC): "
             f"MOVE_TO_START -> ... -> DONE; impedance rms error {_g(r[0] * 1e3)} / "
             f"{_g(r[1] * 1e3)} / {_g(r[2] * 1e3)} mm on x / y / z (max {_g(f['max'] * 1e3)} mm, "
             f"a {_g(f['move'] * 1e3)} mm move; without friction {_g(f['rms_nofr'] * 1e3)} mm "

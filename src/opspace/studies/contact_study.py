@@ -84,13 +84,24 @@ def _pressed(scenario: str, overrides):
     return res, built, ch, x_d, depth, n_d, _stiffness_along(built, n_d), obstacles[0]
 
 
+#: a contact start later than this after the first [s] is a re-contact (the contact did
+#: not settle): the first touch may bounce once or twice within it
+SETTLE_TIME = 0.2
+
+
+def _late_starts(starts: list[float], settle: float = SETTLE_TIME) -> int:
+    """How many contact starts come ``settle`` [s] or more after the first."""
+    return sum(t >= starts[0] + settle for t in starts) if starts else 0
+
+
 def wall_press(scenario: str = "contact_wall_press", overrides=(), window: float = 0.5) -> dict:
     """Press the target ``depth`` behind a wall (the scenario's first obstacle): the steady
     normal force (mean over the last ``window`` [s]) against ``K depth`` (``depth`` the
     target's penetration of the sphere into the wall, ``K`` the stiffness along the wall's
     normal), and against ``K (x_d - x) . n`` (the impedance's own law at the position
     reached); its ripple (std and peak-to-peak in the window); the contact's starts (more
-    than one: it bounced); the largest penetration."""
+    than one: it bounced; ``contact_starts_late``: those :data:`SETTLE_TIME` or more after
+    the first, re-contacts); the largest penetration."""
     res, built, ch, x_d, depth, n_d, K_n, surface = _pressed(scenario, overrides)
     t = res.t
     last = t >= t[-1] - window
@@ -113,6 +124,7 @@ def wall_press(scenario: str = "contact_wall_press", overrides=(), window: float
         "penetration_steady": float(ch["penetration"][last].mean()),
         "penetration_max": float(ch["penetration"].max()),
         "contact_starts": len(starts), "contact_ends": len(ends),
+        "contact_starts_late": _late_starts(starts),
         "first_contact": starts[0] if starts else None,
         "_result": res, "_channels": ch,
     }
@@ -122,9 +134,10 @@ def wiping(scenario: str = "contact_wiping", overrides=(), speed_min: float = 0.
            settle: float = 0.1) -> dict:
     """Slide along a table (the scenario's first obstacle) pressing: over the sliding phase
     (in contact for ``settle`` [s] or more, tangential speed > ``speed_min`` [m/s]), the
-    normal force's mean, min and max against ``K depth``, the friction ratio
+    normal force's mean, std, min and max against ``K depth``, the friction ratio
     ``|f_t| / f_n`` against the table's ``mu``; the distance slid, the contact losses (all,
-    and those after the first ``settle`` [s] of contact)."""
+    and those after the first ``settle`` [s] of contact), the re-contacts
+    (``contact_starts_late``, as :func:`wall_press`)."""
     res, built, ch, x_d, depth, n_d, K_n, surface = _pressed(scenario, overrides)
     t, x = res.t, res.pose[:, :3]
     v = np.gradient(x, t, axis=0)
@@ -138,7 +151,7 @@ def wiping(scenario: str = "contact_wiping", overrides=(), speed_min: float = 0.
            "target": x_d.tolist(), "normal": n_d.tolist(), "K_normal": K_n,
            "force_expected": K_n * depth, "mu": surface.mu,
            "first_contact": starts[0] if starts else None,
-           "contact_starts": len(starts),
+           "contact_starts": len(starts), "contact_starts_late": _late_starts(starts),
            "contact_ends": sum(e["state"] == "end" for e in ev),
            "contact_ends_after_settle": sum(e["state"] == "end" and e["t"] >= first + settle
                                             for e in ev),
@@ -147,7 +160,8 @@ def wiping(scenario: str = "contact_wiping", overrides=(), speed_min: float = 0.
            "_result": res, "_channels": ch, "_sliding": sliding}
     if sliding.any():
         s = sliding
-        out.update(force_mean=float(fn[s].mean()), force_min=float(fn[s].min()),
+        out.update(force_mean=float(fn[s].mean()), force_std=float(fn[s].std()),
+                   force_min=float(fn[s].min()),
                    force_max=float(fn[s].max()),
                    force_band=float(max(fn[s].max() - K_n * depth, K_n * depth - fn[s].min())
                                     / (K_n * depth)),
