@@ -159,3 +159,45 @@ def test_every_numeric_sweep_option(opt, text, tmp_path, capsys):
     else:
         assert code == 2 and err.count("\n") == 1 and opt.strip("-") in err, err
         assert not (tmp_path / "x").exists()
+
+
+def test_a_target_box_moves_only_the_target_and_keeps_the_plants():
+    """``target_box``: the draw's plant is the same as without it (the offsets are drawn
+    after every other value), the target's x, y, z rows each move within the box, the held
+    angles do not; a pinned target or a scenario without a task-space target is refused."""
+    from opspace.core.errors import UsageError
+    from opspace.sim.scenario import load_scenario
+    from opspace.studies.sweep import make_study, target_rows
+
+    data = load_scenario("showcase").data
+    x_d = data["controller"]["x_d"]
+    rows = target_rows(data)
+    assert rows and all(data["robot"]["task"][i] in ("x", "y", "z") for i in rows)
+    moved = []
+    for seed in range(20):
+        plain, boxed = draw_overrides(data, seed, set()), draw_overrides(data, seed, set(), 0.05)
+        assert boxed[:-1] == plain and boxed[-1].startswith("controller.x_d=")
+        new = json.loads(boxed[-1].split("=", 1)[1])
+        assert all(abs(new[i] - x_d[i]) <= 0.05 + 1e-9 for i in rows)
+        assert all(new[i] == x_d[i] for i in range(len(x_d)) if i not in rows)
+        moved.append(max(abs(new[i] - x_d[i]) for i in rows))
+    assert max(moved) > 0.03  # it does spread over the box
+    assert draw_overrides(data, 3, {"controller.x_d"}, 0.05) == draw_overrides(
+        data, 3, {"controller.x_d"})
+    st = make_study("showcase", 0, 2, ["duration=0.1"], target_box=0.05)
+    assert st.params()["target_box"] == 0.05
+    assert "target_box" not in make_study("showcase", 0, 2, ["duration=0.1"]).params()
+    with pytest.raises(UsageError, match="--target-box"):
+        make_study("showcase", 0, 2, ["controller.x_d=[0.4, 0.1, 0.5]"], target_box=0.05)
+    with pytest.raises(UsageError, match="--target-box.*no task-space target"):
+        make_study("fig2_4a_id_exact", 0, 2, [], target_box=0.05)
+    with pytest.raises(UsageError, match="--target-box"):
+        make_study("showcase", 0, 2, [], target_box=0.5)
+
+
+@pytest.mark.parametrize("text", ["-0.01", "0.3", "nan", "abc"])
+def test_a_bad_target_box_is_one_line(text, tmp_path, capsys):
+    assert cli.main(["sweep", "showcase", "--draws", "1", "--target-box", text,
+                     "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--target-box" in err and not (tmp_path / "x").exists()

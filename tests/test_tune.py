@@ -390,3 +390,64 @@ def test_targets_are_recorded_and_used(tmp_path, capsys):
                       *_space(tmp_path, "[space]\ndelta = {low = 0.05, high = 0.5, "
                               "log = true}\n")]) == 2
     assert "targets" in capsys.readouterr().err
+
+
+def test_the_statistic_over_the_draws():
+    """``mean``, ``p90`` (NumPy's linear 90th percentile) and ``max`` of each part's values
+    (its excess with a target), closed forms on four hand-made draws."""
+    from opspace.studies.tune import over_draws
+
+    parts = [{"tracking": t, "constraint": 0.0, "chattering": 0.0, "verdict": v}
+             for t, v in ((0.001, 0.0), (0.002, 0.0), (0.003, 0.0), (0.010, 1.0))]
+    w = {"tracking": 100.0, "constraint": 10.0, "chattering": 1.0, "verdict": 100.0}
+    for stat, track, verdict in (("mean", 0.004, 0.25), ("max", 0.010, 1.0),
+                                 ("p90", 0.003 + 0.7 * 0.007, 0.7)):
+        cost, weighted = trial_cost(parts, w, statistic=stat)
+        assert weighted["tracking"] == pytest.approx(100 * track)
+        assert weighted["verdict"] == pytest.approx(100 * verdict)
+    _, weighted = trial_cost(parts, w, {"tracking": 0.0025}, statistic="max")
+    assert weighted["tracking"] == pytest.approx(100 * 0.0075)
+    assert over_draws([3.0], "p90") == 3.0
+    with pytest.raises(ValueError, match="statistic"):
+        over_draws([1.0], "median")
+
+
+def test_nominal_statistic_and_validation_run_and_are_recorded(tmp_path):
+    """``--nominal`` adds the scenario's own run to every trial (index -1, nothing drawn),
+    ``--statistic`` and ``--target-box`` are the study's settings, ``--validate N`` runs the
+    best gains on N draws whose seeds the tuning never used, with targets in the box."""
+    from opspace.studies.tune import VALIDATION_SEED_OFFSET
+
+    s = _tune(tmp_path / "t", "--trials", "2", "--nominal", "--statistic", "max",
+              "--target-box", "0.02", "--validate", "3")
+    st = s["settings"]
+    assert st["statistic"] == "max" and st["nominal"] and st["target_box"] == 0.02
+    assert s["draws"][0] == {"index": -1, "seed": None, "drawn": []}
+    assert [d["seed"] for d in s["draws"][1:]] == [0, 1]
+    assert all(d["drawn"][-1].startswith("controller.x_d=") for d in s["draws"][1:])
+    v = s["validation"]
+    assert v["seed"] == VALIDATION_SEED_OFFSET and v["draws"] == 3
+    assert v["target_box"] == 0.02 and 0.0 <= v["ok_share"] <= 1.0
+    best = s["best_overrides"]
+    assert v["base_overrides"][-len(best):] == best
+    for part in ("tracking", "constraint", "chattering"):
+        row = v["parts"][part]
+        assert row["p50"] <= row["p95"] <= row["max"]
+    drawn = [json.loads(p.read_text()) for p in sorted((tmp_path / "t" / "validation" /
+                                                        "draws").glob("*.json"))]
+    assert [d["seed"] for d in drawn] == [VALIDATION_SEED_OFFSET + i for i in range(3)]
+    # the same command again resumes both: nothing new is run
+    again = _tune(tmp_path / "t", "--trials", "2", "--nominal", "--statistic", "max",
+                  "--target-box", "0.02", "--validate", "3")
+    assert again["validation"]["parts"] == v["parts"]
+
+
+@pytest.mark.parametrize("extra, names", [
+    (["--statistic", "median"], "--statistic"), (["--target-box", "1.0"], "--target-box"),
+    (["--validate", "-1"], "--validate"), (["--validate", "x"], "--validate")])
+def test_bad_robust_options_one_line(tmp_path, capsys, extra, names):
+    out = tmp_path / "out"
+    assert tune_main([*BASE, "--out", str(out), "--trials", "1", *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("opspace: error:") and "\n" not in err and names in err, err
+    assert not out.exists()

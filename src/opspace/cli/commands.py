@@ -41,6 +41,7 @@ from ..studies.replay import require_meshcat, write_replay
 from ..studies.sweep import (
     MAX_DRAWS,
     MAX_STUDY_SEED,
+    MAX_TARGET_BOX,
     MAX_WORKERS,
     EngineError,
     distributions_help,
@@ -48,7 +49,13 @@ from ..studies.sweep import (
     make_study,
     run_study,
 )
-from .common import OneLineErrorParser, duration_option, integer_option, positive_seconds
+from .common import (
+    OneLineErrorParser,
+    duration_option,
+    float_option,
+    integer_option,
+    positive_seconds,
+)
 from .dynamics import add_parser as add_identify_dynamics
 from .dynamics import cmd_identify_dynamics
 from .identify import add_parser as add_identify
@@ -160,6 +167,9 @@ def _add_sweep(sub) -> None:
     w.add_argument("--seed", default="0", metavar="S",
                    help=f"study seed 0..{MAX_STUDY_SEED}: draw i uses default_rng(S + i) "
                         "(default 0)")
+    w.add_argument("--target-box", default="0", metavar="B",
+                   help="also draw the target: its x, y, z each moved uniform in -B..B [m] "
+                        f"(0..{MAX_TARGET_BOX:g}; default 0: the scenario's target)")
     w.add_argument("--workers", default=None, metavar="W",
                    help=f"local worker processes, 1..{MAX_WORKERS} (default: all cores)")
     w.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -307,7 +317,9 @@ def cmd_sweep(a) -> int:
     overrides = list(a.overrides)
     if a.duration is not None:  # before the --set ones, which win
         overrides.insert(0, f"duration={a.duration!r}")
-    st = make_study(a.scenario, a.seed, a.draws, overrides)
+    st = make_study(a.scenario, a.seed, a.draws, overrides,
+                    target_box=float_option(a.target_box, "--target-box", 0.0,
+                                            MAX_TARGET_BOX))
     if a.workers is not None and not 1 <= a.workers <= MAX_WORKERS:
         raise UsageError(f"--workers {a.workers}: must be an integer in [1, {MAX_WORKERS}]")
     out = Path(a.out) if a.out else Path("runs") / f"sweep-{st.data['name']}-s{a.seed}"

@@ -36,6 +36,18 @@ def duration_option(text: str) -> float:
         raise UsageError(f"argument --duration: {exc}") from None
 
 
+def float_option(text, opt: str, lo: float, hi: float) -> float:
+    """The value of option ``opt`` as a finite number in ``[lo, hi]``, else a one-line
+    :class:`UsageError`."""
+    try:
+        v = float(str(text).strip())
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise UsageError(f"argument {opt}: {text!r}: must be a number in [{lo:g}, {hi:g}]")
+    return v
+
+
 def integer_option(text, opt: str, lo: int, hi: int) -> int | None:
     """The value of option ``opt`` as an integer in ``[lo, hi]`` (None stays None), else a
     one-line :class:`UsageError`."""

@@ -10,18 +10,21 @@ import traceback
 from pathlib import Path
 
 from ..core.errors import OpspaceError, UsageError
-from ..studies.sweep import MAX_STUDY_SEED, MAX_WORKERS, EngineError
+from ..studies.sweep import MAX_DRAWS, MAX_STUDY_SEED, MAX_TARGET_BOX, MAX_WORKERS, EngineError
 from ..studies.tune import (
     COST_HELP,
     MAX_TRIALS,
     MAX_TUNE_DRAWS,
+    STATISTICS,
     STUDY_NAME,
+    VALIDATION_SEED_OFFSET,
     format_summary,
+    format_validation,
     make_tuning,
     parse_weights,
     run_tuning,
 )
-from .common import OneLineErrorParser, duration_option, integer_option
+from .common import OneLineErrorParser, duration_option, float_option, integer_option
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -80,6 +83,20 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    metavar="NAME=VALUE",
                    help="a cost weight (tracking, constraint, chattering, verdict); "
                         "repeatable, wins over --space")
+    t.add_argument("--statistic", default="mean", choices=STATISTICS,
+                   help="how each part of the cost sums up the draws: mean (default), p90 "
+                        "(the 90th percentile) or max (the worst draw)")
+    t.add_argument("--nominal", action="store_true",
+                   help="the scenario's own run (nothing drawn) is one more draw of every "
+                        "trial")
+    t.add_argument("--target-box", default="0", metavar="B",
+                   help="the draws also move the target: its x, y, z each uniform in -B..B "
+                        f"[m] (0..{MAX_TARGET_BOX:g}; default 0)")
+    t.add_argument("--validate", default="0", metavar="N",
+                   help="then run the best gains on N held-out draws (seeds from S + "
+                        f"{VALIDATION_SEED_OFFSET}, other plants and, with --target-box, "
+                        "other targets) into OUT/validation; their percentiles go in "
+                        "tune.json (default 0: none)")
     t.add_argument("--workers", default="1", metavar="W",
                    help=f"1: the draws run serially in this process (default); 2..{MAX_WORKERS}"
                         ": on the sweep's Dask engine, W local worker processes")
@@ -126,8 +143,11 @@ def cmd_tune(a) -> int:
         except ValueError:
             raise UsageError(f"--chattering-joints {a.chattering_joints!r}: joints as "
                              "I,J,.. (1-based integers), e.g. 5,6,7") from None
+    box = float_option(a.target_box, "--target-box", 0.0, MAX_TARGET_BOX)
+    validation = integer_option(a.validate, "--validate", 0, MAX_DRAWS)
     tn = make_tuning(a.scenario or "default", seed, draws, overrides, a.space,
-                     _weights(a.weights), chattering_joints=cj)
+                     _weights(a.weights), chattering_joints=cj, statistic=a.statistic,
+                     nominal=a.nominal, target_box=box)
     st = tn.study
     out = Path(a.out) if a.out else Path("runs") / f"tune-{st.data['name']}-s{seed}"
     print(f"tune {st.data['name']} ({st.source}): {trials} trials x {draws} draws, seed "
@@ -138,13 +158,15 @@ def cmd_tune(a) -> int:
     try:
         summary = run_tuning(tn, trials, out, storage=a.storage, study_name=a.study,
                              workers=workers, plots=not a.no_plots, progress=not a.quiet,
-                             log=log)
+                             log=log, validation=validation)
     except EngineError as exc:
         print(f"opspace: error: {' '.join(str(exc).split())}; the complete trials so far are "
               f"in {out / 'tune.json'} (the same command continues the study)",
               file=sys.stderr)
         return 1
     print(format_summary(summary))
+    if summary.get("validation"):
+        print(format_validation(summary["validation"]))
     t = summary["timing"]
     print(f"{t['ran']} trials run in {t['wall_s']:.1f} s ({t['engine']['kind']}, "
           f"{t['engine']['workers']} workers)"

@@ -108,6 +108,8 @@ def distributions_help() -> str:
         when = "" if d.when == "always" else f" [when {d.when}]"
         lines.append(f"  {d.key:28s} {dist:22s} {d.meaning}{when}")
     lines.append("  plant.measurement.seed       SEED + i")
+    lines.append(f"  controller.x_d               with --target-box B (0 < B <= "
+                 f"{MAX_TARGET_BOX:g} m): the target's x, y, z each moved uniform -B..B [m]")
     lines.append("a --set of a drawn key pins it (it is not drawn)")
     return "\n".join(lines)
 
@@ -118,9 +120,29 @@ def override_key(assignment: str) -> str:
     return assignment.split("=", 1)[0].strip()
 
 
-def draw_overrides(data: dict, seed: int, pinned: set[str]) -> list[str]:
+#: the largest ``--target-box`` half-width [m]: beyond it a target leaves the arm's reach
+MAX_TARGET_BOX = 0.2
+#: the task coordinates a drawn target moves (the held angles keep their value)
+TARGET_AXES = ("x", "y", "z")
+
+
+def target_rows(data: dict) -> list[int]:
+    """The rows of ``controller.x_d`` that are positions (x, y, z) in the validated scenario
+    ``data`` (empty: nothing a target box could move)."""
+    x_d = data["controller"].get("x_d")
+    task = data["robot"].get("task") or []
+    if not isinstance(x_d, list) or len(x_d) != len(task):
+        return []
+    return [i for i, name in enumerate(task) if name in TARGET_AXES]
+
+
+def draw_overrides(data: dict, seed: int, pinned: set[str], target_box: float = 0.0
+                   ) -> list[str]:
     """The ``--set`` overrides of the draw with ``seed`` for the validated scenario ``data``
-    (the base, with the user's overrides); ``pinned``: keys the user set (not drawn)."""
+    (the base, with the user's overrides); ``pinned``: keys the user set (not drawn);
+    ``target_box`` [m]: with > 0, the target ``controller.x_d`` moves by an offset uniform in
+    ``[-target_box, target_box]`` on each of its x, y, z rows (drawn after every other value,
+    so a study without it draws the same plants)."""
     rng = np.random.default_rng(seed)
     p, b, c = data["plant"], data["model"], data["controller"]
     out: list[str] = []
@@ -143,6 +165,12 @@ def draw_overrides(data: dict, seed: int, pinned: set[str]) -> list[str]:
         out.append(f"{d.key}={value!r}")
     if "plant.measurement.seed" not in pinned:
         out.append(f"plant.measurement.seed={seed}")
+    offset = rng.uniform(-1.0, 1.0, len(TARGET_AXES))
+    if target_box > 0 and "controller.x_d" not in pinned:
+        x_d = [float(v) for v in data["controller"]["x_d"]]
+        for k, i in enumerate(target_rows(data)):
+            x_d[i] = float(f"{x_d[i] + target_box * float(offset[k]):.6g}")
+        out.append(f"controller.x_d={x_d!r}")
     return out
 
 
@@ -210,17 +238,20 @@ class Study:
     data: dict               # the validated base scenario
     seed: int
     draws: int
+    target_box: float = 0.0  # [m] half-width of the drawn target's box (0: the target kept)
 
     def draw(self, i: int) -> dict:
         seed = self.seed + i
         pinned = {override_key(a) for a in self.base_overrides}
-        return {"index": i, "seed": seed, "drawn": draw_overrides(self.data, seed, pinned)}
+        return {"index": i, "seed": seed,
+                "drawn": draw_overrides(self.data, seed, pinned, self.target_box)}
 
     def params(self) -> dict:
         return {"version": STUDY_VERSION, "scenario": self.scenario,
                 "scenario_name": self.data["name"], "seed": self.seed,
                 "base_overrides": self.base_overrides,
-                "distributions": [asdict(d) | {"args": list(d.args)} for d in DISTRIBUTIONS]}
+                "distributions": [asdict(d) | {"args": list(d.args)} for d in DISTRIBUTIONS],
+                **({"target_box": self.target_box} if self.target_box else {})}
 
     def command(self, drawn: list[str]) -> str:
         """The ``opspace run`` command line of one draw."""
@@ -230,22 +261,32 @@ class Study:
         return shlex.join(parts)
 
 
-def make_study(scenario: str, seed: int, draws: int, overrides: list[str]) -> Study:
+def make_study(scenario: str, seed: int, draws: int, overrides: list[str],
+               target_box: float = 0.0) -> Study:
     """Validate everything a study needs (bad input: a one-line error, before any run)."""
     if not 1 <= draws <= MAX_DRAWS:
         raise UsageError(f"--draws {draws}: must be an integer in [1, {MAX_DRAWS}]")
     if not 0 <= seed <= MAX_STUDY_SEED:
         raise UsageError(f"--seed {seed}: must be an integer in [0, {MAX_STUDY_SEED}]")
+    if not (isinstance(target_box, int | float) and 0 <= target_box <= MAX_TARGET_BOX):
+        raise UsageError(f"--target-box {target_box}: must be a number of metres in "
+                         f"[0, {MAX_TARGET_BOX}]")
     raw, source = load_raw(scenario)
     sc = load_scenario(scenario, overrides)
     sc.build()  # validates exactly like `run`
+    if target_box and not target_rows(sc.data):
+        raise UsageError(f"--target-box {target_box}: scenario {sc.data['name']!r} has no "
+                         "task-space target with x, y, z rows (controller.x_d and robot.task)")
+    if target_box and "controller.x_d" in {override_key(a) for a in overrides}:
+        raise UsageError(f"--target-box {target_box}: the target is pinned by --set "
+                         "controller.x_d; drop one of the two")
     st = Study(scenario=scenario, raw=raw, source=source, base_overrides=list(overrides),
-               data=sc.data, seed=seed, draws=draws)
+               data=sc.data, seed=seed, draws=draws, target_box=float(target_box))
     load_scenario(scenario, overrides + st.draw(0)["drawn"])  # a draw validates too
     return st
 
 
-def _draw_path(out: Path, i: int) -> Path:
+def draw_path(out: Path, i: int) -> Path:
     return out / "draws" / f"draw_{i:06d}.json"
 
 
@@ -278,7 +319,7 @@ def _prepare_out(out: Path, st: Study) -> None:
 
 def _load_draw(out: Path, spec: dict) -> dict | None:
     """A stored draw if it is this draw (same seed and overrides), else None."""
-    p = _draw_path(out, spec["index"])
+    p = draw_path(out, spec["index"])
     try:
         d = json.loads(p.read_text())
     except (OSError, ValueError):
@@ -408,7 +449,7 @@ def run_study(st: Study, out: Path, workers: int | None = None, scheduler: str |
             try:
                 for s, r in eng.run(st, todo):
                     d = {**s, **r, "scalars": scalars(r.get("metrics"))}
-                    _write_json(_draw_path(out, s["index"]), d)
+                    _write_json(draw_path(out, s["index"]), d)
                     results[s["index"]] = d
                     if bar is not None:
                         bar.show(len(results), f"{len(results)}/{st.draws} draws")
@@ -483,6 +524,7 @@ def summarize(st: Study, draws: list[dict]) -> dict:
     return {
         "scenario": st.scenario, "scenario_name": st.data["name"], "seed": st.seed,
         "draws": st.draws, "base_overrides": st.base_overrides,
+        **({"target_box": st.target_box} if st.target_box else {}),
         "distributions": [asdict(d) | {"args": list(d.args)} for d in DISTRIBUTIONS],
         "metrics": metrics, "verdicts": counts,
         "ok_share": counts.get("ok", 0) / len(draws),
@@ -496,6 +538,8 @@ def summarize(st: Study, draws: list[dict]) -> dict:
 
 def write_csv(path: Path, draws: list[dict]) -> None:
     keys = [d.key for d in DISTRIBUTIONS] + ["controller.delay_estimate"]
+    if any(a.startswith("controller.x_d=") for d in draws for a in d["drawn"]):
+        keys.append("controller.x_d")  # a drawn target (--target-box)
     names = [n for n, _ in SCALARS]
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w", newline="") as fh:

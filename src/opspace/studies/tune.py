@@ -61,13 +61,22 @@ CAPS: dict[str, float] = {"tracking": 1.0, "constraint": math.pi, "chattering": 
                           "verdict": 1.0}
 #: the parts a ``[targets]`` threshold may be set on (the verdict is already a threshold)
 TARGET_PARTS = ("tracking", "constraint", "chattering")
+#: how a part's values over the draws become one number (``--statistic``): their mean, a
+#: high quantile (the 90th percentile, NumPy's linear interpolation) or the worst draw's
+STATISTICS = ("mean", "p90", "max")
+#: the validation draws' seeds start this far after the tuning's (which are at most
+#: MAX_TUNE_DRAWS long): the two sets never share a plant
+VALIDATION_SEED_OFFSET = 1_000_000
 
 COST_HELP = """\
-cost of a trial (minimised), over its M draws i (the same draws for every trial):
+cost of a trial (minimised), over its M draws i (the same draws for every trial; with
+--nominal also the scenario's own run, undrawn):
   cost = w_tracking   * mean_i min(tracking_max_abs_i, 1)      [m|rad]
        + w_constraint * mean_i min(constraint_i, pi)           [rad]
        + w_chattering * mean_i hf_share_max_i                  [0..1]
        + w_verdict    * (share of draws whose verdict is not ok)
+  --statistic p90 or max puts the 90th percentile or the worst draw in place of each mean
+  (the verdict part then: the 90th percentile or the worst of the 0/1 not-ok values)
   tracking_max_abs: max over axes of max_t |x - x_ref| (x_ref: the ideal impedance);
   constraint: max over held Euler angles and locked joints of the deviation from the start;
   hf_share_max: max over joints (--chattering-joints: those) of the commanded torque's
@@ -368,15 +377,30 @@ def draw_parts(result: dict, chattering_joints: tuple[int, ...] | None = None
     }
 
 
+def over_draws(values: list[float], statistic: str = "mean") -> float:
+    """One number from a part's values over the draws (:data:`STATISTICS`)."""
+    if statistic == "mean":
+        return math.fsum(values) / len(values)
+    if statistic == "max":
+        return max(values)
+    if statistic == "p90":
+        import numpy as np
+
+        return float(np.percentile(np.asarray(values, dtype=float), 90))
+    raise ValueError(f"statistic {statistic!r}: one of {', '.join(STATISTICS)}")
+
+
 def trial_cost(parts: list[dict[str, float]], weights: dict[str, float],
-               targets: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:
+               targets: dict[str, float] | None = None, statistic: str = "mean"
+               ) -> tuple[float, dict[str, float]]:
     """``(cost, weighted parts)`` of a trial from its draws' raw parts (in draw order):
-    part ``k`` = ``w_k * mean_i x_ik``, or with a target ``t_k``
-    ``w_k * mean_i max(x_ik - t_k, 0)``, and the cost is their sum (see :data:`COST_HELP`)."""
-    m = len(parts)
+    part ``k`` = ``w_k * S_i x_ik``, or with a target ``t_k`` ``w_k * S_i max(x_ik - t_k,
+    0)``, ``S`` the ``statistic`` over the draws (:func:`over_draws`), and the cost is their
+    sum (see :data:`COST_HELP`)."""
     t = targets or {}
-    weighted = {k: weights[k] * math.fsum(max(p[k] - t[k], 0.0) if k in t else p[k]
-                                          for p in parts) / m for k in DEFAULT_WEIGHTS}
+    weighted = {k: weights[k] * over_draws([max(p[k] - t[k], 0.0) if k in t else p[k]
+                                            for p in parts], statistic)
+                for k in DEFAULT_WEIGHTS}
     return math.fsum(weighted.values()), weighted
 
 
@@ -392,9 +416,13 @@ class Tuning:
     n: int = 0               # the robot's joints (for FIELD[...] gains)
     chattering_joints: tuple[int, ...] | None = None  # the chattering part's joints (1-based)
     targets: dict[str, float] | None = None  # [targets]: thresholds of parts (None: none)
+    statistic: str = "mean"  # over the draws (STATISTICS)
+    nominal: bool = False    # the scenario's own run (nothing drawn) is one more draw
 
     def specs(self) -> list[dict]:
-        return [self.study.draw(i) for i in range(self.study.draws)]
+        """The draws every trial runs; the nominal run (``nominal``) is index -1."""
+        nominal = [{"index": -1, "seed": None, "drawn": []}] if self.nominal else []
+        return nominal + [self.study.draw(i) for i in range(self.study.draws)]
 
     def overrides(self, params: dict) -> list[str]:
         """The ``--set`` overrides of a trial's gains."""
@@ -409,16 +437,22 @@ class Tuning:
                 "weights": self.weights,
                 **({"chattering_joints": list(self.chattering_joints)}
                    if self.chattering_joints is not None else {}),
-                **({"targets": self.targets} if self.targets else {})}
+                **({"targets": self.targets} if self.targets else {}),
+                **({"statistic": self.statistic} if self.statistic != "mean" else {}),
+                **({"nominal": True} if self.nominal else {}),
+                **({"target_box": st.target_box} if st.target_box else {})}
 
 
 def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
                 space_file: str | None = None, weights: dict[str, float] | None = None,
-                chattering_joints: tuple[int, ...] | None = None) -> Tuning:
+                chattering_joints: tuple[int, ...] | None = None, statistic: str = "mean",
+                nominal: bool = False, target_box: float = 0.0) -> Tuning:
     """Validate everything a tuning needs (a one-line error before any run)."""
     if not 1 <= draws <= MAX_TUNE_DRAWS:
         raise UsageError(f"--draws {draws}: must be an integer in [1, {MAX_TUNE_DRAWS}]")
-    st = sweep.make_study(scenario, seed, draws, overrides)
+    if statistic not in STATISTICS:
+        raise UsageError(f"--statistic {statistic!r}: one of {', '.join(STATISTICS)}")
+    st = sweep.make_study(scenario, seed, draws, overrides, target_box=target_box)
     table, wtable, ttable = load_space_file(space_file) if space_file else (None, {}, {})
     w = parse_weights(wtable, f"{space_file}: weights" if space_file else "weights")
     targets = parse_targets(ttable, f"{space_file}: targets") or None
@@ -457,7 +491,8 @@ def make_tuning(scenario: str, seed: int, draws: int, overrides: list[str],
             break
         base[p.name] = p.value(v)
     return Tuning(study=st, space=space, weights=w, baseline=base, n=n,
-                  chattering_joints=chattering_joints, targets=targets)
+                  chattering_joints=chattering_joints, targets=targets, statistic=statistic,
+                  nominal=nominal)
 
 
 def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
@@ -482,7 +517,7 @@ def evaluate(tn: Tuning, params: dict, engine=None, on_draw=None) -> dict:
                 on_draw(len(results))
     ordered = [results[s["index"]] for s in specs]
     parts = [draw_parts(r, tn.chattering_joints) for r in ordered]
-    cost, weighted = trial_cost(parts, tn.weights, tn.targets)
+    cost, weighted = trial_cost(parts, tn.weights, tn.targets, tn.statistic)
     verdicts: dict[str, int] = {}
     for r in ordered:
         verdicts[r["verdict"]] = verdicts.get(r["verdict"], 0) + 1
@@ -547,9 +582,18 @@ def _complete(study) -> list:
 
 def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
                study_name: str = STUDY_NAME, workers: int = 1, plots: bool = True,
-               progress: bool = True, log=print) -> dict:
+               progress: bool = True, log=print, validation: int = 0) -> dict:
     """Run (or continue) the study until it has ``trials`` complete trials; write
-    best.toml, tune.json and the plot into ``out``; return the summary (tune.json)."""
+    best.toml, tune.json and the plot into ``out``; with ``validation`` > 0, the best gains
+    then run on that many held-out draws (:func:`validate`, into ``out/validation``, its
+    summary in tune.json's ``validation``); return the summary (tune.json)."""
+    if not 0 <= validation <= sweep.MAX_DRAWS:
+        raise UsageError(f"--validate {validation}: must be an integer in [0, "
+                         f"{sweep.MAX_DRAWS}]")
+    if validation and tn.study.seed + VALIDATION_SEED_OFFSET > sweep.MAX_STUDY_SEED:
+        raise UsageError(f"--seed {tn.study.seed}: with --validate, at most "
+                         f"{sweep.MAX_STUDY_SEED - VALIDATION_SEED_OFFSET} (the held-out "
+                         f"draws' seeds start {VALIDATION_SEED_OFFSET} later)")
     import optuna
 
     if not 1 <= trials <= MAX_TRIALS:
@@ -626,11 +670,67 @@ def run_tuning(tn: Tuning, trials: int, out: Path, storage: str | None = None,
     if summary["best"] is not None:
         write_best(tn, summary, out / "best.toml")
     _write_json(out / "tune.json", summary)
+    if validation and summary["best"] is not None and failure is None and not interrupted:
+        # after tune.json holds the trials: an interrupted validation resumes as a sweep
+        summary["validation"] = validate(tn, summary["best"]["params"], validation,
+                                         out / "validation", workers=workers,
+                                         progress=progress, log=log)
+        _write_json(out / "tune.json", summary)
     summary["plots"] = [str(p) for p in (plot_tuning(summary, out / "plots") if plots
                                          and summary["trials"] else [])]
     if failure is not None:
         raise failure
     return summary
+
+
+def validation_study(tn: Tuning, params: dict, draws: int) -> sweep.Study:
+    """The held-out draws of the gains ``params``: ``draws`` new plants (seeds from the
+    tuning's seed + :data:`VALIDATION_SEED_OFFSET`, never one of the tuning's) and, with the
+    tuning's target box, new targets; the scenario with the gains as its base."""
+    st = tn.study
+    return sweep.make_study(st.scenario, st.seed + VALIDATION_SEED_OFFSET, draws,
+                            st.base_overrides + tn.overrides(params),
+                            target_box=st.target_box)
+
+
+def validate(tn: Tuning, params: dict, draws: int, out: Path, workers: int | None = None,
+             progress: bool = True, log=print) -> dict:
+    """Run :func:`validation_study` into ``out`` (resumable, as a sweep); return the
+    validation's summary: its seeds, the ``ok`` share and verdicts, and p5/p50/p95/max of
+    the cost's raw parts over the draws (``tracking`` [m|rad], ``constraint`` [rad],
+    ``chattering``: over ``chattering_joints`` when set)."""
+    vst = validation_study(tn, params, draws)
+    summary = sweep.run_study(vst, out, workers=workers, plots=False, progress=progress,
+                              log=log)
+    results = [json.loads(sweep.draw_path(out, i).read_text()) for i in range(draws)]
+    parts = [draw_parts(r, tn.chattering_joints) for r in results]
+    rows = {k: sweep.metric_row(PART_MEANINGS[k], [p[k] for p in parts])
+            for k in TARGET_PARTS}
+    return {"seed": vst.seed, "draws": draws, "target_box": vst.target_box,
+            "base_overrides": vst.base_overrides, "ok_share": summary["ok_share"],
+            "verdicts": summary["verdicts"], "parts": rows, "worst": summary["worst"],
+            "folder": str(out)}
+
+
+#: what each raw part of a draw is (the validation's rows)
+PART_MEANINGS = {
+    "tracking": "max over axes of the max |impedance tracking error| [m|rad]",
+    "constraint": "max over held Euler angles and locked joints of the deviation [rad]",
+    "chattering": "max over the chattering joints of the torque power share above 10 Hz",
+}
+
+
+def format_validation(v: dict) -> str:
+    """The validation's lines: the ``ok`` share and each part's percentiles."""
+    lines = [f"validation on {v['draws']} held-out draws (seeds {v['seed']}.."
+             f"{v['seed'] + v['draws'] - 1}"
+             + (f", targets within +-{v['target_box']:g} m" if v["target_box"] else "")
+             + f"): ok {100 * v['ok_share']:.1f} %",
+             f"{'part':12s} {'p50':>10s} {'p95':>10s} {'max':>10s}"]
+    for k, row in v["parts"].items():
+        lines.append(f"{k:12s} " + " ".join(f"{row[c]:10.4g}" if row[c] is not None
+                                             else f"{'-':>10s}" for c in ("p50", "p95", "max")))
+    return "\n".join(lines)
 
 
 def _write_json(path: Path, obj) -> None:
