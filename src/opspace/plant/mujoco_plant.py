@@ -270,6 +270,10 @@ class MujocoPlant(PlantOutputs):
         self.hold_initial = hold_initial
         self.q0 = np.zeros(n) if q0 is None else np.array(q0, dtype=float)
         self.qd0 = np.zeros(n) if qd0 is None else np.array(qd0, dtype=float)
+        #: the robot's own joint controller (as :class:`~opspace.plant.plant.Plant`'s): its
+        #: torque, from the true state at the period's start, adds to the motor torque
+        #: after the delay line and the filter, before saturation; None: none
+        self.robot_controller = None
         self.reset()
 
     # -- state in the model's joint order ------------------------------------------------
@@ -386,7 +390,10 @@ class MujocoPlant(PlantOutputs):
         dt, fr, filt, stops = self.dt, self.friction, self.filter, self.end_stops
         wrench = not self.wrench.never_acts
         tau_sum = np.zeros(self.n)
-        tau_b = self._sat(filt.output(u) if filt is not None else u)
+        rc = self.robot_controller
+        direct = 0.0 if rc is None else np.asarray(rc.torque(self.t, self.q, self.qd),
+                                                   dtype=float)
+        tau_b = self._sat((filt.output(u) if filt is not None else u) + direct)
         # one call for the whole period when nothing changes within it
         batch = filt is None and fr is None and not wrench and \
             (stops is None or stops.quiet(self.q, self.qd, self.Ts))
@@ -400,7 +407,7 @@ class MujocoPlant(PlantOutputs):
                 tau_a = tau_b
                 if filt is not None:
                     filt.advance(u, dt)
-                    tau_b = self._sat(filt.output(u))
+                    tau_b = self._sat(filt.output(u) + direct)
                 tau = 0.5 * (tau_a + tau_b)
                 tau_sum += tau
                 if fr is not None:

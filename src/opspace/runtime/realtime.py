@@ -377,6 +377,10 @@ class RealtimeRunner:
         d_run = int(values[int(np.argmax(counts))]) if dl.size else None
         mismatch = None if (d_run is None or configured is None) else int(configured) - d_run
         events = list(sup.events) if sup is not None else []
+        # what the controller itself reacted to (a collision reflex's detection), at the
+        # time of the measured state it reacted on
+        events += [dict(e) for e in (getattr(c, "events", None) or ())
+                   if isinstance(e, dict) and e.get("kind") == "collision"]
         if mismatch:
             events.append({"t": float(a["t"][-1]) if log.k else 0.0, "kind": "delay_mismatch",
                            "configured": int(configured), "measured": d_run})

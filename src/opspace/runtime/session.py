@@ -39,11 +39,16 @@ from .robot_server import DEFAULT_HOST, LinkFaults, RobotServer
 RATES = (1000.0, 250.0)
 
 
+#: the plants the robot server simulates (MuJoCo: with its contacts)
+SERVER_ENGINES = ("own", "mujoco")
+
+
 def load_for_link(scenario: str | None, overrides=(), rate: float | None = None,
                   robot: str = "server"):
     """The scenario with the runtime's changes: ``Ts = 1 / rate`` if ``rate`` is given; a
     scenario with the chapter-6 experiment is refused (the runtime is its own supervisor).
-    ``robot``: "server" (opspace's robot server simulates the scenario's own plant) or
+    ``robot``: "server" (opspace's robot server simulates the scenario's plant, own or
+    MuJoCo: :data:`SERVER_ENGINES`) or
     "franka" (a Franka: 7 joints at its 1 kHz; the scenario's plant is not used)."""
     ov = list(overrides)
     if rate is not None:
@@ -56,9 +61,9 @@ def load_for_link(scenario: str | None, overrides=(), rate: float | None = None,
                             "itself (its own safe hold); set experiment.enabled=false")
     if robot == "franka":
         check_franka_scenario(sc)
-    elif sc.data["plant"]["engine"] != "own":
+    elif sc.data["plant"]["engine"] not in SERVER_ENGINES:
         raise ScenarioError("plant.engine", sc.data["plant"]["engine"],
-                            "the robot server simulates the own plant only: 'own'")
+                            f"the robot server simulates {' or '.join(SERVER_ENGINES)}")
     return sc, ov
 
 

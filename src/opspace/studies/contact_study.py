@@ -9,6 +9,9 @@ function of a scenario returning a dict of numbers (the tests assert on them,
 * :func:`collision_detection`: a wall the controller does not know about in the path of a
   free motion; when the collision detector on the momentum observer fires after the first
   contact.
+* :func:`collision_over_link`: the same in real time, the controller (with its collision
+  reflex) over the UDP link against the robot server simulating the MuJoCo plant: when the
+  reflex reacts after the first contact the measured states show.
 
 Everything is computed after the run from the :class:`~opspace.sim.result.Result` (``q``,
 ``pose``, ``wrench``: the contact wrench MuJoCo exerts on the end-effector) and the
@@ -23,6 +26,10 @@ import numpy as np
 from ..control.collision_detector import detect
 from ..control.collision_reflex import CollisionReflex
 from ..plant.contact import Box, boxes, penetration
+from ..runtime.driver import UdpRobotDriver
+from ..runtime.limits import RuntimeLimits
+from ..runtime.realtime import RealtimeRunner
+from ..runtime.session import ServerProcess, controller_factory, load_for_link, result_from_log
 from ..sim.simulate import run_scenario
 from ..sim.verdict import assess
 
@@ -212,3 +219,38 @@ def collision_detection(scenario: str = "contact_collision", overrides=(),
                 np.gradient(res.pose[:, :3], res.t, axis=0)[max(k_first - 1, 0)])),
             "force_peak": float(ch["normal_force"].max()),
             "events": det.events, "_result": res, "_channels": ch, "_force_est": f_est}
+
+
+def collision_over_link(scenario: str = "contact_collision", duration: float = 0.6,
+                        warmup: int = 100, deadline: float = 0.002) -> dict:
+    """The collision reflex in the real-time runtime: ``scenario``'s controller at its rate
+    over the UDP link (127.0.0.1) against the robot server, in its own process, simulating
+    the scenario's MuJoCo plant with its obstacles, for ``duration`` [s] of control after
+    ``warmup`` periods. The first contact is the first measured state (the ones the
+    controller stepped on, over the link) whose sphere penetrates an obstacle; the reaction
+    is the reflex's detection, on the same states' clock. Returns the run's end, safe hold,
+    missed deadlines, the first contact and the reaction [s] and their difference."""
+    sc, ov = load_for_link(scenario, [], None)
+    make = controller_factory(sc, ov)
+    with ServerProcess(duration + 20.0, scenario, [], None, None, None) as sp:
+        runner = RealtimeRunner(UdpRobotDriver(sp.address), make, duration,
+                                limits=RuntimeLimits(deadline=deadline), delay="measured",
+                                warmup=warmup)
+        try:
+            runner.run()
+        finally:
+            server = sp.report()
+    res = result_from_log(runner, sc)
+    p = sc.data["plant"]
+    pen, _ = penetration(boxes(p["obstacles"]), float(p["ee_radius"]), res.pose[:, :3])
+    first = float(res.t[int(np.argmax(pen > 0))]) if (pen > 0).any() else None
+    reflex = _reflex_of(runner.sup.c)
+    reacted = None if reflex is None else reflex.reacted
+    r = runner.report
+    return {"ended": r["ended"], "safe_hold": r["safe_hold"],
+            "missed_deadlines": r["missed_deadlines"], "periods": r["periods"],
+            "first_contact": first, "reacted": reacted,
+            "reaction": None if reflex is None else reflex.reaction,
+            "reaction_delay": None if first is None or reacted is None else reacted - first,
+            "penetration_max": float(pen.max()),
+            "server_hold_drift": None if server is None else server.get("hold_drift_rad")}
