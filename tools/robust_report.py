@@ -33,7 +33,7 @@ OUT = ROOT / "benchmarks" / "results" / "robust_validation.json"
 #: (case name, gains source, target box [m])
 CASES = (("showcase", "showcase", 0.0), ("showcase", "showcase", 0.05),
          ("robust", "tuned", 0.0), ("robust", "tuned", 0.02), ("robust", "tuned", 0.05))
-#: the issue's held-out targets: ok share, and p95 of tracking, held angles, wrist share
+#: the held-out targets: the ok share, and the p95 of tracking, held angles, wrist share
 TARGETS = {"ok_share": 0.98, "tracking": 0.006, "constraint": 0.03, "chattering": 0.15}
 
 
