@@ -141,11 +141,11 @@ def main(argv=None) -> int:
             cs.wiping, friction=contact_params.CONTACT_TIMECONST, overrides=["duration=1.0"]))
         v["wiping_hard_plant"] = _public(cs.wiping(overrides=HARD))
         # the thesis-plant scenarios, then the parts their controller leaves out put back
+        # (both back: the hard-plant variants above, the same runs)
         pred, comp = ['controller.prediction="euler"'], ['controller.friction_velocity="model"']
         for tag, sets in (("", []), ("_prediction", pred + ["controller.friction_compensation"
                                                               "=false"]),
-                          ("_thesis_compensation", comp),
-                          ("_prediction_thesis_compensation", pred + comp)):
+                          ("_thesis_compensation", comp)):
             v[f"wall_press_thesis_plant{tag}"] = _public(cs.wall_press(
                 "contact_wall_press_thesis_plant", overrides=sets))
             v[f"wiping_thesis_plant{tag}"] = _public(cs.wiping(

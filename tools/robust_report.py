@@ -7,7 +7,7 @@ Runs :func:`opspace.studies.sweep.run_study` per (gains, box) into ``runs/robust
 there) and writes ``benchmarks/results/robust_validation.json``: per case the ``ok`` share
 and p50/p95/max of the tracking [m], the held angles [rad] and the wrist's (joints 5-7)
 torque power share above 10 Hz, each draw's raw parts as ``opspace tune`` computes them
-(:func:`opspace.studies.tune.draw_parts`). The robust study's gains are the best of
+(:func:`opspace.studies.tune.study_parts`). The robust study's gains are the best of
 ``benchmarks/results/showcase_search/tune_robust.json`` (``opspace tune showcase --trials
 60 --draws 8 --nominal --statistic p90 --target-box 0.05 --chattering-joints 5,6,7 --space
 benchmarks/results/showcase_search/space_robust.toml --workers 2``). About 6 minutes on the
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from opspace.studies import sweep  # noqa: E402
-from opspace.studies.tune import VALIDATION_SEED_OFFSET, draw_parts  # noqa: E402
+from opspace.studies.tune import VALIDATION_SEED_OFFSET, study_parts  # noqa: E402
 
 DRAWS = 100
 WRIST = (5, 6, 7)
@@ -39,17 +39,13 @@ TARGETS = {"ok_share": 0.98, "tracking": 0.006, "constraint": 0.03, "chattering"
 
 def case(gains: list[str], box: float, folder: Path) -> dict:
     st = sweep.make_study("showcase", VALIDATION_SEED_OFFSET, DRAWS, gains, target_box=box)
-    summary = sweep.run_study(st, folder, workers=2, plots=False, progress=False,
-                              log=lambda *a, **k: None)
-    draws = [json.loads(sweep.draw_path(folder, i).read_text()) for i in range(DRAWS)]
-    parts = [draw_parts(d, WRIST) for d in draws]
-    rows = {k: sweep.metric_row(k, [p[k] for p in parts])
-            for k in ("tracking", "constraint", "chattering")}
-    met = {"ok_share": summary["ok_share"] >= TARGETS["ok_share"],
+    r = study_parts(st, folder, WRIST, workers=2, progress=False, log=lambda *a, **k: None)
+    rows = r["parts"]
+    met = {"ok_share": r["ok_share"] >= TARGETS["ok_share"],
            **{k: rows[k]["p95"] <= TARGETS[k] for k in rows}}
     return {"gains": gains, "target_box": box, "seed": st.seed, "draws": DRAWS,
-            "ok_share": summary["ok_share"], "verdicts": summary["verdicts"],
-            "parts": rows, "targets_met": met, "draw0": parts[0]}
+            "ok_share": r["ok_share"], "verdicts": r["verdicts"], "parts": rows,
+            "targets_met": met, "draw0": r["draw0"]}
 
 
 def table(stored: dict) -> str:

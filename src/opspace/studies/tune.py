@@ -38,6 +38,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..control.registry import controller_type
 from ..core.errors import OpspaceError, ScenarioError, UsageError
 from ..core.progress import Progress
@@ -384,8 +386,6 @@ def over_draws(values: list[float], statistic: str = "mean") -> float:
     if statistic == "max":
         return max(values)
     if statistic == "p90":
-        import numpy as np
-
         return float(np.percentile(np.asarray(values, dtype=float), 90))
     raise ValueError(f"statistic {statistic!r}: one of {', '.join(STATISTICS)}")
 
@@ -699,17 +699,26 @@ def validate(tn: Tuning, params: dict, draws: int, out: Path, workers: int | Non
     validation's summary: its seeds, the ``ok`` share and verdicts, and p5/p50/p95/max of
     the cost's raw parts over the draws (``tracking`` [m|rad], ``constraint`` [rad],
     ``chattering``: over ``chattering_joints`` when set)."""
-    vst = validation_study(tn, params, draws)
-    summary = sweep.run_study(vst, out, workers=workers, plots=False, progress=progress,
+    return study_parts(validation_study(tn, params, draws), out, tn.chattering_joints,
+                       workers=workers, progress=progress, log=log)
+
+
+def study_parts(st: sweep.Study, out: Path, chattering_joints: tuple[int, ...] | None = None,
+                workers: int | None = None, progress: bool = True, log=print) -> dict:
+    """Run the sweep ``st`` into ``out`` (resumable) and sum it up as the cost sees it: its
+    seeds, the ``ok`` share and verdicts, p5/p50/p95/max of each raw part over the draws
+    (:func:`draw_parts`, the chattering part over ``chattering_joints`` when set), and the
+    first draw's parts (``draw0``)."""
+    summary = sweep.run_study(st, out, workers=workers, plots=False, progress=progress,
                               log=log)
-    results = [json.loads(sweep.draw_path(out, i).read_text()) for i in range(draws)]
-    parts = [draw_parts(r, tn.chattering_joints) for r in results]
+    results = [json.loads(sweep.draw_path(out, i).read_text()) for i in range(st.draws)]
+    parts = [draw_parts(r, chattering_joints) for r in results]
     rows = {k: sweep.metric_row(PART_MEANINGS[k], [p[k] for p in parts])
             for k in TARGET_PARTS}
-    return {"seed": vst.seed, "draws": draws, "target_box": vst.target_box,
-            "base_overrides": vst.base_overrides, "ok_share": summary["ok_share"],
+    return {"seed": st.seed, "draws": st.draws, "target_box": st.target_box,
+            "base_overrides": st.base_overrides, "ok_share": summary["ok_share"],
             "verdicts": summary["verdicts"], "parts": rows, "worst": summary["worst"],
-            "folder": str(out)}
+            "draw0": parts[0], "folder": str(out)}
 
 
 #: what each raw part of a draw is (the validation's rows)
