@@ -12,8 +12,6 @@
 
 #include "plant_core.hpp"
 
-#include <pinocchio/algorithm/rnea-derivatives.hpp>
-
 namespace opspace_native {
 
 struct ChannelCore {
@@ -49,25 +47,23 @@ struct ChannelCore {
     Vec tau = x3;
     if (friction) tau -= fr.torque(q, qd);
     if (n_scale != 1.0)
-      tau += (1.0 - n_scale) * pinocchio::nonLinearEffects(dyn->model, dyn->data, q, qd);
+      tau += (1.0 - n_scale) * dyn->nonlinear_effects(q, qd);
     return dyn->aba(q, qd, tau);
   }
 
   /// d/dt [B qdd + n_scale N] at constant qdd (RobotModel.dynamics_rate), plus the
   /// friction's rate with friction_rate.
   Vec rate_terms(const Vec &q, const Vec &qd, const Vec &qdd) {
-    auto &m = dyn->model;
-    auto &dt = dyn->data;
     dq_.setZero();
     dv_.setZero();
     da_.setZero();
-    pinocchio::computeRNEADerivatives(m, dt, q, qd, qdd, dq_, dv_, da_);
+    dyn->rnea_derivatives(q, qd, qdd, dq_, dv_, da_);
     Vec rate = dq_ * qd + dv_ * qdd;
     if (n_scale != 1.0) {
       dq_.setZero();
       dv_.setZero();
       da_.setZero();
-      pinocchio::computeRNEADerivatives(m, dt, q, qd, zero_, dq_, dv_, da_);
+      dyn->rnea_derivatives(q, qd, zero_, dq_, dv_, da_);
       rate -= (1.0 - n_scale) * (dq_ * qd + dv_ * qdd);
     }
     if (friction && friction_rate)

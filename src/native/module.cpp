@@ -19,7 +19,7 @@ void bind_loop(nb::module_ &m);     // bind_loop.cpp
 NB_MODULE(_native, m) {
   m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
             "the plant's control period.";
-  m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  m.attr("PINOCCHIO_VERSION") = pinocchio_version();
   bind_stack(m);
   bind_channel(m);
   bind_smpc(m);
@@ -40,7 +40,9 @@ NB_MODULE(_native, m) {
            }, nb::arg("q"), nb::arg("v"), nb::arg("tau"), "Forward dynamics qdd [rad/s^2] (n,).")
       .def("mass_matrix", &Dynamics::mass_matrix, nb::arg("q"),
            "B(q) [kg m^2] (n, n), symmetric.")
-      .def("rnea", &Dynamics::rnea, "Inverse dynamics tau [N m] (n,).")
+      .def("rnea", [](Dynamics &d, const Vec &q, const Vec &v, const Vec &a) -> Vec {
+             return d.rnea(q, v, a);
+           }, nb::arg("q"), nb::arg("v"), nb::arg("a"), "Inverse dynamics tau [N m] (n,).")
       .def("set_frame", &Dynamics::set_frame, nb::arg("parent_joint"), nb::arg("rotation"),
            nb::arg("translation"), "Add the end-effector frame; returns its index.")
       .def_ro("frame", &Dynamics::frame)

@@ -286,9 +286,9 @@ struct SMPCCore {
     if (use_wrench && has_h) ext = J6.transpose() * h6;
     Vec tau(n);
     if (channel == nullptr) {
-      tau = pinocchio::rnea(dyn->model, dyn->data, q, qd, v);
+      tau = dyn->rnea(q, qd, v);
       if (n_scale != 1.0)
-        tau -= (1.0 - n_scale) * pinocchio::nonLinearEffects(dyn->model, dyn->data, q, qd);
+        tau -= (1.0 - n_scale) * dyn->nonlinear_effects(q, qd);
       if (friction_comp) tau += fc.torque(q, qd);
       if (ext.size()) tau -= ext;
     } else {
