@@ -53,6 +53,9 @@ def _controller_state(c) -> dict:
     if st is not None:
         out["stack"] = (st.closed_hits, st.active_hits, st.infeasible_hits, st.step_two_hits,
                         st.active, st.relaxed, st.fallback, list(st.events))
+    kernel_state = getattr(c, "_state", None)  # a compiled kernel's (the joint-space SMC's)
+    if kernel_state is not None:
+        out["kernel"] = {f: getattr(kernel_state, f) for f in c._STATE_FIELDS}
     inner = getattr(c, "inner", None)
     if inner is not None:
         out["inner"] = _controller_state(inner)
@@ -178,10 +181,19 @@ def test_a_non_finite_torque_or_state_ends_both_loops_alike(where):
     _same(_controller_state(bf.controller), _controller_state(br.controller), "controller")
 
 
+def test_the_joint_space_smc_runs_every_period_compiled():
+    """The joint-space SMC's kernel in the compiled loop (the comparison above is not
+    vacuous for it): every period of its scenarios without joint limits or a filtered
+    channel."""
+    for name in ("fig2_9_smc_sta", "fig3_4_predictive_smc", "fig2_8a_smc_sign"):
+        res, b = _compare(name)
+        assert res.meta["fused_periods"] == res.meta["steps"], name
+
+
 def test_no_runner_without_the_compiled_period():
-    """A plant or controller without the compiled period (MuJoCo, the joint-space SMC): the
-    loop is the Python one, every period."""
-    b = load_scenario("fig2_9_smc_sta", ["duration=0.05"]).build()
+    """A plant or controller without the compiled period (MuJoCo, the 3rd-order joint-space
+    SMC): the loop is the Python one, every period."""
+    b = load_scenario("fig5_5_smc3", ["duration=0.05"]).build()
     logs = dict(t=np.zeros(50), signals={k: None for k in b.controller.signal_shapes()})
     assert fused.FusedPeriods.for_run(b.plant, b.controller, logs) is None
     res = simulate(b.plant, b.controller, 0.05)

@@ -16,5 +16,8 @@ void bind_loop(nb::module_ &m) {
         "controller's last stamp and interval). Stop codes: 0 all done, 1 the controller "
         "needs its Python step, 2 the plant is not quiet (neither period begun), 3 a "
         "non-finite torque, 4 a non-finite state (that period logged).");
+  m.def("run_joint_smc_periods", &run_joint_smc_periods,
+        "simulate._loop's periods k0 .. k1 - 1 compiled with the joint-space SMC's kernel "
+        "(loop_core.hpp): run_periods' tuple and the delay line's index after.");
   m.attr("LOOP_FLAGS") = static_cast<int>(F_COUNT);
 }

@@ -14,6 +14,7 @@
 
 #include "channel_core.hpp"
 #include "stack_core.hpp"
+#include "switching_core.hpp"
 
 #include <cmath>
 #include <vector>
@@ -34,7 +35,6 @@ inline double wrap_angle(double a) { return M_PI - np_mod(M_PI - a, 2 * M_PI); }
 
 using IVec = Eigen::Matrix<int, Eigen::Dynamic, 1>;
 
-enum Switching { SW_NONE = 0, SW_SIGN, SW_SATURATION, SW_SIGMOID, SW_STA, SW_SMOOTH_STA };
 enum NullSpace { NS_VELOCITY = 0, NS_ONE_STEP, NS_SIMPLIFIED, NS_NONE };
 
 struct SMPCCore {
@@ -257,30 +257,8 @@ struct SMPCCore {
     }
     // -- committed: the switching function, the torque, the state
     Vec v_smc(n);
-    switch (switching) {
-      case SW_NONE: v_smc.setZero(); break;
-      case SW_SIGN:
-        for (int i = 0; i < n; ++i) v_smc[i] = -sw_K[i] * np_sign(sigma[i]);
-        break;
-      case SW_SATURATION:
-        for (int i = 0; i < n; ++i)
-          v_smc[i] = -sw_K[i] * std::min(std::max(sigma[i] / sw_delta[i], -1.0), 1.0);
-        break;
-      case SW_SIGMOID:
-        for (int i = 0; i < n; ++i)
-          v_smc[i] = -sw_K[i] * sigma[i] / (sw_delta[i] + std::abs(sigma[i]));
-        break;
-      default: {  // super-twisting, smoothed or not
-        if (has_fprev && dt != Ts) sw_w = Vec(sw_w) - (dt - Ts) * sw_k2.cwiseProduct(Vec(sw_fprev));
-        Vec f(n);
-        for (int i = 0; i < n; ++i)
-          f[i] = switching == SW_SMOOTH_STA ? sigma[i] / (sta_delta + std::abs(sigma[i]))
-                                            : np_sign(sigma[i]);
-        for (int i = 0; i < n; ++i) v_smc[i] = -sw_k1[i] * std::sqrt(std::abs(sigma[i])) * f[i] + sw_w[i];
-        sw_w = Vec(sw_w) - Ts * sw_k2.cwiseProduct(f);
-        sw_fprev = f;
-      }
-    }
+    switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, Ts, sigma, dt, sw_w,
+                  sw_fprev, has_fprev, v_smc);
     const Vec v = v_eq + v_smc;
     Vec ext;
     if (use_wrench && has_h) ext = J6.transpose() * h6;

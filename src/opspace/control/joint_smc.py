@@ -18,14 +18,24 @@ Time: the integrals ``int q``, ``int q_ref`` and the anti-windup offset ``c`` in
 the measured intervals between the measurements' time stamps (forward Euler: the value of
 step k over ``t(k+1) - t(k)``, added at step k + 1); the prediction horizon is ``d`` nominal
 periods ``Ts``. See :mod:`opspace.control.base` for the step contract.
+
+The step is a compiled kernel (``opspace._native.JointSMCKernel``, src/native/
+joint_smc_core.hpp) with its parameters (``JointSMCParams``, taken from this object at every
+reset) and the run's state (``JointSMCState``); the joint-limit QP of one identity task under
+bounds is its closed-form minimiser, a clip. A switching function other than the six of
+:mod:`.switching` is called from Python between the kernel's two halves (``surface``,
+``finish``); a filtered channel takes the kernel's desired acceleration (its own step).
 """
 
 from __future__ import annotations
 
+import copy
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..core import native
+from ..core.errors import ModelError
 from ..core.measurement import Measurement
 from ..core.model import RobotModel
 from .base import Controller
@@ -34,23 +44,23 @@ from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .reference import JointReference
 from .stack import TaskStack
-from .switching import SwitchingFunction
-from .tasks import JointAccelerationTask, StepState
+from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting, SwitchingFunction
+from .tasks import JointAccelerationTask
 
 if TYPE_CHECKING:
     from .filtered_channel import FilteredTorqueChannel
 
 
-class JointSMC(Controller):
-    """Parameters: Bb, Cb, Gb (n,) desired joint impedance [-, 1/s, 1/s^2 relative to Bb];
+class JointSMCParts(Controller):
+    """What the joint-space SMCs (:class:`JointSMC`, order 3's
+    :class:`~opspace.control.joint_smc3.JointSMC3`) are built of. Parameters: Bb, Cb, Gb (n,)
+    desired joint impedance [-, 1/s, 1/s^2 relative to Bb];
     reference; switching; ``ismc``; ``delay`` known to the controller and ``prediction``
     ("none", "euler", "zoh"); ``limits`` (JointLimits or None); QP ``solver`` name.
 
     The documented way to build one is :class:`opspace.control.config.JointSMCConfig`
     (validated keywords; it builds the reference, switching function and limits); this
     constructor takes the built parts."""
-
-    name = "joint_smc"
 
     def __init__(self, model: RobotModel, Ts: float, Bb, Cb, Gb, reference: JointReference,
                  switching: SwitchingFunction, ismc: bool = True, delay: int = 0,
@@ -76,20 +86,35 @@ class JointSMC(Controller):
                                solver=solver, formulation="normal")
         self._share_events(self.stack)
         self.friction_compensation = friction_compensation
-        self.reset_state()
 
     def signal_shapes(self):
         n = self.n
         return {"sigma": (n,), "v_eq": (n,), "v_smc": (n,), "q_pred": (n,), "q_d": (n,)}
 
-    def reset_state(self) -> None:
-        self.Iq = np.zeros(self.n)    # int q   [rad s], forward Euler as the predictor
-        self.Iref = np.zeros(self.n)  # int q_ref
-        self.c = np.zeros(self.n)
-        self._first = True
-        # this step's integrands, integrated over the interval to the next stamp (at the
-        # next step, when that interval is measured)
-        self._q_prev = self._qr_prev = self._cut_prev = None
+
+class JointSMC(JointSMCParts):
+    """Joint-space SMC / ISMC / predictive SMC of order 2, its step the compiled kernel
+    (the module's docstring); parameters as :class:`JointSMCParts`."""
+
+    name = "joint_smc"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._kernel = self._state = None
+        self._python_switching = False
+
+    # the run's integrals [rad s] and the ISMC offset, as the kernel holds them
+    @property
+    def Iq(self) -> np.ndarray:
+        return np.array(self._state.Iq)
+
+    @property
+    def Iref(self) -> np.ndarray:
+        return np.array(self._state.Iref)
+
+    @property
+    def c(self) -> np.ndarray:
+        return np.array(self._state.c)
 
     def _reset(self, meas: Measurement) -> None:
         self.reference.reset(meas.q)
@@ -98,66 +123,138 @@ class JointSMC(Controller):
         self.stack.reset(meas.q, None)
         if self.channel is not None:
             self.channel.reset(meas.q, meas.qd)
-        self.reset_state()
+        self._kernel = self._build_kernel()
+        self._state = native._native.JointSMCState()
+        self._state.reset(self._kernel.params, np.asarray(meas.q, dtype=float))
 
-    def _sliding(self, meas: Measurement):
-        """Predicted state, sliding variable and equivalent control at t + d Ts."""
-        Ts, d = self.Ts, self.d
-        z = np.stack([self.Iq, meas.q, meas.qd])
-        Iq, q, qd = self.predictor.predict(z)
-        Iref = self.Iref.copy()
-        for j in range(d):
-            Iref += Ts * self.reference(meas.t + j * Ts)[0]
-        qr, qdr, qddr = self.reference(meas.t + d * Ts)
-        self._qr_now = qr if d == 0 else self.reference(meas.t)[0]
-        e, ed = q - qr, qd - qdr
-        sigma = self.Bb * ed + self.Cb * e + self.Gb * (Iq - Iref)
-        v_eq = qddr - (self.Cb * ed + self.Gb * e) / self.Bb
-        return q, qd, qr, sigma, v_eq
+    #: the run's state a copy or pickle carries (the kernel is rebuilt from the parameters)
+    _STATE_FIELDS = ("Iq", "Iref", "c", "q_prev", "qr_prev", "cut_prev", "has_cut_prev",
+                     "first", "q_start", "pbuf", "p_i", "sw_w", "sw_fprev", "has_fprev",
+                     "sigma", "v_eq", "v_smc", "v", "q_pred", "qd_pred", "q_d", "tau",
+                     "clipped", "v_eq_free")
+
+    def __getstate__(self):
+        out = self.__dict__.copy()
+        st = out.pop("_state")
+        out["_kernel"] = None
+        out["_state_fields"] = None if st is None else {
+            f: copy.copy(getattr(st, f)) for f in self._STATE_FIELDS}
+        return out
+
+    def __setstate__(self, state):
+        fields = state.pop("_state_fields")
+        self.__dict__.update(state)
+        self._state = None
+        if fields is not None:
+            self._kernel = self._build_kernel()
+            self._state = native._native.JointSMCState()
+            for f, v in fields.items():
+                setattr(self._state, f, v)
+
+    def _build_kernel(self):
+        """The kernel with this controller's parameters as they are now."""
+        if not native.supports(self.model.model):
+            raise ModelError(f"{self.name}: the robot's joints must be 1-DOF revolute or "
+                              f"prismatic ({', '.join(native.JOINT_KINDS)}) for its compiled "
+                              "step")
+        n = self.n
+        k = native._native.JointSMCKernel(native.dynamics(self.model.model))
+        p = k.params
+        p.d, p.Ts = self.d, self.Ts
+        p.Bb, p.Cb, p.Gb, p.ismc = self.Bb, self.Cb, self.Gb, bool(self.ismc)
+        p.pA, p.pBv = self.predictor.A, self.predictor.Bv
+        ref = self.reference
+        p.ref_kind, p.q_final = ref.KINDS.index(ref.kind), ref.q_final
+        p.ref_duration = ref.duration
+        lim = self.limits
+        if lim is not None:
+            p.has_limits = True
+            p.q_min, p.q_max, p.qd_max, p.qdd_max = lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max
+            p.lim_Ts = lim.Ts
+        sw = self.switching
+        code = compiled_switching(sw)
+        p.switching = max(code, 0)
+
+        def per_joint(a):
+            return np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
+
+        if code in (1, 2, 3):
+            p.sw_K, p.sw_delta = per_joint(sw.K), per_joint(getattr(sw, "delta", 1.0))
+        elif code in (4, 5):
+            p.sw_k1, p.sw_k2 = per_joint(sw.k1), per_joint(sw.k2)
+            p.sta_delta, p.sta_Ts = sw.delta, sw.Ts
+        p.inverse_dynamics = self.channel is None
+        fr = self.model.friction
+        p.friction_comp = bool(self.friction_compensation) and fr is not None
+        if p.friction_comp:
+            p.fc = native.friction(fr)
+        p.n_scale = float(self.model.n_scale)
+        self._python_switching = code < 0
+        return k
 
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
-        if not self._first:  # the integrals over the measured interval since the last step
-            self.Iq += dt * self._q_prev
-            self.Iref += dt * self._qr_prev
-            if self._cut_prev is not None:
-                self.c += dt * self.Bb * self._cut_prev
-        q, qd, qr, sigma, v_eq = self._sliding(meas)
-        if self._first:
-            self._first = False
-            if self.ismc:
-                self.c = -sigma  # integral SMC: sigma(0) = 0
-        sigma = sigma + self.c
+        k, s, n, sg = self._kernel, self._state, self.n, self.signals
+        if not self._python_switching and self.channel is None:  # the whole step compiled
+            sigma, v_eq, v_smc, q_pred, q_d, tau = (np.empty(n) for _ in range(6))
+            k.step_into(s, meas.t, meas.q, meas.qd, dt, sigma, v_eq, v_smc, q_pred, q_d, tau)
+            if self.limits is not None:
+                self.stack.answer_clip(meas.t, np.array(s.v_eq_free), v_eq)
+            sg["sigma"], sg["v_eq"], sg["v_smc"], sg["q_pred"], sg["q_d"] = (
+                sigma, v_eq, v_smc, q_pred, q_d)
+            return tau
+        if self._python_switching:  # a switching function of the user's, between the halves
+            k.surface(s, meas.t, meas.q, meas.qd, dt)
+            k.finish(s, meas.q, np.asarray(self.switching(np.array(s.sigma), dt), dtype=float))
+        else:
+            k.step(s, meas.t, meas.q, meas.qd, dt)
+        v_eq = np.array(s.v_eq)
         if self.limits is not None:
-            v_qp = self.stack.solve(self._step_state(meas, q, qd, v_eq))
-            # anti-windup: where a limit cuts v_eq, move the surface with it, so that sigma'
-            # measures the deviation from the *constrained* nominal motion and the SMC
-            # rejects only the disturbance instead of pushing through the limit (c moves by
-            # dt Bb (v_eq - v_qp) at the next step, dt the measured interval)
-            self._cut_prev = v_eq - v_qp
-            v_eq = v_qp
-        v_smc = self.switching(sigma, dt)
-        v = v_eq + v_smc
-        tau = self._torque(meas, q, qd, v, dt)
-        self.predictor.push(v)
-        self._q_prev = meas.q.copy()
-        self._qr_prev = self._qr_now
-        s = self.signals
-        s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
-        return tau
-
-    def _step_state(self, meas: Measurement, q, qd, v_eq) -> StepState:
-        """What the joint-limit QP sees (at the predicted state)."""
-        return StepState(meas.t, q, qd, self.Ts, extra={"v_des": v_eq})
-
-    def _torque(self, meas: Measurement, q, qd, v, dt: float) -> np.ndarray:
-        """The torque that realises the acceleration ``v`` at the (predicted) state."""
+            self.stack.answer_clip(meas.t, np.array(s.v_eq_free), v_eq)
         ch = self.channel
         if ch is None:
-            tau = self.model.inverse_dynamics(q, qd, v)
-            if self.friction_compensation:
-                tau = tau + self.model.friction_torque(q, qd)
-            return tau
-        qdd, x3 = ch.state(q, qd, meas.q, meas.qd, dt)
-        tau = ch.torque_for_jerk(q, qd, qdd, x3, ch.jerk_for_acceleration(q, qd, qdd, v, dt))
-        ch.push(tau)
+            tau = np.array(s.tau)
+        else:
+            tau = ch.step(np.array(s.q_pred), np.array(s.qd_pred), meas.q, meas.qd, dt,
+                          np.array(s.v))
+        sg["sigma"], sg["v_eq"], sg["v_smc"] = np.array(s.sigma), v_eq, np.array(s.v_smc)
+        sg["q_pred"], sg["q_d"] = np.array(s.q_pred), np.array(s.q_d)
         return tau
+
+    # -- the compiled period (opspace.sim.fused) ----------------------------------------------
+    def _fused_begin(self, Ts: float, signals: dict):
+        """A run of compiled periods (``opspace.sim.fused``): ``(run, commit)``, or None where
+        a part of this controller's step is not in the compiled loop (a switching function
+        of the user's, a filtered channel, a subclass)."""
+        if type(self) is not JointSMC or self._state is None or self._python_switching \
+                or self.channel is not None or self.Ts != Ts:
+            return None
+        k, st, s = self._kernel, self._state, signals
+        shape = s["v_eq"].shape
+        if getattr(self, "_free_log", None) is None or self._free_log.shape != shape:
+            self._free_log = np.zeros(shape)  # v_eq before a joint limit's cut, per period
+        free = self._free_log
+
+        def run(pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h, pstate,
+                delay_i, h, substeps, logs, codes, na):
+            q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
+            return native._native.run_joint_smc_periods(
+                k, st, pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, q, qd, x,
+                dbuf, delay_d, delay_i, saturated, tau_m, h, substeps, *logs, s["sigma"],
+                s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"], codes, free)
+
+        def commit(periods, ts, codes, na, t_last, dt, last):
+            self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
+            if self.limits is not None:
+                self.stack.answer_clips(ts, codes, free[periods], s["v_eq"][periods])
+            self.signals.update(last)
+
+        return run, commit
+
+def compiled_switching(sw: SwitchingFunction) -> int:
+    """The compiled switching law's code of ``sw`` (its index in
+    :data:`opspace.control.switching.SWITCHING_NAMES`), -1 for a switching function of the
+    user's (a subclass or another class: called from Python)."""
+    kinds = {NoSwitching: 0, Sign: 1, Saturation: 2, Sigmoid: 3}
+    if type(sw) is SuperTwisting:
+        return 5 if sw.smooth else 4
+    return kinds.get(type(sw), -1)

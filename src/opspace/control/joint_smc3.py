@@ -24,17 +24,17 @@ from ..core.measurement import Measurement
 from ..core.model import RobotModel
 from .filtered_channel import FilteredTorqueChannel
 from .joint_limits import JointLimits
-from .joint_smc import JointSMC
+from .joint_smc import JointSMCParts
 from .predictor import ChainPredictor
 from .reference import JointReference
 from .switching import SwitchingFunction
 from .tasks import StepState
 
 
-class JointSMC3(JointSMC):
+class JointSMC3(JointSMCParts):
     """Parameters: P, Q, R, T (n,) desired 3rd-order joint dynamics [-, 1/s, 1/s^2, 1/s^3
     relative to P]; ``channel`` (required): the filtered channel the torque goes through;
-    the rest as :class:`JointSMC`."""
+    the rest as :class:`~opspace.control.joint_smc.JointSMC`. Its step runs in Python."""
 
     name = "joint_smc3"
 
@@ -55,9 +55,55 @@ class JointSMC3(JointSMC):
                                         method="euler" if prediction == "none" else prediction)
         self._qdd_pred = np.zeros(n)
         self._x3 = np.zeros(n)
+        self.reset_state()
 
     def signal_shapes(self):
         return {**super().signal_shapes(), "qdd_pred": (self.n,)}
+
+    def reset_state(self) -> None:
+        self.Iq = np.zeros(self.n)    # int q   [rad s], forward Euler as the predictor
+        self.Iref = np.zeros(self.n)  # int q_ref
+        self.c = np.zeros(self.n)
+        self._first = True
+        # this step's integrands, integrated over the interval to the next stamp (at the
+        # next step, when that interval is measured)
+        self._q_prev = self._qr_prev = self._cut_prev = None
+
+    def _reset(self, meas: Measurement) -> None:
+        self.reference.reset(meas.q)
+        self.switching.reset()
+        self.predictor.reset()
+        self.stack.reset(meas.q, None)
+        self.channel.reset(meas.q, meas.qd)
+        self.reset_state()
+
+    def _step(self, meas: Measurement, dt: float) -> np.ndarray:
+        if not self._first:  # the integrals over the measured interval since the last step
+            self.Iq += dt * self._q_prev
+            self.Iref += dt * self._qr_prev
+            if self._cut_prev is not None:
+                self.c += dt * self.Bb * self._cut_prev
+        q, qd, qr, sigma, v_eq = self._sliding(meas)
+        if self._first:
+            self._first = False
+            if self.ismc:
+                self.c = -sigma  # integral SMC: sigma(0) = 0
+        sigma = sigma + self.c
+        if self.limits is not None:
+            v_qp = self.stack.solve(self._step_state(meas, q, qd, v_eq))
+            # anti-windup: where a limit cuts v_eq, move the surface with it (c moves by
+            # dt P (v_eq - v_qp) at the next step, dt the measured interval)
+            self._cut_prev = v_eq - v_qp
+            v_eq = v_qp
+        v_smc = self.switching(sigma, dt)
+        v = v_eq + v_smc
+        tau = self._torque(meas, q, qd, v, dt)
+        self.predictor.push(v)
+        self._q_prev = meas.q.copy()
+        self._qr_prev = self._qr_now
+        s = self.signals
+        s["sigma"], s["v_eq"], s["v_smc"], s["q_pred"], s["q_d"] = sigma, v_eq, v_smc, q, qr
+        return tau
 
     def _sliding(self, meas: Measurement):
         Ts, d, ch = self.Ts, self.d, self.channel

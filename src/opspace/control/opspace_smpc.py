@@ -541,11 +541,12 @@ class OpSpaceSMPC(Controller):
     #: the signals the compiled period logs: this class's without varying gains
     FUSED_SIGNALS = ("sigma", "S", "v_eq", "v_smc", "x_pred", "qp_fallback")
 
-    def _fused_begin(self, Ts: float):
-        """The compiled core and its arguments for a run of compiled periods
-        (``opspace.sim.fused``; ``Ts`` the plant's period), or None where this controller's
-        step would not be the compiled one: ``(core, inputs, state)``, with ``state`` the
-        arrays the run advances in place (copies where the Python step replaces them)."""
+    def _fused_begin(self, Ts: float, signals: dict):
+        """A run of compiled periods (``opspace.sim.fused``; ``Ts`` the plant's period,
+        ``signals`` the run's signal logs), or None where this controller's step would not be
+        the compiled one: ``(run, commit)``, ``run`` calling ``_native.run_periods`` with the
+        loop's common arguments (:meth:`opspace.sim.fused.FusedPeriods.run`), ``commit``
+        leaving this controller as its compiled steps would."""
         if type(self) is not OpSpaceSMPC or not self.native_step or self._varying \
                 or self.Ts != Ts or self._t_last is None or not self._gains_compiled() \
                 or tuple(self.signal_shapes()) != self.FUSED_SIGNALS:
@@ -564,7 +565,23 @@ class OpSpaceSMPC(Controller):
         state = (Ix, Ih, c, qd_eq, qd_prev, v_eq_prev.copy(), dx_prev, h_prev, buf, sw_w,
                  fprev, ch_x, ch_line, ch_u_last, ch_qd_prev, np.empty((3, 3)),
                  self.stack._active_out, a_prev, flags)
-        return core, inputs, state
+        s = signals
+
+        def run(pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h, pstate,
+                delay_i, h, substeps, logs, codes, na):
+            q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
+            flags[4] = delay_i
+            out = native._native.run_periods(
+                core, pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h,
+                *inputs, *state, q, qd, x, dbuf, delay_d, saturated, tau_m, h, substeps,
+                *logs, s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"],
+                s["qp_fallback"], codes, na)
+            return (*out, int(flags[4]))
+
+        def commit(periods, ts, codes, na, t_last, dt, last):
+            self._fused_commit(state, ts, codes, na, t_last, dt, last)
+
+        return run, commit
 
     def _fused_commit(self, state, ts: np.ndarray, codes: np.ndarray, na: np.ndarray,
                       t_last: float, dt: float, last: dict) -> None:

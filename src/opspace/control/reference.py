@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core import native
+
 
 class JointReference:
     """From the start configuration to ``q_final``: a step, or a quintic of ``duration`` [s]
-    (zero velocity and acceleration at both ends)."""
+    (zero velocity and acceleration at both ends). Its values are the compiled
+    ``opspace._native.joint_reference`` (the one the joint-space SMC's kernel evaluates)."""
+
+    #: the kinds, in the compiled reference's order
+    KINDS = ("step", "quintic")
 
     def __init__(self, q_final: np.ndarray, kind: str = "step", duration: float = 1.0):
-        if kind not in ("step", "quintic"):
+        if kind not in self.KINDS:
             raise ValueError(f"reference kind {kind!r}: one of 'step', 'quintic'")
         self.q_final = np.asarray(q_final, dtype=float)
         self.kind, self.duration = kind, float(duration)
@@ -22,16 +28,8 @@ class JointReference:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_d [rad], qd_d [rad/s], qdd_d [rad/s^2]) at time t, each (n,)."""
-        dq = self.q_final - self.q_start
-        if self.kind == "step":
-            z = np.zeros_like(dq)
-            return self.q_final.copy(), z, z.copy()
-        T = self.duration
-        s = min(max(t / T, 0.0), 1.0)
-        p = 10 * s**3 - 15 * s**4 + 6 * s**5
-        pd = (30 * s**2 - 60 * s**3 + 30 * s**4) / T if 0 < s < 1 else 0.0
-        pdd = (60 * s - 180 * s**2 + 120 * s**3) / T**2 if 0 < s < 1 else 0.0
-        return self.q_start + p * dq, pd * dq, pdd * dq
+        return native._native.joint_reference(self.KINDS.index(self.kind), self.q_start,
+                                              self.q_final, self.duration, float(t))
 
     def jerk(self, t: float) -> np.ndarray:
         """``qddd_d`` [rad/s^3] (n,) at time t (zero for a step)."""

@@ -207,6 +207,33 @@ class TaskStack:
             return None
         return np.minimum(np.maximum(b, lb), ub)
 
+    def answer_clip(self, t: float, b: np.ndarray, x: np.ndarray) -> None:
+        """Book a clip of the one identity task's target ``b`` to ``x`` (n,) that a compiled
+        step computed (:attr:`clip_form`: the joint-space SMC's kernel) as :meth:`solve`
+        books its own closed form: the count, and a ``qp_relaxed`` event where an episode
+        of the task giving way starts."""
+        names = () if (x == b).all() else self._gave_way(
+            [(self.tasks[0], np.eye(self.n), b)], x)
+        self.closed_hits += 1
+        self._done(t, x, names, False)
+
+    def answer_clips(self, ts: np.ndarray, clipped: np.ndarray, b: np.ndarray,
+                     x: np.ndarray) -> None:
+        """:meth:`answer_clip` for a run of compiled steps at the stamps ``ts`` (K,):
+        ``clipped`` (K,) where the clip cut the target, ``b`` and ``x`` (K, n) their targets
+        and clips (read only where ``clipped``; elsewhere the task held exactly)."""
+        K = len(ts)
+        idx = np.flatnonzero(clipped)
+        prev = -1
+        for k in idx:
+            if k != prev + 1:  # a step between held the task: the episode ended there
+                self.relaxed, self.fallback = (), False
+            self.answer_clip(ts[k], b[k], x[k])
+            prev = k
+        self.closed_hits += K - len(idx)
+        if K and prev != K - 1:
+            self.relaxed, self.fallback = (), False
+
     @staticmethod
     def _gave_way(top_rows, x) -> tuple[str, ...]:
         """The top-level tasks that ``x`` does not realise exactly: residual above 1e-6 of

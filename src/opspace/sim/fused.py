@@ -1,11 +1,19 @@
-"""The simulation loop's periods compiled: ``_native.run_periods`` (``src/native/
-loop_core.hpp``) runs a run of periods of :func:`opspace.sim.simulate.simulate` in one call -
-the exact sensor's reading, the controller's measured interval and its compiled step
-(``OpSpaceSMPC``'s ``SMPCCore``), the log row, the torque channel's delay line and the
-plant's compiled quiet period (``Plant``'s ``PlantCore``) - in the order of the Python loop.
+"""The simulation loop's periods compiled: one call of the compiled loop (``src/native/
+loop_core.hpp``: ``_native.run_periods`` for the op-space SMPC's ``SMPCCore``,
+``_native.run_joint_smc_periods`` for the joint-space SMC's kernel) runs a run of periods of
+:func:`opspace.sim.simulate.simulate` - the exact sensor's reading, the controller's measured
+interval and its compiled step, the log row, the torque channel's delay line and the plant's
+compiled quiet period (``Plant``'s ``PlantCore``) - in the order of the Python loop.
+
+A controller takes part through ``_fused_begin(Ts, signals) -> (run, commit) | None``: ``run``
+calls its compiled loop with the loop's common arguments (:meth:`FusedPeriods.run`),
+``commit(periods, ts, codes, na, t_last, dt, last)`` leaves the controller as its compiled
+steps would (``periods``: the slice of the logs' rows the run wrote).
 
 It applies where every part of a period has its compiled path: an :class:`~opspace.control.
-opspace_smpc.OpSpaceSMPC` whose step is the compiled one, a :class:`~opspace.plant.Plant`
+opspace_smpc.OpSpaceSMPC` whose step is the compiled one or a :class:`~opspace.control.
+joint_smc.JointSMC` with a compiled switching law and no filtered channel, a
+:class:`~opspace.plant.Plant`
 on its compiled quiet path (no wrench, no robot controller, no end stop in contact), and an
 exact sensor. It hands the loop back where a part would: before a period whose plant has an
 end stop within reach or whose controller step needs the Python step (the Python loop runs
@@ -77,30 +85,27 @@ class FusedPeriods:
         stop code)``; the plant and the controller are left as the Python loop would."""
         pl, ctrl, L = self.plant, self.controller, self.logs
         p = pl._fused_begin()
-        c = ctrl._fused_begin(pl.Ts) if p is not None else None
+        c = ctrl._fused_begin(pl.Ts, L["signals"]) if p is not None else None
         if c is None:
             return self._missed(k0)
         pcore, twin, has_h, pstate = p
-        core, inputs, cstate = c
-        q, qd, x, dbuf, delay_d, saturated, tau_m = pstate
-        flags = cstate[-1]
-        flags[4] = pl.delay._i
+        run, commit = c
         s = L["signals"]
+        logs = (L["t"], L["q"], L["qd"], L["tau_cmd"], L["pose"], L["wrench"], L["tau_m"],
+                L["ctrl_time"])
         held = _InterruptsHeld()
         with held:  # (the call and the commit: never a half-committed state)
-            done, stop, kinks, plant_k, t_last, dt = native._native.run_periods(
-                core, pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP,
-                ctrl._t_last, ctrl.dt, has_h, *inputs, *cstate, q, qd, x, dbuf, delay_d,
-                saturated, tau_m, pl.h, pl.substeps, L["t"], L["q"], L["qd"], L["tau_cmd"],
-                L["pose"], L["wrench"], L["tau_m"], L["ctrl_time"], s["sigma"], s["S"],
-                s["v_eq"], s["v_smc"], s["x_pred"], s["qp_fallback"], self.codes, self.na)
+            done, stop, kinks, plant_k, t_last, dt, delay_i = run(
+                pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP, ctrl._t_last,
+                ctrl.dt, has_h, pstate, pl.delay._i, pl.h, pl.substeps, logs, self.codes,
+                self.na)
             if done:
                 sl = slice(k0, k0 + done)
                 last = k0 + done - 1
                 pl._fused_commit(pstate, plant_k, kinks, L["q"][last].copy())
-                pl.delay._i = int(flags[4])
-                ctrl._fused_commit(cstate, L["t"][sl], self.codes[sl], self.na[sl], t_last,
-                                   dt, {name: s[name][last].copy() for name in s})
+                pl.delay._i = int(delay_i)
+                commit(sl, L["t"][sl], self.codes[sl], self.na[sl], t_last, dt,
+                       {name: s[name][last].copy() for name in s})
         self._pending = held.pending
         if stop != DONE:
             self.stops[stop] += 1

@@ -1,0 +1,111 @@
+// Bindings of the joint-space SMC's kernel (joint_smc_core.hpp), in their own translation unit.
+#include <nanobind/nanobind.h>
+#include <nanobind/eigen/dense.h>
+
+#include "joint_smc_core.hpp"
+
+namespace nb = nanobind;
+using namespace opspace_native;
+
+void bind_joint_smc(nb::module_ &m) {
+  m.def("joint_reference",
+        [](int kind, const Vec &q_start, const Vec &q_final, double duration, double t) {
+          Vec q, qd, qdd;
+          joint_reference(kind, q_start, q_final, duration, t, q, qd, qdd);
+          return nb::make_tuple(q, qd, qdd);
+        },
+        nb::arg("kind"), nb::arg("q_start"), nb::arg("q_final"), nb::arg("duration"),
+        nb::arg("t"),
+        "JointReference at t: (q_d, qd_d, qdd_d) (n,) each; kind 0 a step, 1 a quintic.");
+
+  nb::class_<JointSMCParams>(m, "JointSMCParams")
+      .def(nb::init<>())
+      .def_rw("n", &JointSMCParams::n)
+      .def_rw("d", &JointSMCParams::d)
+      .def_rw("Ts", &JointSMCParams::Ts)
+      .def_rw("Bb", &JointSMCParams::Bb)
+      .def_rw("Cb", &JointSMCParams::Cb)
+      .def_rw("Gb", &JointSMCParams::Gb)
+      .def_rw("ismc", &JointSMCParams::ismc)
+      .def_rw("pA", &JointSMCParams::pA)
+      .def_rw("pBv", &JointSMCParams::pBv)
+      .def_rw("ref_kind", &JointSMCParams::ref_kind)
+      .def_rw("q_final", &JointSMCParams::q_final)
+      .def_rw("ref_duration", &JointSMCParams::ref_duration)
+      .def_rw("has_limits", &JointSMCParams::has_limits)
+      .def_rw("q_min", &JointSMCParams::q_min)
+      .def_rw("q_max", &JointSMCParams::q_max)
+      .def_rw("qd_max", &JointSMCParams::qd_max)
+      .def_rw("qdd_max", &JointSMCParams::qdd_max)
+      .def_rw("lim_Ts", &JointSMCParams::lim_Ts)
+      .def_rw("switching", &JointSMCParams::switching)
+      .def_rw("sw_K", &JointSMCParams::sw_K)
+      .def_rw("sw_delta", &JointSMCParams::sw_delta)
+      .def_rw("sw_k1", &JointSMCParams::sw_k1)
+      .def_rw("sw_k2", &JointSMCParams::sw_k2)
+      .def_rw("sta_delta", &JointSMCParams::sta_delta)
+      .def_rw("sta_Ts", &JointSMCParams::sta_Ts)
+      .def_rw("inverse_dynamics", &JointSMCParams::inverse_dynamics)
+      .def_rw("friction_comp", &JointSMCParams::friction_comp)
+      .def_rw("fc", &JointSMCParams::fc)
+      .def_rw("n_scale", &JointSMCParams::n_scale);
+
+  nb::class_<JointSMCState>(m, "JointSMCState")
+      .def(nb::init<>())
+      .def("reset", &JointSMCState::reset, nb::arg("params"), nb::arg("q0"))
+      .def_rw("Iq", &JointSMCState::Iq)
+      .def_rw("Iref", &JointSMCState::Iref)
+      .def_rw("c", &JointSMCState::c)
+      .def_rw("q_prev", &JointSMCState::q_prev)
+      .def_rw("qr_prev", &JointSMCState::qr_prev)
+      .def_rw("cut_prev", &JointSMCState::cut_prev)
+      .def_rw("has_cut_prev", &JointSMCState::has_cut_prev)
+      .def_rw("first", &JointSMCState::first)
+      .def_rw("q_start", &JointSMCState::q_start)
+      .def_rw("pbuf", &JointSMCState::pbuf)
+      .def_rw("p_i", &JointSMCState::p_i)
+      .def_rw("sw_w", &JointSMCState::sw_w)
+      .def_rw("sw_fprev", &JointSMCState::sw_fprev)
+      .def_rw("has_fprev", &JointSMCState::has_fprev)
+      .def_rw("sigma", &JointSMCState::sigma)
+      .def_rw("v_eq", &JointSMCState::v_eq)
+      .def_rw("v_smc", &JointSMCState::v_smc)
+      .def_rw("v", &JointSMCState::v)
+      .def_rw("q_pred", &JointSMCState::q_pred)
+      .def_rw("qd_pred", &JointSMCState::qd_pred)
+      .def_rw("q_d", &JointSMCState::q_d)
+      .def_rw("tau", &JointSMCState::tau)
+      .def_rw("clipped", &JointSMCState::clipped)
+      .def_rw("v_eq_free", &JointSMCState::v_eq_free);
+
+  nb::class_<JointSMCKernel>(m, "JointSMCKernel")
+      .def(nb::init<Dynamics &>(), nb::arg("dynamics"), nb::keep_alive<1, 2>(),
+           "The joint-space SMC's step on the belief's compiled twin (shared, kept alive).")
+      .def_rw("params", &JointSMCKernel::p)
+      .def("surface", &JointSMCKernel::surface, nb::arg("state"), nb::arg("t"), nb::arg("q"),
+           nb::arg("qd"), nb::arg("dt"), "The step up to the switching law (into state).")
+      .def("finish", &JointSMCKernel::finish, nb::arg("state"), nb::arg("q"), nb::arg("v_smc"),
+           "The step from the switching law's v_smc on (into state).")
+      .def("step", &JointSMCKernel::step, nb::arg("state"), nb::arg("t"), nb::arg("q"),
+           nb::arg("qd"), nb::arg("dt"), "One whole step with the compiled switching law.")
+      .def("step_into",
+           [](const JointSMCKernel &k, JointSMCState &s, double t, const Vec &q, const Vec &qd,
+              double dt, Eigen::Ref<Vec> sigma, Eigen::Ref<Vec> v_eq, Eigen::Ref<Vec> v_smc,
+              Eigen::Ref<Vec> q_pred, Eigen::Ref<Vec> q_d, Eigen::Ref<Vec> tau) {
+             const int n = k.p.n;
+             if (sigma.size() != n || v_eq.size() != n || v_smc.size() != n ||
+                 q_pred.size() != n || q_d.size() != n || tau.size() != n)
+               throw std::invalid_argument("JointSMCKernel.step_into: outputs (n,) each");
+             k.step(s, t, q, qd, dt);
+             sigma = s.sigma;
+             v_eq = s.v_eq;
+             v_smc = s.v_smc;
+             q_pred = s.q_pred;
+             q_d = s.q_d;
+             tau = s.tau;
+           },
+           nb::arg("state"), nb::arg("t"), nb::arg("q"), nb::arg("qd"), nb::arg("dt"),
+           nb::arg("sigma"), nb::arg("v_eq"), nb::arg("v_smc"), nb::arg("q_pred"),
+           nb::arg("q_d"), nb::arg("tau"),
+           "step, its signals and torque (by inverse dynamics) written into the arrays given.");
+}

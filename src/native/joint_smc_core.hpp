@@ -1,0 +1,204 @@
+// The joint-space sliding-mode controller's kernel (opspace.control.joint_smc.JointSMC; docs/
+// equations.md §6, §7): parameters (JointSMCParams, constant over a run), the state of a run
+// (JointSMCState) and the step that advances it. Per step: the integrals over the measured
+// interval, the d-step prediction of the chain (int q, q, qd), the reference at the
+// predicted instant (a step or a quintic), the sliding variable (3.3) with its integral-SMC
+// offset, the equivalent control cut by the joint limits' acceleration bounds (a clip: the
+// closed-form minimiser of the limits' QP, whose cut the offset absorbs), the switching law,
+// and the torque by the belief's inverse dynamics (with its friction) or, with a filtered
+// channel, the desired acceleration the caller hands to the channel.
+#pragma once
+
+#include "stack_core.hpp"
+#include "switching_core.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace opspace_native {
+
+enum ReferenceKind { REF_STEP = 0, REF_QUINTIC = 1 };
+
+/// JointReference: from ``q_start`` to ``q_final``, a step or a quintic of ``duration`` [s]
+/// (zero velocity and acceleration at both ends); q_d [rad], qd_d [rad/s], qdd_d [rad/s^2].
+inline void joint_reference(int kind, const Vec &q_start, const Vec &q_final, double duration,
+                            double t, Vec &q, Vec &qd, Vec &qdd) {
+  const Eigen::Index n = q_final.size();
+  if (q_start.size() != n) throw std::invalid_argument("joint_reference: q_start (n,)");
+  if (kind == REF_STEP) {
+    q = q_final;
+    qd.setZero(n);
+    qdd.setZero(n);
+    return;
+  }
+  const Vec dq = q_final - q_start;
+  const double T = duration;
+  const double s = std::min(std::max(t / T, 0.0), 1.0);
+  const double p = 10 * std::pow(s, 3) - 15 * std::pow(s, 4) + 6 * std::pow(s, 5);
+  const bool inside = 0 < s && s < 1;
+  const double pd =
+      inside ? (30 * std::pow(s, 2) - 60 * std::pow(s, 3) + 30 * std::pow(s, 4)) / T : 0.0;
+  const double pdd = inside ? (60 * s - 180 * std::pow(s, 2) + 120 * std::pow(s, 3)) /
+                                  std::pow(T, 2)
+                            : 0.0;
+  q = q_start + p * dq;
+  qd = pd * dq;
+  qdd = pdd * dq;
+}
+
+struct JointSMCParams {
+  int n = 0, d = 0;  // joints; the known delay the prediction covers [steps]
+  double Ts = 0.0;   // nominal period [s]
+  Vec Bb, Cb, Gb;    // the desired joint impedance (n,) each
+  bool ismc = true;  // integral SMC: sigma(0) = 0
+  Mat pA;            // the chain predictor's step (3, 3) and input column (3,)
+  Vec pBv;
+  int ref_kind = REF_STEP;  // the reference
+  Vec q_final;
+  double ref_duration = 1.0;
+  bool has_limits = false;  // the joint limits' acceleration bounds (JointLimits.bounds)
+  Vec q_min, q_max, qd_max, qdd_max;
+  double lim_Ts = 0.0;
+  int switching = SW_NONE;  // the switching law and its gains (n,) each
+  Vec sw_K, sw_delta, sw_k1, sw_k2;
+  double sta_delta = 0.1, sta_Ts = 0.0;  // the super-twisting's smoothing and its period [s]
+  bool inverse_dynamics = true;  // the torque here; false: the caller's channel takes v
+  bool friction_comp = false;    // the belief's friction at the predicted state
+  Friction fc;
+  double n_scale = 1.0;  // N_hat = n_scale N
+};
+
+struct JointSMCState {
+  Vec Iq, Iref, c;          // int q [rad s], int q_ref, the ISMC offset
+  Vec q_prev, qr_prev;      // this step's integrands, integrated at the next step
+  Vec cut_prev;             // v_eq - v_eq* of the last step (the anti-windup's integrand)
+  bool has_cut_prev = false, first = true;
+  Vec q_start;              // the reference's start
+  RowMat pbuf;              // the predictor's ring of commands (max(d, 1), n)
+  int p_i = 0;
+  Vec sw_w, sw_fprev;       // the super-twisting integral and last f
+  bool has_fprev = false;
+  // this step's outputs
+  Vec sigma, v_eq, v_smc, v, q_pred, qd_pred, q_d, tau;
+  bool clipped = false;     // a joint limit cut v_eq
+  Vec v_eq_free;            // v_eq before the cut
+
+  void reset(const JointSMCParams &p, const Vec &q0) {
+    const int n = p.n;
+    Iq.setZero(n);
+    Iref.setZero(n);
+    c.setZero(n);
+    q_prev.setZero(n);
+    qr_prev.setZero(n);
+    cut_prev.setZero(n);
+    has_cut_prev = false;
+    first = true;
+    q_start = q0;
+    pbuf.setZero(std::max(p.d, 1), n);
+    p_i = 0;
+    sw_w.setZero(n);
+    sw_fprev.setZero(n);
+    has_fprev = false;
+    for (Vec *a : {&sigma, &v_eq, &v_smc, &v, &q_pred, &qd_pred, &q_d, &tau, &v_eq_free})
+      a->setZero(n);
+    clipped = false;
+  }
+};
+
+struct JointSMCKernel {
+  Dynamics *dyn = nullptr;  // the belief's twin (shared, kept alive)
+  JointSMCParams p;
+
+  explicit JointSMCKernel(Dynamics &dynamics) : dyn(&dynamics) { p.n = dyn->n; }
+
+  /// The step up to the switching law: the integrals, the prediction, the reference, sigma
+  /// (with its offset) and v_eq (cut by the limits) into ``s``.
+  void surface(JointSMCState &s, double t, const Vec &meas_q, const Vec &meas_qd,
+               double dt) const {
+    const int n = p.n, d = p.d;
+    if (meas_q.size() != n || meas_qd.size() != n || s.Iq.size() != n)
+      throw std::invalid_argument("JointSMCKernel: q, qd (n,) and a reset state");
+    if (!s.first) {
+      s.Iq += dt * s.q_prev;
+      s.Iref += dt * s.qr_prev;
+      if (s.has_cut_prev) s.c += dt * p.Bb.cwiseProduct(s.cut_prev);
+    }
+    // the chain (int q, q, qd) d steps ahead (ChainPredictor.predict)
+    Mat z(3, n);
+    z.row(0) = s.Iq.transpose();
+    z.row(1) = meas_q.transpose();
+    z.row(2) = meas_qd.transpose();
+    for (int j = 0; j < d; ++j)
+      z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % d));
+    const Vec Iq = z.row(0).transpose(), q = z.row(1).transpose(), qd = z.row(2).transpose();
+    Vec Iref = s.Iref, qr(n), qdr(n), qddr(n);
+    for (int j = 0; j < d; ++j) {
+      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + j * p.Ts, qr, qdr,
+                      qddr);
+      Iref += p.Ts * qr;
+    }
+    Vec qr_now(n);
+    if (d) {
+      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t, qr_now, qdr, qddr);
+    }
+    joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + d * p.Ts, qr, qdr,
+                    qddr);
+    if (!d) qr_now = qr;
+    const Vec e = q - qr, ed = qd - qdr;
+    Vec sigma = p.Bb.cwiseProduct(ed) + p.Cb.cwiseProduct(e) + p.Gb.cwiseProduct(Iq - Iref);
+    Vec v_eq = qddr - (p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e)).cwiseQuotient(p.Bb);
+    if (s.first) {
+      s.first = false;
+      if (p.ismc) s.c = -sigma;
+    }
+    sigma = sigma + s.c;
+    s.v_eq_free = v_eq;
+    s.clipped = false;
+    if (p.has_limits) {
+      SVec lb(n), ub(n);
+      joint_limit_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.lim_Ts, q, qd, lb, ub);
+      const Vec cut = v_eq.cwiseMax(lb).cwiseMin(ub);
+      s.clipped = (cut.array() != v_eq.array()).any();
+      s.cut_prev = v_eq - cut;
+      s.has_cut_prev = true;
+      v_eq = cut;
+    }
+    s.sigma = sigma;
+    s.v_eq = v_eq;
+    s.q_pred = q;
+    s.qd_pred = qd;
+    s.q_d = qr;
+    s.qr_prev = qr_now;
+  }
+
+  /// The step from the switching law's ``v_smc`` on: v = v_eq + v_smc, the torque (with
+  /// inverse_dynamics), the command into the predictor's ring, this step's integrands.
+  void finish(JointSMCState &s, const Vec &meas_q, const Vec &v_smc) const {
+    const int n = p.n;
+    if (v_smc.size() != n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
+    s.v_smc = v_smc;
+    s.v = s.v_eq + v_smc;
+    if (p.inverse_dynamics) {
+      s.tau = dyn->rnea(s.q_pred, s.qd_pred, s.v);
+      if (p.n_scale != 1.0) s.tau -= (1.0 - p.n_scale) * dyn->nonlinear_effects(s.q_pred, s.qd_pred);
+      if (p.friction_comp) s.tau += p.fc.torque(s.q_pred, s.qd_pred);
+    }
+    if (p.d) {
+      s.pbuf.row(s.p_i) = s.v.transpose();
+      s.p_i = (s.p_i + 1) % p.d;
+    }
+    s.q_prev = meas_q;
+  }
+
+  /// One whole step with the compiled switching law.
+  void step(JointSMCState &s, double t, const Vec &meas_q, const Vec &meas_qd, double dt) const {
+    surface(s, t, meas_q, meas_qd, dt);
+    Vec v_smc(p.n);
+    switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
+                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, v_smc);
+    if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
+    finish(s, meas_q, v_smc);
+  }
+};
+
+}  // namespace opspace_native
