@@ -43,7 +43,8 @@ def _controller_state(c) -> dict:
     if pred is not None:
         out["pred"] = (pred.buffer, pred._i)
     sw = getattr(c, "switching", None)
-    out["sw"] = (getattr(sw, "w", None), getattr(sw, "_f_prev", None))
+    out["sw"] = (getattr(sw, "w", None), getattr(sw, "f_prev", None),
+                 getattr(sw, "has_f_prev", None))
     ch = getattr(c, "channel", None)
     if ch is not None:
         est = ch.estimate

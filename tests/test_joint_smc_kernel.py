@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from joint_smc_reference import ReferenceJointSMC
 
-from opspace.control.joint_smc import JointSMC, compiled_switching
+from opspace.control.joint_smc import JointSMC
 from opspace.control.reference import JointReference
-from opspace.control.switching import Sign, SwitchingFunction
+from opspace.control.switching import SWITCHING_NAMES, Sign, SwitchingFunction
 from opspace.core.measurement import Measurement
 from opspace.sim.scenario import catalogue, load_scenario
 from opspace.sim.simulate import simulate
@@ -122,7 +122,7 @@ class HalfSign(SwitchingFunction):
 
 def test_a_users_switching_function_runs_between_the_kernels_halves():
     built, ctrl, ref = _pair("fig2_8a_smc_sign")
-    assert compiled_switching(HalfSign(1.0)) == -1 and compiled_switching(Sign(1.0)) == 1
+    assert HalfSign(1.0).code is None and Sign(1.0).code == SWITCHING_NAMES.index("sign")
     ctrl.switching, ref.switching = HalfSign(ctrl.switching.K), HalfSign(ref.switching.K)
     res = simulate(built.plant, ctrl, STEPS * ctrl.Ts)
     assert ctrl._python_switching

@@ -1,5 +1,5 @@
-"""The fast control step against the reference step (issue 12), on the states of every
-scenario in the catalogue.
+"""The fast control step against the reference step, on the states of every scenario in the
+catalogue.
 
 The fast paths of the task stack's solve (``TaskStack.closed_form``): the clip that answers an
 identity task under bounds only, and the null-space (QR) solution of the lexicographic step 1
@@ -11,7 +11,12 @@ comparison is made where the paths differ, on the same state: at every step of a
 scenario's run (150 periods) each stack's solve is evaluated both ways on the same rows, and
 
 * wherever a closed form answered, its ``v`` must equal an independent, slow and accurate
-  reference to 1e-10 (relative to ``max(1, |v|)``): for the clip, the QP chain through daqp
+  reference to 1e-10 (relative to ``max(1, |v|)``), or for step 1 to the problem's own
+  sensitivity where that is larger (:func:`_step_one_sensitivity`: rows perturbed by one
+  rounding move the exact optimum by up to ``cond(E) (1 + |g| / |v|) eps`` relative, which
+  on fig5_13_smpc3 reaches 1.6e-9 with the lower level's ``|g|`` 1.6e6 against ``|v|``
+  1e3, and there the closed form is 1.3e-10 from the exact optimum, SciPy's SVD 0.9e-10;
+  a wrong active set or formula moves ``v`` by far more); for the clip, the QP chain through daqp
   (exact there); for step 1, the same equality-constrained problem solved by SciPy's SVD
   null space and least squares (``scipy.linalg.null_space``, ``lstsq``), a different
   algorithm, and where the two part by more than 1e-10, in exact rational arithmetic
@@ -61,7 +66,7 @@ def _through_the_stack(monkeypatch):
 
 
 STEPS = 150  # control periods per scenario (0.15 s at 1 ms): past the start transients
-TOL = 1e-10  # fast vs the accurate reference (issue 12)
+TOL = 1e-10  # fast vs the accurate reference
 TOL_QP = 1e-8  # fast vs the QP chain: daqp's own accuracy (module docstring)
 
 
@@ -118,6 +123,21 @@ def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
         sign = np.array([-1.0 if side == "lower" else 1.0 for _, side in st.active])
         assert (nu[k0:] * sign).min() >= -1e-9 * (1.0 + np.abs(r).max()), "a multiplier"
     return v
+
+
+def _step_one_sensitivity(st: TaskStack, s, v: np.ndarray) -> float:
+    """How far one rounding of step 1's rows (relative ``eps``) can move its optimum ``v``,
+    relative to ``max(1, |v|)``: ``cond(E) (1 + |g| / max(1, |v|)) eps``, ``E`` the equalities
+    with the active bounds, ``g`` the lower levels' linear cost (the null-space projection of
+    ``g`` turns with ``E``'s null space, by ``cond(E) eps``)."""
+    rows = [(t, *t.rows(s)) for t in st.tasks]
+    top = st.tasks[0].priority
+    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
+    lower = [r for r in rows if r[0].priority != top]
+    g = st._lower_cost(lower)[1] if lower else np.zeros(st.n)
+    E = np.vstack([A for _, A, _ in eq] + [np.eye(st.n)[i] for i, _ in st.active])
+    scale = max(1.0, float(np.abs(v).max()))
+    return float(np.linalg.cond(E) * (1.0 + np.abs(g).max() / scale) * np.finfo(float).eps)
 
 
 def _exact_step_one(st: TaskStack, s) -> np.ndarray:
@@ -183,23 +203,24 @@ def _compare(st: TaskStack, log: list, ill: list | None = None):
             ill.append(not well)
             log.append((float(np.abs(x - exact).max()) / scale if well else 0.0,
                         0.0 if qp_failed or not well else float(np.abs(x - x_qp).max()) / scale,
-                        qp_failed or ref_state == (st.relaxed, st.fallback), s.t))
+                        qp_failed or ref_state == (st.relaxed, st.fallback), s.t, TOL))
         elif st.infeasible_hits > skips:  # step 1 proved infeasible: its QP skipped
             scale = max(1.0, float(np.abs(x_qp).max()))
             # the QP chain's step 1 failed too: it answered by step 2 or later, where the
             # impedance gives way (or a constraint does), and so did the fast path
             log.append((0.0, float(np.abs(x - x_qp).max()) / scale,
                         ref_state == (st.relaxed, st.fallback) and ref_state != ((), False),
-                        s.t))
+                        s.t, TOL))
         elif st.closed_hits > hits:
             exact = x_qp if st.clip_form else _svd_equality_optimum(st, s)
             scale = max(1.0, float(np.abs(exact).max()))
             if not st.clip_form and float(np.abs(x - exact).max()) > TOL * scale:
                 exact = _exact_step_one(st, s)  # SciPy's SVD is off, or the closed form
                 scale = max(1.0, float(np.abs(exact).max()))
+            tol = TOL if st.clip_form else max(TOL, _step_one_sensitivity(st, s, exact))
             log.append((float(np.abs(x - exact).max()) / scale,
                         float(np.abs(x - x_qp).max()) / scale,
-                        ref_state == (st.relaxed, st.fallback), s.t))
+                        ref_state == (st.relaxed, st.fallback), s.t, tol))
         return x
 
     st.solve = both
@@ -217,8 +238,10 @@ def test_fast_step_matches_the_reference_step(name):
     assert res.meta["success"], res.meta.get("message")
     if not log:
         return  # no closed form applies in this scenario (nothing to compare)
-    err, err_qp, same, t = (np.array(c) for c in zip(*log, strict=True))
-    assert err.max() <= TOL, f"{name}: fast vs reference {err.max():.3g} at t = {t[err.argmax()]}"
+    err, err_qp, same, t, tol = (np.array(c) for c in zip(*log, strict=True))
+    worst = int(np.argmax(err / tol))
+    assert err[worst] <= tol[worst], \
+        f"{name}: fast vs reference {err[worst]:.3g} (allowed {tol[worst]:.3g}) at t = {t[worst]}"
     assert err_qp.max() <= TOL_QP, f"{name}: fast vs the QP chain {err_qp.max():.3g}"
     assert same.all(), f"{name}: relaxation state differs at t = {t[~same][0]}"
     # the steps set by rounding are the exception (measured: 1 of 34 on contact_collision,

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from opspace.control.switching import (
+    SWITCHING_NAMES,
     Saturation,
     Sigmoid,
     Sign,
@@ -84,3 +85,28 @@ def test_sta_converges_in_finite_time_on_a_perturbed_integrator():
 def test_unknown_name_lists_known():
     with pytest.raises(UnknownNameError, match="sigmoid"):
         make_switching("tanh", 2, 0.001)
+
+
+def test_each_law_declares_its_compiled_code_and_a_users_own_law_has_none():
+    for name in SWITCHING_NAMES:
+        assert make_switching(name, 3, 0.001).code == SWITCHING_NAMES.index(name)
+
+    class Half(Sign):  # its own __call__: Python evaluates it
+        def __call__(self, sigma, dt=None):
+            return 0.5 * super().__call__(sigma, dt)
+
+    class Renamed(Sign):  # the sign law itself under another name: still compiled
+        name = "renamed"
+
+    assert Half(1.0).code is None and Renamed(1.0).code == SWITCHING_NAMES.index("sign")
+    np.testing.assert_allclose(Half(2.0)(S), -np.sign(S))
+
+
+def test_scalar_gains_broadcast_and_the_sta_state_takes_the_shape_of_sigma():
+    sta = SuperTwisting(2.0, 1.0, 0.01)
+    s = np.array([0.25, -0.04, 0.0])
+    np.testing.assert_allclose(sta(s), -2.0 * np.sqrt(np.abs(s)) * np.sign(s))
+    assert sta.w.shape == (3,) and sta.has_f_prev
+    np.testing.assert_allclose(sta.w, -0.01 * np.sign(s))
+    sta.reset()
+    assert not sta.has_f_prev and not sta.w.any()

@@ -52,6 +52,7 @@ void bind_smpc(nb::module_ &m) {
       .def_rw("sw_k1", &SMPCCore::sw_k1)
       .def_rw("sw_k2", &SMPCCore::sw_k2)
       .def_rw("sta_delta", &SMPCCore::sta_delta)
+      .def_rw("sta_Ts", &SMPCCore::sta_Ts)
       .def_rw("friction_comp", &SMPCCore::friction_comp)
       .def_rw("fc", &SMPCCore::fc)
       .def_rw("n_scale", &SMPCCore::n_scale)

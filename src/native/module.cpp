@@ -16,6 +16,7 @@ void bind_channel(nb::module_ &m);  // bind_channel.cpp
 void bind_smpc(nb::module_ &m);     // bind_smpc.cpp
 void bind_loop(nb::module_ &m);     // bind_loop.cpp
 void bind_joint_smc(nb::module_ &m);  // bind_joint_smc.cpp
+void bind_switching(nb::module_ &m);  // bind_switching.cpp
 
 NB_MODULE(_native, m) {
   m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
@@ -26,6 +27,7 @@ NB_MODULE(_native, m) {
   bind_smpc(m);
   bind_loop(m);
   bind_joint_smc(m);
+  bind_switching(m);
 
   nb::class_<Dynamics>(m, "Dynamics")
       .def(nb::init<const std::vector<int> &, const std::vector<std::string> &,

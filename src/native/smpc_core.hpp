@@ -59,7 +59,7 @@ struct SMPCCore {
   bool ismc = true, use_wrench = true;
   int switching = SW_NONE;
   Vec sw_K, sw_delta, sw_k1, sw_k2;  // (n,) each (the first-order gains, the STA's)
-  double sta_delta = 0.1;
+  double sta_delta = 0.1, sta_Ts = 0.0;  // the super-twisting's smoothing and its period [s]
   bool friction_comp = false;  // the belief's friction at the predicted velocity (no channel)
   Friction fc;
   double n_scale = 1.0;
@@ -257,7 +257,7 @@ struct SMPCCore {
     }
     // -- committed: the switching function, the torque, the state
     Vec v_smc(n);
-    switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, Ts, sigma, dt, sw_w,
+    switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, sta_Ts, sigma, dt, sw_w,
                   sw_fprev, has_fprev, v_smc);
     const Vec v = v_eq + v_smc;
     Vec ext;

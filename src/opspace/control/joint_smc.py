@@ -44,7 +44,7 @@ from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .reference import JointReference
 from .stack import TaskStack
-from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting, SwitchingFunction
+from .switching import SwitchingFunction
 from .tasks import JointAccelerationTask
 
 if TYPE_CHECKING:
@@ -172,24 +172,18 @@ class JointSMC(JointSMCParts):
             p.q_min, p.q_max, p.qd_max, p.qdd_max = lim.q_min, lim.q_max, lim.qd_max, lim.qdd_max
             p.lim_Ts = lim.Ts
         sw = self.switching
-        code = compiled_switching(sw)
-        p.switching = max(code, 0)
-
-        def per_joint(a):
-            return np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
-
-        if code in (1, 2, 3):
-            p.sw_K, p.sw_delta = per_joint(sw.K), per_joint(getattr(sw, "delta", 1.0))
-        elif code in (4, 5):
-            p.sw_k1, p.sw_k2 = per_joint(sw.k1), per_joint(sw.k2)
-            p.sta_delta, p.sta_Ts = sw.delta, sw.Ts
+        self._python_switching = sw.code is None
+        if not self._python_switching:
+            g = sw.gains(n)
+            p.switching, p.sta_delta, p.sta_Ts = sw.code, g.sta_delta, g.Ts
+            p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2 = (np.array(a) for a in (g.K, g.delta, g.k1,
+                                                                           g.k2))
         p.inverse_dynamics = self.channel is None
         fr = self.model.friction
         p.friction_comp = bool(self.friction_compensation) and fr is not None
         if p.friction_comp:
             p.fc = native.friction(fr)
         p.n_scale = float(self.model.n_scale)
-        self._python_switching = code < 0
         return k
 
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
@@ -249,12 +243,3 @@ class JointSMC(JointSMCParts):
             self.signals.update(last)
 
         return run, commit
-
-def compiled_switching(sw: SwitchingFunction) -> int:
-    """The compiled switching law's code of ``sw`` (its index in
-    :data:`opspace.control.switching.SWITCHING_NAMES`), -1 for a switching function of the
-    user's (a subclass or another class: called from Python)."""
-    kinds = {NoSwitching: 0, Sign: 1, Saturation: 2, Sigmoid: 3}
-    if type(sw) is SuperTwisting:
-        return 5 if sw.smooth else 4
-    return kinds.get(type(sw), -1)

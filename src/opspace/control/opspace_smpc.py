@@ -60,7 +60,7 @@ from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .qp import get_solver
 from .stack import TaskStack
-from .switching import NoSwitching, Saturation, Sigmoid, Sign, SuperTwisting, SwitchingFunction
+from .switching import SwitchingFunction
 from .target_limiter import TargetLimiter
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
 
@@ -191,8 +191,7 @@ class OpSpaceSMPC(Controller):
         self._core = self._core_key = None  # the compiled step (_step_core)
         #: steps answered by the compiled step (since construction)
         self.compiled_steps = 0
-        self._scratch_n, self._zero_n, self._zero3 = np.zeros(self.n), np.zeros(self.n), \
-            np.zeros(3)
+        self._zero_n, self._zero3 = np.zeros(self.n), np.zeros(3)
         self._no_h = np.zeros(6)
         self._scratch_channel = (np.zeros((self.n, 1)), np.zeros((1, self.n)),
                                  np.zeros(self.n), np.zeros(self.n), False)
@@ -405,14 +404,7 @@ class OpSpaceSMPC(Controller):
         if len(st.bounds) > 1 or (st.bounds and st.bounds[0].limits is not self.limits):
             return None
         sw = self.switching
-        codes = {NoSwitching: 0, Sign: 1, Saturation: 2, Sigmoid: 3}
-        if type(sw) is SuperTwisting:
-            code = 5 if sw.smooth else 4
-            if np.shape(sw.w) != (n,):
-                return None
-        elif type(sw) in codes:
-            code = codes[type(sw)]
-        else:
+        if sw.code is None:
             return None
         fc = self.friction_compensation
         if ch_core is None and fc is not None and (fc.velocity != "model" or fc.params is None):
@@ -436,18 +428,9 @@ class OpSpaceSMPC(Controller):
         c.infeasible_margin = st.INFEASIBLE_MARGIN
         c.null_space = NULL_SPACE_SURFACES.index(self.null_space)
         c.ismc, c.use_wrench = self.ismc, self.use_wrench
-        c.switching = code
-
-        def per_joint(a):
-            return np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
-
-        if code in (1, 2, 3):
-            c.sw_K = per_joint(sw.K)
-            c.sw_delta = per_joint(getattr(sw, "delta", 1.0))
-        elif code in (4, 5):
-            c.sw_k1, c.sw_k2, c.sta_delta = per_joint(sw.k1), per_joint(sw.k2), sw.delta
-            if sw.Ts != self.Ts:
-                return None
+        g = sw.gains(n)
+        c.switching, c.sta_delta, c.sta_Ts = sw.code, g.sta_delta, g.Ts
+        c.sw_K, c.sw_delta, c.sw_k1, c.sw_k2 = (np.array(a) for a in (g.K, g.delta, g.k1, g.k2))
         c.n_scale = float(self.model.n_scale)
         if ch_core is not None:
             c.set_channel(ch_core)
@@ -471,12 +454,7 @@ class OpSpaceSMPC(Controller):
         if self._dx_prev is None:
             self._dx_prev, self._h_prev = np.zeros(self.m), np.zeros(self.m)
         sw, ch, pred, st = self.switching, self.channel, self.predictor, self.stack
-        if getattr(sw, "_f_prev", False) is not False:  # super-twisting
-            has_fprev = sw._f_prev is not None
-            fprev = sw._f_prev if has_fprev else np.zeros(n)
-            sw_w = sw.w
-        else:
-            has_fprev, fprev, sw_w = False, self._scratch_n, self._scratch_n
+        sw_w, fprev, has_fprev = sw.state(n)
         if ch is not None:
             est = ch.estimate
             ch_state = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first)
@@ -497,7 +475,6 @@ class OpSpaceSMPC(Controller):
         if not self._gains_compiled():
             return None
         state = self._compiled_state()
-        fprev = state[14]
         st, h = self.stack, meas.h
         sigma, S, v_eq, v_smc, x, tau = (np.empty(n), np.empty(m), np.empty(n), np.empty(n),
                                           np.empty(m), np.empty(n))
@@ -513,7 +490,7 @@ class OpSpaceSMPC(Controller):
             st.closed_form_answered(meas.t, v_eq, na)
         else:  # step 1 proved infeasible, step 2 answered
             st.step_two_answered(meas.t, v_eq, na, gave_way=ok == 2)
-        self._compiled_done(fprev, v_eq + v_smc if self.channel is not None else None,
+        self._compiled_done(v_eq + v_smc if self.channel is not None else None,
                             (self.predictor._i + 1) % self.d if self.d else self.predictor._i,
                             E, v_eq)
         s = self.signals
@@ -521,14 +498,13 @@ class OpSpaceSMPC(Controller):
         s["qp_fallback"] = np.zeros(1)
         return tau
 
-    def _compiled_done(self, fprev, a, pred_i: int, E, v_eq) -> None:
+    def _compiled_done(self, a, pred_i: int, E, v_eq) -> None:
         """The state a compiled step (or a run of them) leaves besides its arrays in place:
-        the super-twisting's last switching value ``fprev``, the channel's last acceleration
-        ``a``, the predictor's index, ``E`` and ``v_eq``."""
+        the switching function's, the channel's last acceleration ``a``, the predictor's
+        index, ``E`` and ``v_eq``."""
         self._fallback = False
         sw, ch = self.switching, self.channel
-        if getattr(sw, "_f_prev", False) is not False:
-            sw._f_prev = fprev
+        sw.stepped()
         if ch is not None:
             ch._a_prev = a
             ch._first = False
@@ -589,12 +565,11 @@ class OpSpaceSMPC(Controller):
         compiled steps would: the stamps ``ts`` [s], each step's answer ``codes`` and number
         of active bounds ``na``, the last stamp and interval, ``last`` the last step's
         signals."""
-        (_, _, _, _, _, v_eq_prev, _, _, _, _, fprev, _, _, _, _, E, _, a_prev,
-         flags) = state
+        (_, _, _, _, _, v_eq_prev, _, _, _, _, _, _, _, _, _, E, _, a_prev, flags) = state
         self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
         self.compiled_steps += len(ts)
         self.stack.answered_run(ts, codes, na)
-        self._compiled_done(fprev, a_prev, int(flags[0]), E, v_eq_prev)
+        self._compiled_done(a_prev, int(flags[0]), E, v_eq_prev)
         self.signals.update(last)
 
     def _step_python(self, meas: Measurement, dt: float) -> np.ndarray:

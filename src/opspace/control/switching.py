@@ -6,21 +6,37 @@ super-twisting integral) keep it and are reset with :meth:`reset`.
 
 ``f(sigma, dt)``: ``dt`` [s] is the measured time since the previous call (None: the
 nominal period ``Ts``); only the super-twisting integral uses it.
+
+The six laws of this module are evaluated by one compiled function
+(``opspace._native.switching_law``, src/native/switching_core.hpp), the one the compiled
+controllers run inside their steps; each declares its :attr:`~SwitchingFunction.code` and
+:meth:`~SwitchingFunction.gains`, which is how a compiled controller takes it in. A
+switching function of the user's (another subclass of :class:`SwitchingFunction`) has no
+code and is called from Python.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..core import native
 from ..core.errors import UnknownNameError
+
+#: the switching laws by name, in the order of their compiled codes
+SWITCHING_NAMES = ("none", "sign", "saturation", "sigmoid", "sta", "smooth_sta")
+
 
 
 class SwitchingFunction(ABC):
     """``v_smc = -K f(sigma)`` for first-order SMC; the STA has its own law."""
 
     name = "switching"
+    #: the compiled law's index in :data:`SWITCHING_NAMES`; None for a switching function
+    #: that only Python evaluates (a compiled controller then calls it between its halves)
+    code: int | None = None
 
     @abstractmethod
     def __call__(self, sigma: np.ndarray, dt: float | None = None) -> np.ndarray:
@@ -31,44 +47,104 @@ class SwitchingFunction(ABC):
         """Clear the internal state (none for first-order functions)."""
 
 
-class Sign(SwitchingFunction):
+@dataclass(frozen=True)
+class SwitchingGains:
+    """The compiled law's parameters for n joints/axes: ``K``, ``delta`` (first-order laws),
+    ``k1``, ``k2`` (super-twisting), each (n,); ``sta_delta`` the smoothed STA's sigmoid
+    width; ``Ts`` [s] the nominal period the STA integral advances by."""
+
+    K: np.ndarray
+    delta: np.ndarray
+    k1: np.ndarray
+    k2: np.ndarray
+    sta_delta: float = 0.0
+    Ts: float = 0.0
+
+
+def _per_axis(a, n: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(a, dtype=float), (n,))
+
+
+class _CompiledLaw(SwitchingFunction):
+    """A law of :data:`SWITCHING_NAMES`, evaluated by ``opspace._native.switching_law``."""
+
+    code = law = 0  # ``law``: the code this class's own evaluation runs
+
+    def __init_subclass__(cls, **kwargs):
+        """A subclass that brings its own ``__call__`` without declaring a ``code`` is a law
+        of its own: Python evaluates it (``code`` None), its ``super().__call__`` still the
+        parent's law."""
+        super().__init_subclass__(**kwargs)
+        if "code" in vars(cls):
+            cls.law = cls.code
+        elif "__call__" in vars(cls):
+            cls.code = None
+
+    def gains(self, n: int) -> SwitchingGains:
+        """The law's parameters broadcast to ``n`` joints/axes."""
+        zero = np.zeros(n)
+        return SwitchingGains(zero, zero, zero, zero)
+
+    def state(self, n: int) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``(w, f_prev, has_f_prev)``: the super-twisting's integral and last ``f(s)`` (n,),
+        advanced in place by the compiled law (scratch arrays for the first-order laws)."""
+        scratch = getattr(self, "_scratch", None)
+        if scratch is None or scratch.shape != (n,):
+            scratch = self._scratch = np.zeros(n)
+        return scratch, scratch, False
+
+    def stepped(self) -> None:
+        """Book an evaluation that advanced :meth:`state` in place (this object's own call,
+        or a compiled controller's step)."""
+
+    def __call__(self, sigma, dt=None):
+        sigma = np.asarray(sigma, dtype=float)
+        s = sigma.reshape(-1)
+        n = s.shape[0]
+        g = self.gains(n)
+        w, f_prev, has_f_prev = self.state(n)
+        v = native._native.switching_law(self.law, g.K, g.delta, g.k1, g.k2, g.sta_delta,
+                                         g.Ts, s, g.Ts if dt is None else float(dt), w,
+                                         f_prev, has_f_prev)
+        self.stepped()
+        return v.reshape(sigma.shape)
+
+
+class Sign(_CompiledLaw):
     """``f = sgn(sigma)`` (2.10). K: gain per joint/axis (n,) or scalar."""
 
-    name = "sign"
+    name, code = "sign", SWITCHING_NAMES.index("sign")
 
     def __init__(self, K):
         self.K = np.asarray(K, dtype=float)
 
-    def __call__(self, sigma, dt=None):
-        return -self.K * np.sign(sigma)
+    def gains(self, n):
+        zero = np.zeros(n)
+        return SwitchingGains(_per_axis(self.K, n), np.ones(n), zero, zero)
 
 
-class Saturation(SwitchingFunction):
+class Saturation(_CompiledLaw):
     """``f = clip(sigma / delta, -1, 1)`` (2.11 with its erratum): linear in the boundary
     layer ``|sigma| < delta``."""
 
-    name = "saturation"
+    name, code = "saturation", SWITCHING_NAMES.index("saturation")
 
     def __init__(self, K, delta):
         self.K, self.delta = np.asarray(K, dtype=float), np.asarray(delta, dtype=float)
 
-    def __call__(self, sigma, dt=None):
-        return -self.K * np.clip(sigma / self.delta, -1.0, 1.0)
+    def gains(self, n):
+        zero = np.zeros(n)
+        return SwitchingGains(_per_axis(self.K, n), _per_axis(self.delta, n), zero, zero)
 
 
-class Sigmoid(SwitchingFunction):
+class Sigmoid(_CompiledLaw):
     """``f = sigma / (delta + |sigma|)`` (2.12)."""
 
-    name = "sigmoid"
-
-    def __init__(self, K, delta):
-        self.K, self.delta = np.asarray(K, dtype=float), np.asarray(delta, dtype=float)
-
-    def __call__(self, sigma, dt=None):
-        return -self.K * sigma / (self.delta + np.abs(sigma))
+    name, code = "sigmoid", SWITCHING_NAMES.index("sigmoid")
+    __init__, gains = Saturation.__init__, Saturation.gains
 
 
-class SuperTwisting(SwitchingFunction):
+class SuperTwisting(_CompiledLaw):
     """Super-twisting algorithm (2.13), discretised by forward Euler:
 
         u = -k1 sqrt(|s|) f(s) + w,     w_{k+1} = w_k - dt_{k+1} k2 f(s_k)
@@ -80,17 +156,23 @@ class SuperTwisting(SwitchingFunction):
     advances ``w`` by the nominal ``Ts`` (so :attr:`w` is the integral predicted for the
     next call) and the next call, given its measured ``dt``, corrects the step by
     ``-(dt - Ts) k2 f(s_k)``; with ``dt`` None or equal to ``Ts`` nothing changes.
+    State: :attr:`w` and :attr:`f_prev` (the last call's ``f(s)``, meaningful where
+    :attr:`has_f_prev`), (n,) each once called.
     """
 
     name = "sta"
+    code = SWITCHING_NAMES.index("sta")
 
     def __init__(self, k1, k2, Ts: float, smooth: bool = False, delta: float = 0.1):
         self.k1, self.k2 = np.asarray(k1, dtype=float), np.asarray(k2, dtype=float)
         self.Ts, self.smooth, self.delta = float(Ts), smooth, float(delta)
-        self.w = np.zeros(np.broadcast(self.k1, self.k2).shape)
-        self._f_prev: np.ndarray | None = None  # f(s) of the last call
+        shape = np.broadcast(self.k1, self.k2).shape
+        self.w, self.f_prev, self.has_f_prev = np.zeros(shape), np.zeros(shape), False
         if smooth:
             self.name = "smooth_sta"
+            self.law = SWITCHING_NAMES.index("smooth_sta")
+            if self.code is not None:
+                self.code = self.law
 
     @classmethod
     def from_W(cls, u_g: float, v_g: float, W, Ts: float, smooth=False, delta=0.1):
@@ -99,34 +181,34 @@ class SuperTwisting(SwitchingFunction):
 
     def reset(self):
         self.w = np.zeros_like(self.w)
-        self._f_prev = None
+        self.f_prev, self.has_f_prev = np.zeros_like(self.f_prev), False
 
-    def _f(self, s):
-        return s / (self.delta + np.abs(s)) if self.smooth else np.sign(s)
+    def gains(self, n):
+        zero = np.zeros(n)
+        return SwitchingGains(zero, zero, _per_axis(self.k1, n), _per_axis(self.k2, n),
+                              self.delta, self.Ts)
 
-    def __call__(self, sigma, dt=None):
-        if dt is not None and self._f_prev is not None and dt != self.Ts:
-            self.w = self.w - (dt - self.Ts) * self.k2 * self._f_prev
-        f = self._f(sigma)
-        u = -self.k1 * np.sqrt(np.abs(sigma)) * f + self.w
-        self.w = self.w - self.Ts * self.k2 * f
-        self._f_prev = f
-        return u
+    def state(self, n):
+        if self.w.shape != (n,):
+            self.w = np.broadcast_to(self.w, (n,)).copy()
+        if self.f_prev.shape != (n,):
+            self.f_prev = np.broadcast_to(self.f_prev, (n,)).copy()
+        return self.w, self.f_prev, self.has_f_prev
+
+    def stepped(self):
+        self.has_f_prev = True
 
 
-class NoSwitching(SwitchingFunction):
+class NoSwitching(_CompiledLaw):
     """``v_smc = 0``: the equivalent control alone (the 'without SMC' comparisons)."""
 
-    name = "none"
+    name, code = "none", SWITCHING_NAMES.index("none")
 
     def __init__(self, n: int):
-        self.zero = np.zeros(n)
+        self.n = n
 
     def __call__(self, sigma, dt=None):
-        return self.zero.copy()
-
-
-SWITCHING_NAMES = ("none", "sign", "saturation", "sigmoid", "sta", "smooth_sta")
+        return np.zeros(np.shape(sigma))
 
 
 def make_switching(name: str, n: int, Ts: float, K=50.0, delta=0.2, u_g=1.1, v_g=1.5,
