@@ -36,6 +36,24 @@ def test_dynamics_match_pinocchio_on_every_shipped_robot(name, rng):
                                    atol=1e-12 * np.abs(ref).max())
 
 
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_the_beliefs_inverse_dynamics_is_B_a_plus_the_scaled_nonlinear_effects(name, rng):
+    """``inverse_dynamics(q, v, a, s)`` (one pass) against ``B(q) a + s N(q, v)`` from
+    Pinocchio's CRBA and nonlinear effects (other algorithms), and RobotModel's."""
+    robot = load_robot(name)
+    m, d = robot.model, robot.data
+    dyn = native.dynamics(m)
+    for s in (1.0, 0.9, 1.3):
+        robot.n_scale = s
+        for _ in range(10):
+            q = rng.uniform(-2.0, 2.0, robot.n)
+            v, a = rng.normal(size=(2, robot.n))
+            ref = robot.mass_matrix(q) @ a + s * pin.nonLinearEffects(m, d, q, v)
+            tol = 1e-12 * np.abs(ref).max()
+            np.testing.assert_allclose(dyn.inverse_dynamics(q, v, a, s), ref, rtol=0, atol=tol)
+            np.testing.assert_allclose(robot.inverse_dynamics(q, v, a), ref, rtol=0, atol=tol)
+
+
 def test_an_unaligned_axis_and_armature_are_rebuilt(rng):
     m = pin.Model()
     parent = 0

@@ -89,23 +89,23 @@ void bind_joint_smc(nb::module_ &m) {
       .def("step", &JointSMCKernel::step, nb::arg("state"), nb::arg("t"), nb::arg("q"),
            nb::arg("qd"), nb::arg("dt"), "One whole step with the compiled switching law.")
       .def("step_into",
-           [](const JointSMCKernel &k, JointSMCState &s, double t, const Vec &q, const Vec &qd,
-              double dt, Eigen::Ref<Vec> sigma, Eigen::Ref<Vec> v_eq, Eigen::Ref<Vec> v_smc,
-              Eigen::Ref<Vec> q_pred, Eigen::Ref<Vec> q_d, Eigen::Ref<Vec> tau) {
+           [](const JointSMCKernel &k, JointSMCState &s, double t,
+              const Eigen::Ref<const Vec> &q, const Eigen::Ref<const Vec> &qd, double dt,
+              Eigen::Ref<RowMat> signals, Eigen::Ref<Vec> tau) {
              const int n = k.p.n;
-             if (sigma.size() != n || v_eq.size() != n || v_smc.size() != n ||
-                 q_pred.size() != n || q_d.size() != n || tau.size() != n)
-               throw std::invalid_argument("JointSMCKernel.step_into: outputs (n,) each");
+             if (signals.rows() != 5 || signals.cols() != n || tau.size() != n)
+               throw std::invalid_argument("JointSMCKernel.step_into: signals (5, n), tau (n,)");
              k.step(s, t, q, qd, dt);
-             sigma = s.sigma;
-             v_eq = s.v_eq;
-             v_smc = s.v_smc;
-             q_pred = s.q_pred;
-             q_d = s.q_d;
+             signals.row(0) = s.sigma.transpose();
+             signals.row(1) = s.v_eq.transpose();
+             signals.row(2) = s.v_smc.transpose();
+             signals.row(3) = s.q_pred.transpose();
+             signals.row(4) = s.q_d.transpose();
              tau = s.tau;
+             return s.clipped;
            },
            nb::arg("state"), nb::arg("t"), nb::arg("q"), nb::arg("qd"), nb::arg("dt"),
-           nb::arg("sigma"), nb::arg("v_eq"), nb::arg("v_smc"), nb::arg("q_pred"),
-           nb::arg("q_d"), nb::arg("tau"),
-           "step, its signals and torque (by inverse dynamics) written into the arrays given.");
+           nb::arg("signals").noconvert(), nb::arg("tau").noconvert(),
+           "step, its signals (rows sigma, v_eq, v_smc, q_pred, q_d) and torque (by inverse "
+           "dynamics) written into the arrays given; returns whether a joint limit cut v_eq.");
 }

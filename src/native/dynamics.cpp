@@ -65,6 +65,7 @@ struct Dynamics::Model {
   PinModel model;
   PinData data;
   Mat Jw;  // Jacobian workspace (6, n)
+  Vec tau;  // inverse_dynamics' result
 };
 
 static PinJoint joint_of(const std::string &kind, const Eigen::Vector3d &axis) {
@@ -147,6 +148,14 @@ Mat Dynamics::mass_matrix(const Vec &q) {
 
 const Vec &Dynamics::rnea(const VecRef &q, const VecRef &v, const VecRef &a) {
   return pinocchio::rnea(m_->model, m_->data, q, v, a);
+}
+
+const Vec &Dynamics::inverse_dynamics(const VecRef &q, const VecRef &v, const VecRef &a,
+                                      double n_scale) {
+  if (n_scale == 1.0) return rnea(q, v, a);
+  m_->tau = rnea(q, v, a);
+  m_->tau -= (1.0 - n_scale) * nonlinear_effects(q, v);
+  return m_->tau;
 }
 
 const Vec &Dynamics::nonlinear_effects(const VecRef &q, const VecRef &v) {

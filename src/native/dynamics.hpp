@@ -62,6 +62,11 @@ class Dynamics {
   /// valid until the next call).
   const Vec &rnea(const VecRef &q, const VecRef &v, const VecRef &a);
 
+  /// The belief's inverse dynamics B a + n_scale N [N m], (n,) (a reference, as rnea's):
+  /// rnea(q, v, a) - (1 - n_scale) N(q, v). Every controller's torque is this function.
+  const Vec &inverse_dynamics(const VecRef &q, const VecRef &v, const VecRef &a,
+                              double n_scale);
+
   /// The nonlinear effects N = C qd + g [N m], (n,) (a reference, as rnea's).
   const Vec &nonlinear_effects(const VecRef &q, const VecRef &v);
 

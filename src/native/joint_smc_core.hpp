@@ -179,8 +179,7 @@ struct JointSMCKernel {
     s.v_smc = v_smc;
     s.v = s.v_eq + v_smc;
     if (p.inverse_dynamics) {
-      s.tau = dyn->rnea(s.q_pred, s.qd_pred, s.v);
-      if (p.n_scale != 1.0) s.tau -= (1.0 - p.n_scale) * dyn->nonlinear_effects(s.q_pred, s.qd_pred);
+      s.tau = dyn->inverse_dynamics(s.q_pred, s.qd_pred, s.v, p.n_scale);
       if (p.friction_comp) s.tau += p.fc.torque(s.q_pred, s.qd_pred);
     }
     if (p.d) {

@@ -47,6 +47,11 @@ NB_MODULE(_native, m) {
       .def("rnea", [](Dynamics &d, const Vec &q, const Vec &v, const Vec &a) -> Vec {
              return d.rnea(q, v, a);
            }, nb::arg("q"), nb::arg("v"), nb::arg("a"), "Inverse dynamics tau [N m] (n,).")
+      .def("inverse_dynamics",
+           [](Dynamics &d, const Vec &q, const Vec &v, const Vec &a, double n_scale) -> Vec {
+             return d.inverse_dynamics(q, v, a, n_scale);
+           }, nb::arg("q"), nb::arg("v"), nb::arg("a"), nb::arg("n_scale"),
+           "The belief's inverse dynamics B a + n_scale N [N m] (n,).")
       .def("set_frame", &Dynamics::set_frame, nb::arg("parent_joint"), nb::arg("rotation"),
            nb::arg("translation"), "Add the end-effector frame; returns its index.")
       .def_ro("frame", &Dynamics::frame)

@@ -264,9 +264,7 @@ struct SMPCCore {
     if (use_wrench && has_h) ext = J6.transpose() * h6;
     Vec tau(n);
     if (channel == nullptr) {
-      tau = dyn->rnea(q, qd, v);
-      if (n_scale != 1.0)
-        tau -= (1.0 - n_scale) * dyn->nonlinear_effects(q, qd);
+      tau = dyn->inverse_dynamics(q, qd, v, n_scale);
       if (friction_comp) tau += fc.torque(q, qd);
       if (ext.size()) tau -= ext;
     } else {

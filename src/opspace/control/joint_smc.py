@@ -126,6 +126,16 @@ class JointSMC(JointSMCParts):
         self._kernel = self._build_kernel()
         self._state = native._native.JointSMCState()
         self._state.reset(self._kernel.params, np.asarray(meas.q, dtype=float))
+        self._bind_signals()
+
+    #: the signals the kernel writes, in the rows of :attr:`_out`
+    KERNEL_SIGNALS = ("sigma", "v_eq", "v_smc", "q_pred", "q_d")
+
+    def _bind_signals(self) -> None:
+        """This run's signals as the rows of one (5, n) array the kernel writes each step in
+        place (:attr:`signals` holds views of them: read a step's values, or copy them)."""
+        self._out = np.zeros((len(self.KERNEL_SIGNALS), self.n))
+        self.signals.update(zip(self.KERNEL_SIGNALS, self._out, strict=True))
 
     #: the run's state a copy or pickle carries (the kernel is rebuilt from the parameters)
     _STATE_FIELDS = ("Iq", "Iref", "c", "q_prev", "qr_prev", "cut_prev", "has_cut_prev",
@@ -187,14 +197,13 @@ class JointSMC(JointSMCParts):
         return k
 
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
-        k, s, n, sg = self._kernel, self._state, self.n, self.signals
+        k, s, out = self._kernel, self._state, self._out
         if not self._python_switching and self.channel is None:  # the whole step compiled
-            sigma, v_eq, v_smc, q_pred, q_d, tau = (np.empty(n) for _ in range(6))
-            k.step_into(s, meas.t, meas.q, meas.qd, dt, sigma, v_eq, v_smc, q_pred, q_d, tau)
+            tau = np.empty(self.n)
+            clipped = k.step_into(s, meas.t, meas.q, meas.qd, dt, out, tau)
             if self.limits is not None:
-                self.stack.answer_clip(meas.t, np.array(s.v_eq_free), v_eq)
-            sg["sigma"], sg["v_eq"], sg["v_smc"], sg["q_pred"], sg["q_d"] = (
-                sigma, v_eq, v_smc, q_pred, q_d)
+                self.stack.answer_clip(meas.t, np.array(s.v_eq_free) if clipped else None,
+                                       out[1])
             return tau
         if self._python_switching:  # a switching function of the user's, between the halves
             k.surface(s, meas.t, meas.q, meas.qd, dt)
@@ -210,8 +219,7 @@ class JointSMC(JointSMCParts):
         else:
             tau = ch.step(np.array(s.q_pred), np.array(s.qd_pred), meas.q, meas.qd, dt,
                           np.array(s.v))
-        sg["sigma"], sg["v_eq"], sg["v_smc"] = np.array(s.sigma), v_eq, np.array(s.v_smc)
-        sg["q_pred"], sg["q_d"] = np.array(s.q_pred), np.array(s.q_d)
+        out[:] = s.sigma, v_eq, s.v_smc, s.q_pred, s.q_d
         return tau
 
     # -- the compiled period (opspace.sim.fused) ----------------------------------------------
@@ -240,6 +248,7 @@ class JointSMC(JointSMCParts):
             self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
             if self.limits is not None:
                 self.stack.answer_clips(ts, codes, free[periods], s["v_eq"][periods])
-            self.signals.update(last)
+            for name, v in last.items():
+                self.signals[name][...] = v
 
         return run, commit

@@ -207,12 +207,12 @@ class TaskStack:
             return None
         return np.minimum(np.maximum(b, lb), ub)
 
-    def answer_clip(self, t: float, b: np.ndarray, x: np.ndarray) -> None:
+    def answer_clip(self, t: float, b: np.ndarray | None, x: np.ndarray) -> None:
         """Book a clip of the one identity task's target ``b`` to ``x`` (n,) that a compiled
         step computed (:attr:`clip_form`: the joint-space SMC's kernel) as :meth:`solve`
         books its own closed form: the count, and a ``qp_relaxed`` event where an episode
-        of the task giving way starts."""
-        names = () if (x == b).all() else self._gave_way(
+        of the task giving way starts. ``b`` None: no bound cut it (``x`` is the target)."""
+        names = () if b is None or (x == b).all() else self._gave_way(
             [(self.tasks[0], np.eye(self.n), b)], x)
         self.closed_hits += 1
         self._done(t, x, names, False)
