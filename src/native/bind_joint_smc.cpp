@@ -89,8 +89,8 @@ void bind_joint_smc(nb::module_ &m) {
       .def("step", &JointSMCKernel::step, nb::arg("state"), nb::arg("t"), nb::arg("q"),
            nb::arg("qd"), nb::arg("dt"), "One whole step with the compiled switching law.")
       .def("step_into",
-           [](const JointSMCKernel &k, JointSMCState &s, double t,
-              const Eigen::Ref<const Vec> &q, const Eigen::Ref<const Vec> &qd, double dt,
+           [](const JointSMCKernel &k, JointSMCState &s, double t, const VecRef &q,
+              const VecRef &qd, double dt,
               Eigen::Ref<RowMat> signals, Eigen::Ref<Vec> tau) {
              const int n = k.p.n;
              if (signals.rows() != 5 || signals.cols() != n || tau.size() != n)

@@ -113,7 +113,7 @@ struct JointSMCKernel {
 
   /// The step up to the switching law: the integrals, the prediction, the reference, sigma
   /// (with its offset) and v_eq (cut by the limits) into ``s``.
-  void surface(JointSMCState &s, double t, const Vec &meas_q, const Vec &meas_qd,
+  void surface(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
                double dt) const {
     const int n = p.n, d = p.d;
     if (meas_q.size() != n || meas_qd.size() != n || s.Iq.size() != n)
@@ -173,7 +173,7 @@ struct JointSMCKernel {
 
   /// The step from the switching law's ``v_smc`` on: v = v_eq + v_smc, the torque (with
   /// inverse_dynamics), the command into the predictor's ring, this step's integrands.
-  void finish(JointSMCState &s, const Vec &meas_q, const Vec &v_smc) const {
+  void finish(JointSMCState &s, const VecRef &meas_q, const Vec &v_smc) const {
     const int n = p.n;
     if (v_smc.size() != n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
     s.v_smc = v_smc;
@@ -190,7 +190,8 @@ struct JointSMCKernel {
   }
 
   /// One whole step with the compiled switching law.
-  void step(JointSMCState &s, double t, const Vec &meas_q, const Vec &meas_qd, double dt) const {
+  void step(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
+            double dt) const {
     surface(s, t, meas_q, meas_qd, dt);
     Vec v_smc(p.n);
     switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,

@@ -123,8 +123,12 @@ class Controller(ABC):
     def step(self, meas: Measurement) -> np.ndarray:
         """This period's torque command [N m] (n,)."""
         last, t = self._t_last, meas.t
-        if last is None or not self._stamp_ok(t, last, not self._stepped) \
-                or not self._shape_ok(meas):
+        try:  # _stamp_ok(t, last, not self._stepped) and _shape_ok(meas), inline (every step)
+            ok = (last < t or (last == t and not self._stepped)) and t < math.inf \
+                and meas.q.shape == meas.qd.shape == (self.n,)
+        except (TypeError, AttributeError):  # last None (no reset), t not a number, no q
+            ok = False
+        if not ok:
             raise self._contract_error(meas, "step", last)
         t = float(t)
         dt = t - last
