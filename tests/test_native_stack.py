@@ -180,3 +180,22 @@ def test_compiled_joint_limit_bounds_are_bit_for_bit_the_float_path(yumi):
             for fast, slow in zip(L.bounds(q, qd), ref.bounds(q, qd), strict=True):
                 np.testing.assert_array_equal(fast, slow)
                 np.testing.assert_array_equal(np.signbit(fast), np.signbit(slow))
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_one_degree_of_freedom_holds_the_bound_that_ends_the_line(compiled):
+    """min 1/2 |v|^2, v1 = 0, v2 = 3 v3, v2 >= 0.3, v3 >= 0.2: along the line v = t (0, 3, 1)
+    the first bound asks t >= 0.1, the second t >= 0.2, so the optimum is t = 0.2, v = (0,
+    0.6, 0.2) with the second bound active alone (closed form by hand), though the first
+    is the one the unconstrained minimiser v = 0 violates most (0.3 against 0.2): holding
+    it first left a second violated bound and no row to spare."""
+    tasks = [ImpedanceTask(np.ones(3), np.ones(3), np.ones(3), priority=1, weight=1e10),
+             JointVelocityTask(3, 1e-3, priority=2, weight=1.0)]
+    st = TaskStack(3, tasks, lexicographic=True)
+    st.native = compiled
+    E, e = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -3.0]]), np.zeros(2)
+    lb, ub = np.array([-1.0, 0.3, 0.2]), np.full(3, 5.0)
+    v = st._step_one([], [(None, E, e)], lb, ub)
+    assert isinstance(v, np.ndarray), v
+    np.testing.assert_allclose(v, [0.0, 0.6, 0.2], rtol=0, atol=1e-15)
+    assert st.active == ((2, "lower"),)

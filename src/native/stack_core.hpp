@@ -101,24 +101,39 @@ struct StackCore {
     return v.allFinite();
   }
 
-  /// _line_infeasible: no point v + t z of the equalities' line meets the bounds.
-  bool line_infeasible(const SVec &v, const SVec &z, const SVec &lb, const SVec &ub) const {
+  /// _line: the bounds along the equalities' line v + t z. ``binding``: the bound at the
+  /// end of [lo, hi] nearest t = 0 (as +-(joint + 1), + upper, - lower) where 0 is outside
+  /// it and lo <= hi, else 0; ``stuck``: a joint not moving along it leaves a bound.
+  struct Line {
+    double lo, hi, z_lo, z_hi;
+    int binding;
+    bool stuck;
+  };
+  Line line(const SVec &v, const SVec &z, const SVec &lb, const SVec &ub) const {
     const double margin = infeasible_margin * (1.0 + v.cwiseAbs().maxCoeff());
-    double lo = -std::numeric_limits<double>::infinity();
-    double hi = std::numeric_limits<double>::infinity();
-    double z_lo = 1.0, z_hi = 1.0;
+    Line L{-std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+           1.0, 1.0, 0, false};
+    int b_lo = 0, b_hi = 0;
     for (int i = 0; i < n; ++i) {
       const double zi = z[i];
       if (std::abs(zi) <= 1e-12) {
-        if (lb[i] - v[i] > margin || v[i] - ub[i] > margin) return true;
+        L.stuck = L.stuck || lb[i] - v[i] > margin || v[i] - ub[i] > margin;
         continue;
       }
       double a = (lb[i] - v[i]) / zi, b = (ub[i] - v[i]) / zi;
-      if (zi < 0) std::swap(a, b);
-      if (a > lo) { lo = a; z_lo = std::abs(zi); }
-      if (b < hi) { hi = b; z_hi = std::abs(zi); }
+      int side_a = -(i + 1), side_b = i + 1;
+      if (zi < 0) { std::swap(a, b); std::swap(side_a, side_b); }
+      if (a > L.lo) { L.lo = a; L.z_lo = std::abs(zi); b_lo = side_a; }
+      if (b < L.hi) { L.hi = b; L.z_hi = std::abs(zi); b_hi = side_b; }
     }
-    return lo > hi && (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin;
+    if (!L.stuck && L.lo <= L.hi) L.binding = L.lo > 0.0 ? b_lo : (L.hi < 0.0 ? b_hi : 0);
+    return L;
+  }
+
+  /// _line_infeasible: no point v + t z of the equalities' line meets the bounds.
+  bool line_infeasible(const SVec &v, const Line &L) const {
+    const double margin = infeasible_margin * (1.0 + v.cwiseAbs().maxCoeff());
+    return L.stuck || (L.lo > L.hi && (L.lo - L.hi) * L.z_lo * L.z_hi / (L.z_lo + L.z_hi) > margin);
   }
 
   /// _equality_optimum. ``active`` gets the bounds held at the answer as +-(joint + 1)
@@ -166,8 +181,14 @@ struct StackCore {
         if (m > wv) { wv = m; worst = i; below_worst = below > 0.0; }
       }
       if (wv > 0.0) {
-        if (na == 0 && n - k0 == 1 && line_infeasible(v, Q.col(k0), *lb, *ub))
-          return STEP1_INFEASIBLE;
+        if (na == 0 && n - k0 == 1) {  // one degree of freedom: the line's interval
+          const Line L = line(v, Q.col(k0), *lb, *ub);
+          if (line_infeasible(v, L)) return STEP1_INFEASIBLE;
+          if (L.binding != 0) {  // the bound that ends it nearest v: active
+            active.push_back(L.binding);
+            continue;
+          }
+        }
         active.push_back(below_worst ? -(worst + 1) : worst + 1);
         continue;
       }

@@ -371,16 +371,18 @@ class TaskStack:
 
         Each pass solves the equalities plus the bounds held active (``v_i`` = its bound) by
         the null-space method on a QR factorisation (:meth:`_null_space_solve`); a bound the
-        solution violates becomes active (the worst one), an active bound whose multiplier
-        has the wrong sign is released; the answer is returned only when it is a KKT point:
-        rows met to :attr:`KKT_TOL`, every bound satisfied, every active bound's multiplier
-        of the right sign. The cost is strictly convex on the null space of ``E`` (the
-        velocity task's identity, or the regularisation), so a KKT point is the unique
-        optimum. None (the QP decides) when a pass is rank deficient or not finite, or no KKT
-        point is found in :attr:`ACTIVE_SET_PASSES` changes of the active set;
-        :attr:`INFEASIBLE` when, with one degree of freedom left, no point of the equalities'
-        line meets the bounds (:meth:`_line_infeasible`). ``self.active``: the bounds held
-        at the answer, ``((joint, "lower"|"upper"), ...)``.
+        solution violates becomes active (the worst one; with one degree of freedom left,
+        the bound that ends the equalities' line nearest the solution, :meth:`_line`, which
+        is the optimum's), an active bound whose multiplier has the wrong sign is released;
+        the answer is returned only when it is a KKT point: rows met to :attr:`KKT_TOL`,
+        every bound satisfied, every active bound's multiplier of the right sign. The cost
+        is strictly convex on the null space of ``E`` (the velocity task's identity, or the
+        regularisation), so a KKT point is the unique optimum. None (the QP decides) when a
+        pass is rank deficient or not finite, or no KKT point is found in
+        :attr:`ACTIVE_SET_PASSES` changes of the active set; :attr:`INFEASIBLE` when, with
+        one degree of freedom left, no point of the equalities' line meets the bounds
+        (:meth:`_line_infeasible`). ``self.active``: the bounds held at the answer,
+        ``((joint, "lower"|"upper"), ...)``.
 
         ``factor = (F, f)`` (then ``cost`` is None): the cost is the least squares
         ``1/2 ||F v - f||^2`` itself, solved on its factor (:meth:`_null_space_solve`), never
@@ -420,8 +422,13 @@ class TaskStack:
             below, above = lb - v, v - ub
             worst = int(np.argmax(np.maximum(below, above)))
             if max(below[worst], above[worst]) > 0.0:  # violated (never an active one)
-                if not active and n - k0 == 1 and self._line_infeasible(v, Q[:, k0], lb, ub):
-                    return self.INFEASIBLE
+                if not active and n - k0 == 1:  # one degree of freedom: the line's interval
+                    line = self._line(v, Q[:, k0], lb, ub)
+                    if self._line_infeasible(v, Q[:, k0], lb, ub, line):
+                        return self.INFEASIBLE
+                    if line[4] is not None:  # the bound that ends it nearest v: active
+                        active.append(line[4])
+                        continue
                 active.append((worst, "lower" if below[worst] > 0.0 else "upper"))
                 continue
             if not active:
@@ -450,29 +457,48 @@ class TaskStack:
     #: the exact QP this skips would have failed too)
     INFEASIBLE_MARGIN = 1e-6
 
-    def _line_infeasible(self, v, z, lb, ub) -> bool:
-        """Whether no point ``v + t z`` of the line the equalities leave (one degree of
-        freedom; ``z`` the unit null-space direction) meets the bounds: the smallest, over
-        ``t``, of the largest bound violation exceeds :attr:`INFEASIBLE_MARGIN` (a
-        certificate: the two binding bounds alone already force it)."""
+    def _line(self, v, z, lb, ub) -> tuple:
+        """The bounds along the line ``v + t z`` the equalities leave (one degree of freedom;
+        ``z`` the unit null-space direction, ``v`` the cost's minimiser on it): ``(lo, hi,
+        z_lo, z_hi, binding, stuck)``, ``t`` in ``[lo, hi]`` meeting every bound of a joint
+        that moves along it (``z_lo``, ``z_hi`` the moving joints' ``|z|`` that set ``lo`` and
+        ``hi``); ``binding`` the bound ``(joint, "lower"|"upper")`` at the end of the interval
+        nearest ``t = 0`` where ``0`` is outside it and ``lo <= hi`` (the cost along the line
+        is ``c t^2``: the constrained optimum holds that bound), else None; ``stuck``: a joint
+        that does not move along the line leaves a bound by more than the margin."""
         margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
         lo, hi, z_lo, z_hi = -np.inf, np.inf, 1.0, 1.0
+        b_lo = b_hi = None
+        stuck = False
         for i in range(self.n):
             zi = float(z[i])
             if abs(zi) <= 1e-12:  # this joint does not move along the line
-                if lb[i] - v[i] > margin or v[i] - ub[i] > margin:
-                    return True
+                stuck = stuck or lb[i] - v[i] > margin or v[i] - ub[i] > margin
                 continue
             a, b = (lb[i] - v[i]) / zi, (ub[i] - v[i]) / zi
+            side_a, side_b = "lower", "upper"
             if zi < 0:
-                a, b = b, a
+                a, b, side_a, side_b = b, a, side_b, side_a
             if a > lo:
-                lo, z_lo = a, abs(zi)
+                lo, z_lo, b_lo = a, abs(zi), (i, side_a)
             if b < hi:
-                hi, z_hi = b, abs(zi)
+                hi, z_hi, b_hi = b, abs(zi), (i, side_b)
+        binding = None
+        if not stuck and lo <= hi:
+            binding = b_lo if lo > 0.0 else b_hi if hi < 0.0 else None
+        return lo, hi, z_lo, z_hi, binding, stuck
+
+    def _line_infeasible(self, v, z, lb, ub, line=None) -> bool:
+        """Whether no point ``v + t z`` of the line the equalities leave (one degree of
+        freedom; ``z`` the unit null-space direction) meets the bounds: the smallest, over
+        ``t``, of the largest bound violation exceeds :attr:`INFEASIBLE_MARGIN` (a
+        certificate: the two binding bounds alone already force it). ``line``: its
+        :meth:`_line`, if computed."""
+        margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
+        lo, hi, z_lo, z_hi, _, stuck = self._line(v, z, lb, ub) if line is None else line
         # below lo bound i_lo is violated by (lo - t)|z_lo|, above hi i_hi by (t - hi)|z_hi|:
         # the best t balances the two
-        return lo > hi and (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin
+        return stuck or (lo > hi and (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin)
 
     def _null_space_solve(self, H, g, E, e, factor=None):
         """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)
