@@ -104,6 +104,14 @@ def run(scenario: str, overrides, duration: float, fused: bool = True):
     return b, simulate(b.plant, b.controller, duration, fused=fused)
 
 
+def third_task(scenario: str) -> list[str]:
+    """The override that adds a third task to ``scenario``'s stack: a joint posture task
+    toward its start posture below the impedance (fig4_1_smpc_posture's gains and weight)."""
+    q0 = load_scenario(scenario, []).data["robot"]["q0"]
+    return [f'controller.tasks=[{{type="posture", priority=2, weight=1e-4, kp=25.0, '
+            f'kd=10.0, q_p={list(map(float, q0))}}}]']
+
+
 def loop_speed(res, Ts: float) -> dict:
     """Simulated s per wall s of a run (the periods it completed), and the share of them
     run compiled (``opspace.sim.fused``)."""
@@ -366,13 +374,19 @@ def main(argv=None) -> None:
     b1k, res1k = run(REFERENCE_SCENARIO, [], duration)
     progress(f"(c) whole loop: {REFERENCE_SCENARIO} at 250 Hz, {duration} s")
     b250, res250 = run(REFERENCE_SCENARIO, ["Ts=0.004"], duration)
+    progress(f"(c) whole loop: {REFERENCE_SCENARIO} with a third task at 1 kHz, {duration} s")
+    extra = third_task(REFERENCE_SCENARIO)
+    b3, res3 = run(REFERENCE_SCENARIO, extra, duration)
     out["loop"] = {"default_1000hz": {"scenario": REFERENCE_SCENARIO,
                                       **loop_speed(res1k, b1k.plant.Ts)},
                    "default_250hz": {"scenario": REFERENCE_SCENARIO, "overrides": ["Ts=0.004"],
                                      **loop_speed(res250, b250.plant.Ts)},
                    "default_1000hz_python_loop": {
                        "scenario": REFERENCE_SCENARIO, "fused": False,
-                       **loop_speed(default_res, built.plant.Ts)}}
+                       **loop_speed(default_res, built.plant.Ts)},
+                   "default_1000hz_third_task": {
+                       "scenario": REFERENCE_SCENARIO, "overrides": extra,
+                       **loop_speed(res3, b3.plant.Ts)}}
     out["two_dof"] = two_dof(duration, repeats)
     out["machine"]["load_average_1min_end"] = os.getloadavg()[0]
     out["bench_wall_s"] = time.perf_counter() - t0

@@ -55,7 +55,8 @@ DATA = {
                    "own_default_python": {"median_us": 900.0,
                                           "ratio_median_to_mujoco": 45.0}},
     "loop": {"default_1000hz": {"scenario": "yumi_f2_smpc_fl", **_speed(6.0)},
-             "default_250hz": {"scenario": "yumi_f2_smpc_fl", **_speed(20.0)}},
+             "default_250hz": {"scenario": "yumi_f2_smpc_fl", **_speed(20.0)},
+             "default_1000hz_third_task": {"scenario": "yumi_f2_smpc_fl", **_speed(8.0)}},
     "two_dof": {"duration_s": 3.0, "Ts_s": 0.001, "repeats": 3,
                 "opspace": {**_speed(8.0), "ratio_to_opensmc": 0.5},
                 "opspace_substeps_1": {**_speed(12.0), "ratio_to_opensmc": 0.75},
@@ -84,7 +85,8 @@ def test_targets_are_evaluated_on_the_json_numbers():
     assert _find(met, "plant", "with friction (") is False  # 4x MuJoCo
     assert _find(met, "plant", "Python period") is None     # the reference: no target
     assert _find(met, "plant", "no friction") is True     # 2.5x
-    assert _find(met, "1 kHz") is True                    # 6 >= 5
+    assert [v for k, v in met.items() if k.endswith("at 1 kHz")] == [True]  # 6 >= 5
+    assert _find(met, "posture task") is False            # 8 < 9
     assert _find(met, "250 Hz") is None                   # no target
     assert _find(met, "2-DOF", "planar2 (") is False      # 0.5x OpenSMC
     assert _find(met, "2-DOF", "1 sub-step") is None      # for information
@@ -181,7 +183,8 @@ def test_bench_speed_quick_writes_every_figure(tmp_path):
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_no_friction"])
     assert {"median_us", "ratio_median_to_mujoco"} <= set(p["own_default_python"])
     assert {"timestep_s", "median_us", "why"} <= set(p["mujoco"])
-    assert set(data["loop"]) == {"default_1000hz", "default_250hz", "default_1000hz_python_loop"}
+    assert set(data["loop"]) == {"default_1000hz", "default_250hz", "default_1000hz_python_loop",
+                                 "default_1000hz_third_task"}
     assert data["loop"]["default_1000hz"]["fused_share"] > 0.5  # the compiled periods ran
     assert all("sim_s_per_wall_s" in v for v in data["loop"].values())
     d = data["two_dof"]

@@ -37,6 +37,9 @@ STEP_TO_FLOOR_MAX = 3.0
 P99_TO_MEDIAN_MAX = 2.0
 PLANT_TO_MUJOCO_MAX = 3.0
 LOOP_MIN_SIM_S_PER_WALL_S = 5.0
+#: the default's loop with a third task (a posture task) added: the compiled kernels' goal
+#: is that one more task keeps the loop at this (the stack's task count is not a cliff)
+THIRD_TASK_MIN_SIM_S_PER_WALL_S = 9.0
 TWO_DOF_TO_PEER_MIN = 1.0
 
 CONTROLLERS = {"default": "default", "joint_smc": "joint-space SMC",
@@ -118,20 +121,21 @@ def plant_rows(data: dict) -> list[Row]:
 
 def loop_rows(data: dict) -> list[Row]:
     rows = []
-    for key, rate, required in (("default_1000hz", "1 kHz", True),
-                                ("default_250hz", "250 Hz", False),
-                                ("default_1000hz_python_loop", "1 kHz, per-period Python loop",
-                                 False)):
+    for key, rate, least in (("default_1000hz", "1 kHz", LOOP_MIN_SIM_S_PER_WALL_S),
+                             ("default_250hz", "250 Hz", None),
+                             ("default_1000hz_python_loop", "1 kHz, per-period Python loop",
+                              None),
+                             ("default_1000hz_third_task", "1 kHz, a posture task added "
+                              "(three tasks)", THIRD_TASK_MIN_SIM_S_PER_WALL_S)):
         lp = data.get("loop", {}).get(key)
         if lp is None:
             continue
         x = lp["sim_s_per_wall_s"]
-        target = f">= {LOOP_MIN_SIM_S_PER_WALL_S:g} sim s / wall s" if required else NONE
+        target = f">= {least:g} sim s / wall s" if least is not None else NONE
         share = lp.get("fused_share")
         floor = f"{share:.1%} of periods compiled" if share is not None else NONE
         rows.append(Row(f"whole loop, default (`{lp['scenario']}`) at {rate}", speed(x),
-                        floor, NONE, target, x >= LOOP_MIN_SIM_S_PER_WALL_S if required
-                        else None))
+                        floor, NONE, target, x >= least if least is not None else None))
     return rows
 
 
