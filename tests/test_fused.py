@@ -201,6 +201,48 @@ def test_no_runner_without_the_compiled_period():
     assert res.meta["fused_periods"] == 0 and res.meta["success"]
 
 
+POSTURE = ('controller.tasks=[{type="posture", priority=2, weight=1e-4, kp=25.0, kd=10.0, '
+           'q_p=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]}]')
+
+
+@pytest.mark.parametrize(("overrides", "says"), [
+    ([], None),  # the default: compiled, but for the steps that need the QP (counted)
+    ([POSTURE], "the task stack has 3 tasks"),
+    (["plant.engine='mujoco'"], "the plant (MujocoPlant) has no compiled period"),
+    ("fig5_13_smpc3", "OpSpaceSMPC3 has no compiled period of its own"),
+])
+def test_the_run_says_which_part_kept_it_in_python(overrides, says):
+    """``meta["python_part"]`` names the part that kept a run's periods in Python, and the
+    metrics (metrics.json, the summary) carry it; None where no part did."""
+    from opspace.sim.metrics import compute_metrics
+
+    name, overrides = (overrides, []) if isinstance(overrides, str) else (REFERENCE_SCENARIO,
+                                                                        overrides)
+    b = load_scenario(name, [*overrides, "duration=0.05"]).build()
+    res = simulate(b.plant, b.controller, 0.05)
+    part = res.meta["python_part"]
+    if says is None:
+        assert part is None and res.meta["fused_periods"] > 0
+    else:
+        assert part is not None and part.startswith(says), part
+        assert res.meta["fused_periods"] == 0
+    assert compute_metrics(res)["cost"]["python_part"] == part
+
+
+def test_a_users_switching_function_is_named():
+    from opspace.control.switching import Sign
+
+    class Half(Sign):
+        def __call__(self, sigma, dt=None):
+            return 0.5 * super().__call__(sigma, dt)
+
+    b = load_scenario("fig2_8a_smc_sign", ["duration=0.02"]).build()
+    b.controller.switching = Half(b.controller.switching.K)
+    res = simulate(b.plant, b.controller, 0.02)
+    assert res.meta["fused_periods"] == 0
+    assert res.meta["python_part"].startswith("the switching function Half is the user's")
+
+
 def test_a_replaced_step_or_measure_is_called_every_period():
     """A spy put on the controller's step or the plant's measure (as the tests and the
     benchmarks do) sees every period: such a run stays in the Python loop."""

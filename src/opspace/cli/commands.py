@@ -220,6 +220,8 @@ def _summary(metrics: dict) -> str:
                  f"p99 {c['ctrl_step_p99_us']:.0f} us"
                  + (f" ({share:.0%} of periods compiled)" if share else "")
                  + (f"; {sps:.2f} simulated s per wall s" if sps else ""))
+    if c.get("python_part"):
+        lines.append(f"run in Python: {c['python_part']}")
     lines.append(_verdict_line(metrics["verdict"]))
     return "\n".join(lines)
 

@@ -111,6 +111,11 @@ class Controller(ABC):
     def signal_shapes(self) -> dict[str, tuple[int, ...]]:
         return {}
 
+    def compiled_reason(self) -> str | None:
+        """Why this controller's periods are not run compiled (``opspace.sim.fused``), in a
+        few words; None where they are. Controllers with a compiled period override it."""
+        return f"the {self.name} controller has no compiled step"
+
     # -- the step contract ----------------------------------------------------------------
     def reset(self, meas: Measurement) -> None:
         """Initialise the controller's state from the first measurement of a run."""

@@ -223,6 +223,18 @@ class JointSMC(JointSMCParts):
         return tau
 
     # -- the compiled period (opspace.sim.fused) ----------------------------------------------
+    def compiled_reason(self) -> str | None:
+        """Why this controller's periods are not run compiled, in a few words (None: they
+        are)."""
+        if type(self) is not JointSMC:
+            return f"{type(self).__name__} has no compiled period of its own"
+        if self._python_switching:
+            return (f"the switching function {type(self.switching).__name__} is the user's "
+                    "(called from Python between the kernel's halves)")
+        if self.channel is not None:
+            return "the filtered channel's step follows the kernel in Python"
+        return None
+
     def _fused_begin(self, Ts: float, signals: dict):
         """A run of compiled periods (``opspace.sim.fused``): ``(run, commit)``, or None where
         a part of this controller's step is not in the compiled loop (a switching function

@@ -335,22 +335,37 @@ class OpSpaceSMPC(Controller):
         channel's compiled step; with every compiled part it uses switched on."""
         st = self.stack
         if not (st.closed_form and st.native and st.lexicographic and native.enabled()):
-            return None
+            return self._python("the task stack's closed forms are off (or the reference "
+                                "path is on)")
         if self.limits is not None and not self.limits.native:
-            return None
+            return self._python("the joint limits' compiled bounds are off")
         ch = self.channel
         ch_core = None
         if ch is not None:
             ch_core = ch._native_core() if ch.native else None
             if ch_core is None:
-                return None
+                return self._python("the filtered channel has no compiled step here")
         twin = self.model._native_twin()
         if twin is None:
-            return None
+            return self._python("the model's compiled kinematics are off or its joints are "
+                                "not 1-DOF")
         key = self._core_signature(twin, ch_core)
         if key != self._core_key:  # first use, or a part the core copied has changed
+            self._python_reason = None
             self._core, self._core_key = self._build_core(twin, ch_core), key
-        return self._core
+        return self._core if self._core is not None else self._python(self._python_reason)
+
+    def _python(self, reason: str | None):
+        """Record why this controller's step is the Python one (:meth:`compiled_reason`);
+        returns None."""
+        self._python_reason = reason
+        return None
+
+    def compiled_reason(self) -> str | None:
+        """Why the last step (or run of periods) was not the compiled one, in a few words;
+        None where it was (a step the stack hands to the QP is counted, not named, by the
+        simulation: ``meta["fused_handbacks"]``)."""
+        return getattr(self, "_python_reason", None)
 
     def _core_signature(self, twin, ch_core) -> tuple:
         """What :meth:`_build_core` copies, compared at every step: the compiled core is
@@ -379,36 +394,42 @@ class OpSpaceSMPC(Controller):
         """A ``_native.SMPCCore`` for this controller's structure, or None if it has a part
         the compiled step does not take (then every step is the Python one)."""
         n, st = self.n, self.stack
-        if type(self) is not OpSpaceSMPC or len(st.tasks) != 2:
-            return None
+        if type(self) is not OpSpaceSMPC:
+            return self._python(f"{type(self).__name__} has no compiled step of its own")
+        if len(st.tasks) != 2:
+            return self._python(f"the task stack has {len(st.tasks)} tasks (the compiled step "
+                                "takes the impedance and the joint-velocity task)")
         imp, vel = st.tasks
         if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
                 and np.ndim(imp.weight) == 0 and vel.Ts == self.Ts
                 and imp.M is self.M and imp.D is self.D and imp.K is self.K):
-            return None
-        if tuple(st.constraints) != self._own_constraints:
-            return None  # extra constraints (extra tasks: above): the Python step composes them
+            return self._python("the stack's tasks are not this controller's impedance and "
+                                "joint-velocity task")
+        if tuple(st.constraints) != self._own_constraints:  # the Python step composes them
+            return self._python("the stack has constraints of its own")
         for c in st.constraints:  # (its own LockedJoints, OrientationHold: changed since?)
             mine = c.joints if type(c) is LockedJoints else c.angles
             if not np.array_equal(mine, self.locked if type(c) is LockedJoints else self.hold_idx):
-                return None
+                return self._python("a constraint's joints or angles were changed")
         if not (np.all((self.idx >= 0) & (self.idx < 6)) and np.all(self.locked >= 0)
                 and np.all(self.locked < n) and np.all(self.hold_idx >= 0)
                 and np.all(self.hold_idx < 3)):
-            return None  # (negative indices: numpy's, not the compiled step's)
+            return self._python("a negative task, locked-joint or held-angle index")
         if any((c.l1, c.l2) != (self.l1, self.l2) for c in st.constraints):
-            return None
+            return self._python("a constraint's gains differ from the controller's")
         if any(c.priority != imp.priority for c in st.constraints if type(c) is OrientationHold):
-            return None
+            return self._python("the orientation hold is not at the impedance's priority")
         if len(st.bounds) > 1 or (st.bounds and st.bounds[0].limits is not self.limits):
-            return None
+            return self._python("the stack has bounds of its own")
         sw = self.switching
         if sw.code is None:
-            return None
+            return self._python(f"the switching function {type(sw).__name__} is the user's "
+                                "(Python)")
         fc = self.friction_compensation
         if ch_core is None and fc is not None and (fc.velocity != "model" or fc.params is None):
-            return None
+            return self._python("friction compensation other than the model's at the "
+                                "predicted velocity")
         c = native._native.SMPCCore(twin)
         c.m, c.d, c.Ts = self.m, self.d, self.Ts
         c.idx = self.idx.astype(np.int32)
@@ -523,9 +544,17 @@ class OpSpaceSMPC(Controller):
         the compiled one: ``(run, commit)``, ``run`` calling ``_native.run_periods`` with the
         loop's common arguments (:meth:`opspace.sim.fused.FusedPeriods.run`), ``commit``
         leaving this controller as its compiled steps would."""
-        if type(self) is not OpSpaceSMPC or not self.native_step or self._varying \
-                or self.Ts != Ts or self._t_last is None or not self._gains_compiled() \
+        if type(self) is not OpSpaceSMPC:
+            return self._python(f"{type(self).__name__} has no compiled period of its own")
+        if not self.native_step:
+            return self._python("the compiled step is off (native_step)")
+        if self._varying or not self._gains_compiled() \
                 or tuple(self.signal_shapes()) != self.FUSED_SIGNALS:
+            return self._python("its gains or target vary during the run (a schedule, a "
+                                "target limiter or a step-API change)")
+        if self.Ts != Ts:
+            return self._python(f"its period {self.Ts:g} s is not the plant's {Ts:g} s")
+        if self._t_last is None:
             return None
         core = self._step_core()
         if core is None:

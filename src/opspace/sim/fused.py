@@ -61,6 +61,21 @@ class FusedPeriods:
         self.stops = {CONTROLLER: 0, PLANT: 0, TORQUE: 0, STATE: 0}
         self._pending = None  # a Ctrl-C held back during the last run
 
+    @staticmethod
+    def why_not(plant, controller) -> str | None:
+        """Why no period of this pair runs compiled, in a few words (None: some may)."""
+        if not native.AVAILABLE:
+            return "the compiled extension is not built"
+        if getattr(type(plant), "_fused_begin", None) is None:
+            return f"the plant ({type(plant).__name__}) has no compiled period"
+        if getattr(type(controller), "_fused_begin", None) is None:
+            return controller.compiled_reason()
+        for obj, kind in ((plant, "plant"), (controller, "controller")):
+            replaced = [name for name in OWN_METHODS[kind] if name in vars(obj)]
+            if replaced:
+                return f"the {kind}'s {replaced[0]} is replaced on the instance"
+        return controller.compiled_reason()
+
     @classmethod
     def for_run(cls, plant, controller, logs: dict) -> FusedPeriods | None:
         """The fused runner, or None where no period of this pair can be compiled (no

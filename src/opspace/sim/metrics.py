@@ -192,6 +192,8 @@ def compute_metrics(res: Result, tail_fraction: float = 0.2, f_cut: float = 10.0
         # the share of periods run compiled (opspace.sim.fused: their ctrl_time is the compiled
         # step's own, without the Python call around it)
         "fused_share": float(res.meta.get("fused_periods", 0)) / max(1, len(res.t)),
+        # the part that kept the run's periods in Python (None: none did for the whole run)
+        "python_part": res.meta.get("python_part"),
     }
     try:  # an optional fit: its failure must not cost the run its metrics
         ident = identified_impedance(res)

@@ -93,6 +93,9 @@ def simulate(plant: PlantProtocol, controller: Controller, duration: float,
                 joint_names=plant.model.joint_names, steps=k,
                 fused_periods=runner.periods if runner is not None else 0,
                 fused_handbacks=runner.handbacks() if runner is not None else {},
+                # what kept periods in Python, where a part did for the whole run
+                python_part=(FusedPeriods.why_not(plant, controller) if fused
+                             and (runner is None or runner.periods < k) else None),
                 joint_limits=[plant.model.q_min.tolist(), plant.model.q_max.tolist()])
     if hasattr(controller, "constraint_info"):
         info["constraints"] = controller.constraint_info()
