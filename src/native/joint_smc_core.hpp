@@ -82,6 +82,9 @@ struct JointSMCState {
   Vec sigma, v_eq, v_smc, v, q_pred, qd_pred, q_d, tau;
   bool clipped = false;     // a joint limit cut v_eq
   Vec v_eq_free;            // v_eq before the cut
+  // a step's workspace (no allocation per step once sized; not part of the run's state)
+  Mat z;
+  Vec Iq_pred, Iref_pred, qd_d, qdd_d, e, ed, lb, ub, cut;
 
   void reset(const JointSMCParams &p, const Vec &q0) {
     const int n = p.n;
@@ -124,51 +127,53 @@ struct JointSMCKernel {
       if (s.has_cut_prev) s.c += dt * p.Bb.cwiseProduct(s.cut_prev);
     }
     // the chain (int q, q, qd) d steps ahead (ChainPredictor.predict)
-    Mat z(3, n);
+    Mat &z = s.z;
+    z.resize(3, n);
     z.row(0) = s.Iq.transpose();
     z.row(1) = meas_q.transpose();
     z.row(2) = meas_qd.transpose();
     for (int j = 0; j < d; ++j)
       z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % d));
-    const Vec Iq = z.row(0).transpose(), q = z.row(1).transpose(), qd = z.row(2).transpose();
-    Vec Iref = s.Iref, qr(n), qdr(n), qddr(n);
+    // (into the state's outputs and workspace: q_pred, qd_pred, q_d = qr, qr_prev = qr_now)
+    Vec &Iq = s.Iq_pred, &q = s.q_pred, &qd = s.qd_pred, &Iref = s.Iref_pred;
+    Iq = z.row(0).transpose();
+    q = z.row(1).transpose();
+    qd = z.row(2).transpose();
+    Iref = s.Iref;
+    Vec &qr = s.q_d, &qdr = s.qd_d, &qddr = s.qdd_d, &qr_now = s.qr_prev;
     for (int j = 0; j < d; ++j) {
       joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + j * p.Ts, qr, qdr,
                       qddr);
       Iref += p.Ts * qr;
     }
-    Vec qr_now(n);
     if (d) {
       joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t, qr_now, qdr, qddr);
     }
     joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + d * p.Ts, qr, qdr,
                     qddr);
     if (!d) qr_now = qr;
-    const Vec e = q - qr, ed = qd - qdr;
-    Vec sigma = p.Bb.cwiseProduct(ed) + p.Cb.cwiseProduct(e) + p.Gb.cwiseProduct(Iq - Iref);
-    Vec v_eq = qddr - (p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e)).cwiseQuotient(p.Bb);
+    Vec &e = s.e, &ed = s.ed, &sigma = s.sigma, &v_eq = s.v_eq;
+    e = q - qr;
+    ed = qd - qdr;
+    sigma = p.Bb.cwiseProduct(ed) + p.Cb.cwiseProduct(e) + p.Gb.cwiseProduct(Iq - Iref);
+    v_eq = qddr - (p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e)).cwiseQuotient(p.Bb);
     if (s.first) {
       s.first = false;
       if (p.ismc) s.c = -sigma;
     }
-    sigma = sigma + s.c;
+    sigma += s.c;
     s.v_eq_free = v_eq;
     s.clipped = false;
     if (p.has_limits) {
-      SVec lb(n), ub(n);
-      joint_limit_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.lim_Ts, q, qd, lb, ub);
-      const Vec cut = v_eq.cwiseMax(lb).cwiseMin(ub);
-      s.clipped = (cut.array() != v_eq.array()).any();
-      s.cut_prev = v_eq - cut;
+      s.lb.resize(n);
+      s.ub.resize(n);
+      joint_limit_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.lim_Ts, q, qd, s.lb, s.ub);
+      s.cut = v_eq.cwiseMax(s.lb).cwiseMin(s.ub);
+      s.clipped = (s.cut.array() != v_eq.array()).any();
+      s.cut_prev = v_eq - s.cut;
       s.has_cut_prev = true;
-      v_eq = cut;
+      v_eq = s.cut;
     }
-    s.sigma = sigma;
-    s.v_eq = v_eq;
-    s.q_pred = q;
-    s.qd_pred = qd;
-    s.q_d = qr;
-    s.qr_prev = qr_now;
   }
 
   /// The step from the switching law's ``v_smc`` on: v = v_eq + v_smc, the torque (with
@@ -193,11 +198,10 @@ struct JointSMCKernel {
   void step(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
             double dt) const {
     surface(s, t, meas_q, meas_qd, dt);
-    Vec v_smc(p.n);
     switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
-                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, v_smc);
+                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, s.v_smc);
     if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
-    finish(s, meas_q, v_smc);
+    finish(s, meas_q, s.v_smc);
   }
 };
 
