@@ -44,7 +44,7 @@ API the controller runs (4.3) exactly as before.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -69,6 +69,57 @@ if TYPE_CHECKING:
 
 NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
 
+
+
+class CompiledStepState(NamedTuple):
+    """The compiled step's state arguments (``SMPCCore.step``'s, in its order); the arrays
+    are the controller's own (and its parts'), advanced in place by the step."""
+
+    theta0: np.ndarray      # the held angles' targets (3,)
+    q_lock: np.ndarray      # the locked joints' positions (n,)
+    first: bool             # no step yet this run
+    Ix: np.ndarray          # the ISMC integrals
+    Ih: np.ndarray
+    c: np.ndarray           # the ISMC offset
+    qd_eq: np.ndarray
+    qd_prev: np.ndarray
+    v_eq_prev: np.ndarray
+    dx_prev: np.ndarray
+    h_prev: np.ndarray
+    buffer: np.ndarray      # the predictor's ring of commands
+    p_i: int                # ... and its index
+    sw_w: np.ndarray        # the switching function's state (SwitchingFunction.state)
+    f_prev: np.ndarray
+    has_f_prev: bool
+    ch_x: np.ndarray        # the filtered channel's state (scratch arrays without one)
+    ch_line: np.ndarray
+    ch_u_last: np.ndarray
+    ch_qd_prev: np.ndarray
+    ch_first: bool
+
+
+class FusedState(NamedTuple):
+    """A run of compiled periods' state arguments (``run_periods``'s, in its order)."""
+
+    Ix: np.ndarray
+    Ih: np.ndarray
+    c: np.ndarray
+    qd_eq: np.ndarray
+    qd_prev: np.ndarray
+    v_eq_prev: np.ndarray   # a copy, read back at the commit
+    dx_prev: np.ndarray
+    h_prev: np.ndarray
+    buffer: np.ndarray
+    sw_w: np.ndarray
+    f_prev: np.ndarray
+    ch_x: np.ndarray
+    ch_line: np.ndarray
+    ch_u_last: np.ndarray
+    ch_qd_prev: np.ndarray
+    E: np.ndarray           # (3, 3) the last step's Euler-rate map, out
+    active: np.ndarray      # the stack's active-bound codes, out
+    a_prev: np.ndarray      # the channel's last acceleration, in and out
+    flags: np.ndarray       # (p_i, has_f_prev, ch_first, first, the plant's delay index)
 
 class OpSpaceSMPC(Controller):
     """Parameters
@@ -466,11 +517,9 @@ class OpSpaceSMPC(Controller):
         return all(type(a) is np.ndarray and a.shape == (m,) and a.dtype == np.float64
                    for a in (self.x_d, self.M, self.D, self.K))
 
-    def _compiled_state(self) -> tuple:
-        """The compiled step's arguments besides the measurement and the gains: ``(theta0,
-        q_lock, first, Ix, Ih, c, qd_eq, qd_prev, v_eq_prev, dx_prev, h_prev, buffer, i,
-        sw_w, f_prev, has_f_prev, *channel state)``; the arrays are the controller's own,
-        advanced in place (``f_prev``: a new array where the super-twisting has none yet)."""
+    def _compiled_state(self) -> CompiledStepState:
+        """The compiled step's arguments besides the measurement and the gains; the arrays
+        are the controller's own, advanced in place."""
         n = self.n
         if self._dx_prev is None:
             self._dx_prev, self._h_prev = np.zeros(self.m), np.zeros(self.m)
@@ -483,11 +532,12 @@ class OpSpaceSMPC(Controller):
             ch_state = self._scratch_channel
         hold = st.constraints[-1] if len(self.hold_idx) else None
         locked = st.constraints[0] if len(self.locked) else None
-        return (self._zero3 if hold is None else hold.theta0,
-                self._zero_n if locked is None else locked.q_lock, self._first,
-                self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
-                self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
-                *ch_state)
+        return CompiledStepState(
+            self._zero3 if hold is None else hold.theta0,
+            self._zero_n if locked is None else locked.q_lock, self._first,
+            self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
+            self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
+            *ch_state)
 
     def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
         """One step by the compiled core; None (nothing changed) where it hands the step
@@ -559,17 +609,16 @@ class OpSpaceSMPC(Controller):
         core = self._step_core()
         if core is None:
             return None
-        (theta0, q_lock, first, Ix, Ih, c, qd_eq, qd_prev, v_eq_prev, dx_prev, h_prev, buf,
-         p_i, sw_w, fprev, has_fprev, ch_x, ch_line, ch_u_last, ch_qd_prev,
-         ch_first) = self._compiled_state()
+        cs = self._compiled_state()
         ch = self.channel
         a_prev = np.array(ch._a_prev, dtype=float) if ch is not None and \
             getattr(ch, "_a_prev", None) is not None else np.zeros(self.n)
-        flags = np.array([p_i, has_fprev, ch_first, first, 0], dtype=np.int32)
-        inputs = (self.x_d, self.M, self.D, self.K, theta0, q_lock)
-        state = (Ix, Ih, c, qd_eq, qd_prev, v_eq_prev.copy(), dx_prev, h_prev, buf, sw_w,
-                 fprev, ch_x, ch_line, ch_u_last, ch_qd_prev, np.empty((3, 3)),
-                 self.stack._active_out, a_prev, flags)
+        flags = np.array([cs.p_i, cs.has_f_prev, cs.ch_first, cs.first, 0], dtype=np.int32)
+        inputs = (self.x_d, self.M, self.D, self.K, cs.theta0, cs.q_lock)
+        state = FusedState(cs.Ix, cs.Ih, cs.c, cs.qd_eq, cs.qd_prev, cs.v_eq_prev.copy(),
+                           cs.dx_prev, cs.h_prev, cs.buffer, cs.sw_w, cs.f_prev, cs.ch_x,
+                           cs.ch_line, cs.ch_u_last, cs.ch_qd_prev, np.empty((3, 3)),
+                           self.stack._active_out, a_prev, flags)
         s = signals
 
         def run(pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h, pstate,
@@ -588,17 +637,16 @@ class OpSpaceSMPC(Controller):
 
         return run, commit
 
-    def _fused_commit(self, state, ts: np.ndarray, codes: np.ndarray, na: np.ndarray,
+    def _fused_commit(self, state: FusedState, ts: np.ndarray, codes: np.ndarray, na: np.ndarray,
                       t_last: float, dt: float, last: dict) -> None:
         """What ``len(ts)`` (> 0) compiled periods leave of this controller, as its
         compiled steps would: the stamps ``ts`` [s], each step's answer ``codes`` and number
         of active bounds ``na``, the last stamp and interval, ``last`` the last step's
         signals."""
-        (_, _, _, _, _, v_eq_prev, _, _, _, _, _, _, _, _, _, E, _, a_prev, flags) = state
         self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
         self.compiled_steps += len(ts)
         self.stack.answered_run(ts, codes, na)
-        self._compiled_done(a_prev, int(flags[0]), E, v_eq_prev)
+        self._compiled_done(state.a_prev, int(state.flags[0]), state.E, state.v_eq_prev)
         self.signals.update(last)
 
     def _step_python(self, meas: Measurement, dt: float) -> np.ndarray:
