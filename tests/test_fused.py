@@ -27,7 +27,7 @@ def _run(name: str, fused_on: bool, duration: float = DURATION, extra=()):
 def _plant_state(p) -> dict:
     out = {k: getattr(p, k, None) for k in ("q", "qd", "t", "k", "tau_m", "saturated",
                                              "kink_steps", "native_periods")}
-    out["delay"] = (p.delay._buf.copy(), p.delay._i) if hasattr(p, "delay") else None
+    out["delay"] = (p.delay.buffer.copy(), p.delay.index) if hasattr(p, "delay") else None
     filt = getattr(p, "filter", None)
     out["filter_x"] = None if filt is None else filt.x
     sensor = getattr(p, "sensor", None)
@@ -41,14 +41,14 @@ def _controller_state(c) -> dict:
     out = {k: getattr(c, k, None) for k in names}
     pred = getattr(c, "predictor", None)
     if pred is not None:
-        out["pred"] = (pred.buffer, pred._i)
+        out["pred"] = (pred.buffer, pred.index)
     sw = getattr(c, "switching", None)
     out["sw"] = (getattr(sw, "w", None), getattr(sw, "f_prev", None),
                  getattr(sw, "has_f_prev", None))
     ch = getattr(c, "channel", None)
     if ch is not None:
         est = ch.estimate
-        out["channel"] = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first,
+        out["channel"] = (est.filter.x, est.line, est.u_last, ch._qd_prev, ch._first,
                           ch._a_prev)
     st = getattr(c, "stack", None)
     if st is not None:
@@ -161,7 +161,7 @@ def _poisoned(fused_on: bool, where: str):
         if where == "torque":
             part.w[0] = np.nan
         else:
-            part._buf[1, 0] = np.nan
+            part.buffer[1, 0] = np.nan
 
     part.reset = poisoned
     return b, simulate(b.plant, b.controller, 0.05, fused=fused_on)

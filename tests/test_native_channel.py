@@ -35,7 +35,7 @@ def _pair(model, **kw):
 
 def _state(ch):
     est = ch.estimate
-    return (est.filter.x.copy(), est._line.copy(), est._u_last.copy(), ch._qd_prev.copy(),
+    return (est.filter.x.copy(), est.line.copy(), est.u_last.copy(), ch._qd_prev.copy(),
             ch._first)
 
 

@@ -39,7 +39,7 @@ class FilterEstimate:
             raise ValueError(f"delay = {delay}: must be >= 0")
         self.filter = TorqueFilter(num, den, n)
         self.n, self.Ts, self.d = n, float(Ts), int(delay)
-        self._line = np.zeros((max(self.d, 1), n))  # commands in the delay line, oldest first
+        self.line = np.zeros((max(self.d, 1), n))  # commands in the delay line, oldest first
         self._u_now = np.zeros(n)  # the input the filter holds during the present period
         self.filter._discretise(self.Ts)
 
@@ -62,14 +62,14 @@ class FilterEstimate:
         """Steady state holding ``tau_hold`` (n,) [N m] at the filter's output."""
         u = np.asarray(tau_hold, dtype=float) / self.filter.dc_gain
         self.filter.reset(u)
-        self._line[:] = u
-        self._u_last = u.copy()
+        self.line[:] = u
+        self.u_last = u.copy()
 
     @property
     def x3_now(self) -> np.ndarray:
         """The filtered torque at the present step [N m] (n,) (for a filter with a direct
         feed-through, with the input of the last period)."""
-        u = self._line[0] if self.d else self._u_last
+        u = self.line[0] if self.d else self.u_last
         return self.filter.output(u)
 
     def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -84,8 +84,8 @@ class FilterEstimate:
         f = self.filter
         x = f.x
         for j in range(self.d):
-            x = self._advance(x, self._line[j])
-        u = self._line[self.d - 1] if self.d else self._u_last
+            x = self._advance(x, self.line[j])
+        u = self.line[self.d - 1] if self.d else self.u_last
         return x @ f.C + f.D * u
 
     def push(self, tau_cmd: np.ndarray) -> None:
@@ -95,8 +95,8 @@ class FilterEstimate:
         tau_cmd = np.asarray(tau_cmd, dtype=float)
         if self.d == 0:
             f.x = self._advance(f.x, tau_cmd)
-            self._u_last = tau_cmd.copy()
+            self.u_last = tau_cmd.copy()
             return
-        f.x = self._advance(f.x, self._line[0])
-        self._line[:-1] = self._line[1:]
-        self._line[-1] = tau_cmd
+        f.x = self._advance(f.x, self.line[0])
+        self.line[:-1] = self.line[1:]
+        self.line[-1] = tau_cmd

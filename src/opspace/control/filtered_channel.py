@@ -211,7 +211,7 @@ class FilteredTorqueChannel:
         if est.filter.x.dtype != np.float64 or not est.filter.x.flags.c_contiguous:
             est.filter.x = np.ascontiguousarray(est.filter.x, dtype=float)
         core.step(q, qd, meas_q, meas_qd, dt, self._no_ext if ext is None else ext, a,
-                  self._first, est.filter.x, est._line, est._u_last, self._qd_prev, tau,
+                  self._first, est.filter.x, est.line, est.u_last, self._qd_prev, tau,
                   qdd, x3)
         self._a_prev = a
         self._first = False

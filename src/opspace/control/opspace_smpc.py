@@ -527,7 +527,7 @@ class OpSpaceSMPC(Controller):
         sw_w, fprev, has_fprev = sw.state(n)
         if ch is not None:
             est = ch.estimate
-            ch_state = (est.filter.x, est._line, est._u_last, ch._qd_prev, ch._first)
+            ch_state = (est.filter.x, est.line, est.u_last, ch._qd_prev, ch._first)
         else:
             ch_state = self._scratch_channel
         hold = st.constraints[-1] if len(self.hold_idx) else None
@@ -536,7 +536,7 @@ class OpSpaceSMPC(Controller):
             self._zero3 if hold is None else hold.theta0,
             self._zero_n if locked is None else locked.q_lock, self._first,
             self.Ix, self.Ih, self.c, self.qd_eq, self.qd_prev, self.v_eq_prev,
-            self._dx_prev, self._h_prev, pred.buffer, pred._i, sw_w, fprev, has_fprev,
+            self._dx_prev, self._h_prev, pred.buffer, pred.index, sw_w, fprev, has_fprev,
             *ch_state)
 
     def _step_compiled(self, core, meas: Measurement, dt: float) -> np.ndarray | None:
@@ -562,7 +562,7 @@ class OpSpaceSMPC(Controller):
         else:  # step 1 proved infeasible, step 2 answered
             st.step_two_answered(meas.t, v_eq, na, gave_way=ok == 2)
         self._compiled_done(v_eq + v_smc if self.channel is not None else None,
-                            (self.predictor._i + 1) % self.d if self.d else self.predictor._i,
+                            (self.predictor.index + 1) % self.d if self.d else self.predictor.index,
                             E, v_eq)
         s = self.signals
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
@@ -579,7 +579,7 @@ class OpSpaceSMPC(Controller):
         if ch is not None:
             ch._a_prev = a
             ch._first = False
-        self.predictor._i = pred_i
+        self.predictor.index = pred_i
         self._E = E
         self._first = False
         self.v_eq_prev = v_eq

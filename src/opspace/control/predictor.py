@@ -46,18 +46,18 @@ class ChainPredictor:
                 Bv[i] = Ts ** (L - i) / factorial(L - i)
         self.A, self.Bv = A, Bv
         self.buffer = np.zeros((max(d, 1), n))  # oldest first after reordering
-        self._i = 0
+        self.index = 0  # the ring's slot the next push fills (its oldest command)
 
     def reset(self) -> None:
         self.buffer[:] = 0.0
-        self._i = 0
+        self.index = 0
 
     def push(self, v: np.ndarray) -> None:
         """Record this step's command v(k) (n,), after computing it."""
         if self.d == 0:
             return
-        self.buffer[self._i] = v
-        self._i = (self._i + 1) % self.d
+        self.buffer[self.index] = v
+        self.index = (self.index + 1) % self.d
 
     def step(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         """One step of the chain: ``A z + Bv v`` for z (L, n), v (n,)."""
@@ -71,7 +71,7 @@ class ChainPredictor:
         z = np.asarray(z, dtype=float)
         out = [z] if trajectory else None
         if self.d:
-            A, Bv, buf, d, i = self.A, self.Bv[:, None], self.buffer, self.d, self._i
+            A, Bv, buf, d, i = self.A, self.Bv[:, None], self.buffer, self.d, self.index
             for j in range(d):  # oldest first: the ring starts at the write index
                 z = A @ z + Bv * buf[(i + j) % d]
                 if trajectory:

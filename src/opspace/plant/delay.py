@@ -17,19 +17,19 @@ class DelayLine:
         if d < 0:
             raise ValueError(f"delay d = {d}: must be >= 0")
         self.n, self.d = n, d
-        self._buf = np.zeros((max(d, 1), n))
-        self._i = 0
+        self.buffer = np.zeros((max(d, 1), n))
+        self.index = 0  # the ring's slot the next push replaces (its oldest command)
         self.reset(initial)
 
     def reset(self, initial: np.ndarray | None = None) -> None:
-        self._buf[:] = 0.0 if initial is None else np.asarray(initial, dtype=float)
-        self._i = 0
+        self.buffer[:] = 0.0 if initial is None else np.asarray(initial, dtype=float)
+        self.index = 0
 
     def push(self, u: np.ndarray) -> np.ndarray:
         """Insert this step's command; return the one that reaches the robot now, shape (n,)."""
         if self.d == 0:
             return np.array(u, dtype=float)
-        out = self._buf[self._i].copy()
-        self._buf[self._i] = u
-        self._i = (self._i + 1) % self.d
+        out = self.buffer[self.index].copy()
+        self.buffer[self.index] = u
+        self.index = (self.index + 1) % self.d
         return out

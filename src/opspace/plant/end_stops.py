@@ -154,7 +154,7 @@ class EndStops:
         """No joint touches a stop now or can within ``T`` (:meth:`near`), and no contact
         episode is open: the stops can be left out over ``T``. ``near_any(q, qd, T)``: a
         compiled ``near(q, qd, T).any()`` to use instead (the plant's, on these surfaces)."""
-        if self._in_contact.any():
+        if self.in_contact.any():
             return False
         return not (near_any(q, qd, T) if near_any is not None else self.near(q, qd, T).any())
 
@@ -177,7 +177,7 @@ class EndStops:
     def reset(self) -> None:
         self.events: list[dict] = []
         self.hits = 0
-        self._in_contact = np.zeros(self.n, dtype=bool)
+        self.in_contact = np.zeros(self.n, dtype=bool)
 
     def update(self, t: float, q: np.ndarray, touched: np.ndarray | None = None) -> None:
         """Track contact episodes after a sub-step ending at time ``t`` in state ``q``;
@@ -186,11 +186,11 @@ class EndStops:
         now = pen > 0
         if touched is not None:
             now = now | touched
-        new = now & ~self._in_contact
+        new = now & ~self.in_contact
         if new.any():
             for j in np.flatnonzero(new):
                 side = "upper" if q[j] - self.upper[j] > self.lower[j] - q[j] else "lower"
                 self.events.append({"t": float(t), "kind": "end_stop", "joint": int(j),
                                     "side": side, "q": float(q[j])})
                 self.hits += 1
-        self._in_contact = (self._in_contact | now) & ~(~now & (pen < -self.release))
+        self.in_contact = (self.in_contact | now) & ~(~now & (pen < -self.release))

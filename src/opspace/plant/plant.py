@@ -437,7 +437,7 @@ class Plant(PlantOutputs):
                 or o.wrench not in ("exact", "robot", "none") or not self._own_parts():
             return None
         stops = self.end_stops
-        if stops is not None and stops._in_contact.any():
+        if stops is not None and stops.in_contact.any():
             return None
         core = self._native_core()
         twin = self.model._native_twin()
@@ -445,7 +445,7 @@ class Plant(PlantOutputs):
             return None
         filt = self.filter
         x = filt.x.copy() if filt is not None else self._no_filter_state
-        state = (self.q.copy(), self.qd.copy(), x, self.delay._buf, self.delay.d,
+        state = (self.q.copy(), self.qd.copy(), x, self.delay.buffer, self.delay.d,
                  self.saturated, self.tau_m.copy())
         return core, twin, o.wrench in ("exact", "robot"), state
 

@@ -112,13 +112,13 @@ class FusedPeriods:
         with held:  # (the call and the commit: never a half-committed state)
             done, stop, kinks, plant_k, t_last, dt, delay_i = run(
                 pcore, twin, pl.model.R_ref, k0, k1, pl.k, pl.Ts, ctrl.DT_SNAP, ctrl._t_last,
-                ctrl.dt, has_h, pstate, pl.delay._i, pl.h, pl.substeps, logs, self.codes,
+                ctrl.dt, has_h, pstate, pl.delay.index, pl.h, pl.substeps, logs, self.codes,
                 self.na)
             if done:
                 sl = slice(k0, k0 + done)
                 last = k0 + done - 1
                 pl._fused_commit(pstate, plant_k, kinks, L["q"][last].copy())
-                pl.delay._i = int(delay_i)
+                pl.delay.index = int(delay_i)
                 commit(sl, L["t"][sl], self.codes[sl], self.na[sl], t_last, dt,
                        {name: s[name][last].copy() for name in s})
         self._pending = held.pending
