@@ -92,6 +92,15 @@ def _stacks(obj, seen=None, depth=0):
     return out
 
 
+def _step_one_rows(st: TaskStack, s) -> tuple[list, list]:
+    """Step 1's rows at ``s``: the equalities (the top level's tasks and the constraints) and
+    the lower levels, each a list of ``(part, A, b)``."""
+    rows = [(t, *t.rows(s)) for t in st.tasks]
+    top = st.tasks[0].priority
+    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
+    return eq, [r for r in rows if r[0].priority != top]
+
+
 def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
     """Step 1's minimiser by SciPy's SVD (the reference): the equalities plus the bounds the
     closed form held active (``st.active``) as equalities, then certified as the bounded
@@ -99,10 +108,7 @@ def _svd_equality_optimum(st: TaskStack, s) -> np.ndarray:
     multipliers (SciPy's least squares on the stationarity equations) of the active bounds
     of the right sign. (The cost is strictly convex on the equalities' null space, so a KKT
     point is the unique optimum; a wrong active set fails the certificate.)"""
-    rows = [(t, *t.rows(s)) for t in st.tasks]
-    top = st.tasks[0].priority
-    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
-    lower = [r for r in rows if r[0].priority != top]
+    eq, lower = _step_one_rows(st, s)
     H, g = st._lower_cost(lower) if lower else (np.eye(st.n), np.zeros(st.n))
     lb, ub = st._bounds(s)
     E = np.vstack([A for _, A, _ in eq])
@@ -130,10 +136,7 @@ def _step_one_sensitivity(st: TaskStack, s, v: np.ndarray) -> float:
     relative to ``max(1, |v|)``: ``cond(E) (1 + |g| / max(1, |v|)) eps``, ``E`` the equalities
     with the active bounds, ``g`` the lower levels' linear cost (the null-space projection of
     ``g`` turns with ``E``'s null space, by ``cond(E) eps``)."""
-    rows = [(t, *t.rows(s)) for t in st.tasks]
-    top = st.tasks[0].priority
-    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
-    lower = [r for r in rows if r[0].priority != top]
+    eq, lower = _step_one_rows(st, s)
     g = st._lower_cost(lower)[1] if lower else np.zeros(st.n)
     E = np.vstack([A for _, A, _ in eq] + [np.eye(st.n)[i] for i, _ in st.active])
     scale = max(1.0, float(np.abs(v).max()))
@@ -146,10 +149,7 @@ def _exact_step_one(st: TaskStack, s) -> np.ndarray:
     KKT conditions: the arbiter where the closed form and SciPy's SVD solution part by more
     than 1e-10 (measured: SciPy's off by 1.9e-10 on fig5_13_smpc3 at cond(E) = 4.4e3, the
     closed form by 4e-12)."""
-    rows = [(t, *t.rows(s)) for t in st.tasks]
-    top = st.tasks[0].priority
-    eq = [r for r in rows if r[0].priority == top] + [(c, *c.rows(s)) for c in st.constraints]
-    lower = [r for r in rows if r[0].priority != top]
+    eq, lower = _step_one_rows(st, s)
     # (no lower level: the regularisation 1/2 ||v||^2)
     F, f = weighted_factor(lower) if lower else (np.eye(st.n), np.zeros(st.n))
     E, e = stacked_rows(eq, st.n)

@@ -47,6 +47,8 @@ Equations: docs/equations.md §8.8.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.linalg import lapack
 
@@ -54,6 +56,16 @@ from ..core import native
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
 
+
+class Line(NamedTuple):
+    """Step 1's bounds along its equalities' line ``v + t z`` (:meth:`TaskStack._line`)."""
+
+    lo: float     # t in [lo, hi] meets every bound of a joint that moves along the line
+    hi: float
+    z_lo: float   # |z| of the moving joints that set lo and hi
+    z_hi: float
+    binding: tuple[int, str] | None  # the bound ending [lo, hi] nearest t = 0, if 0 is outside
+    stuck: bool   # a joint that does not move along the line leaves a bound
 
 class TaskStack:
     """Parameters
@@ -426,8 +438,8 @@ class TaskStack:
                     line = self._line(v, Q[:, k0], lb, ub)
                     if self._line_infeasible(v, Q[:, k0], lb, ub, line):
                         return self.INFEASIBLE
-                    if line[4] is not None:  # the bound that ends it nearest v: active
-                        active.append(line[4])
+                    if line.binding is not None:  # the bound that ends it nearest v
+                        active.append(line.binding)
                         continue
                 active.append((worst, "lower" if below[worst] > 0.0 else "upper"))
                 continue
@@ -457,10 +469,10 @@ class TaskStack:
     #: the exact QP this skips would have failed too)
     INFEASIBLE_MARGIN = 1e-6
 
-    def _line(self, v, z, lb, ub) -> tuple:
+    def _line(self, v, z, lb, ub) -> Line:
         """The bounds along the line ``v + t z`` the equalities leave (one degree of freedom;
-        ``z`` the unit null-space direction, ``v`` the cost's minimiser on it): ``(lo, hi,
-        z_lo, z_hi, binding, stuck)``, ``t`` in ``[lo, hi]`` meeting every bound of a joint
+        ``z`` the unit null-space direction, ``v`` the cost's minimiser on it): a
+        :class:`Line`, ``t`` in ``[lo, hi]`` meeting every bound of a joint
         that moves along it (``z_lo``, ``z_hi`` the moving joints' ``|z|`` that set ``lo`` and
         ``hi``); ``binding`` the bound ``(joint, "lower"|"upper")`` at the end of the interval
         nearest ``t = 0`` where ``0`` is outside it and ``lo <= hi`` (the cost along the line
@@ -486,7 +498,7 @@ class TaskStack:
         binding = None
         if not stuck and lo <= hi:
             binding = b_lo if lo > 0.0 else b_hi if hi < 0.0 else None
-        return lo, hi, z_lo, z_hi, binding, stuck
+        return Line(lo, hi, z_lo, z_hi, binding, stuck)
 
     def _line_infeasible(self, v, z, lb, ub, line=None) -> bool:
         """Whether no point ``v + t z`` of the line the equalities leave (one degree of
@@ -495,10 +507,11 @@ class TaskStack:
         certificate: the two binding bounds alone already force it). ``line``: its
         :meth:`_line`, if computed."""
         margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
-        lo, hi, z_lo, z_hi, _, stuck = self._line(v, z, lb, ub) if line is None else line
+        L = self._line(v, z, lb, ub) if line is None else line
         # below lo bound i_lo is violated by (lo - t)|z_lo|, above hi i_hi by (t - hi)|z_hi|:
         # the best t balances the two
-        return stuck or (lo > hi and (lo - hi) * z_lo * z_hi / (z_lo + z_hi) > margin)
+        return L.stuck or (L.lo > L.hi
+                           and (L.lo - L.hi) * L.z_lo * L.z_hi / (L.z_lo + L.z_hi) > margin)
 
     def _null_space_solve(self, H, g, E, e, factor=None):
         """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)

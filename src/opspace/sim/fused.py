@@ -62,33 +62,37 @@ class FusedPeriods:
         self._pending = None  # a Ctrl-C held back during the last run
 
     @staticmethod
-    def why_not(plant, controller) -> str | None:
-        """Why no period of this pair runs compiled, in a few words (None: some may)."""
+    def _excluded(plant, controller) -> str | None:
+        """Why this pair cannot run a compiled period at all (no extension, a plant or
+        controller without the compiled period, or one whose :data:`OWN_METHODS` are
+        replaced on the instance), in a few words; None where it can."""
+        # (the classes': a wrapper that forwards attributes to an inner controller must not
+        # have the inner one's compiled period stand in for its own step)
         if not native.AVAILABLE:
             return "the compiled extension is not built"
         if getattr(type(plant), "_fused_begin", None) is None:
             return f"the plant ({type(plant).__name__}) has no compiled period"
         if getattr(type(controller), "_fused_begin", None) is None:
-            return controller.compiled_reason()
+            return controller.compiled_reason() or \
+                f"the controller ({type(controller).__name__}) has no compiled period"
         for obj, kind in ((plant, "plant"), (controller, "controller")):
             replaced = [name for name in OWN_METHODS[kind] if name in vars(obj)]
             if replaced:
                 return f"the {kind}'s {replaced[0]} is replaced on the instance"
-        return controller.compiled_reason()
+        return None
+
+    @classmethod
+    def why_not(cls, plant, controller) -> str | None:
+        """Why the periods of this pair ran in Python, in a few words (None: no part kept
+        them there for the whole run)."""
+        return cls._excluded(plant, controller) or controller.compiled_reason()
 
     @classmethod
     def for_run(cls, plant, controller, logs: dict) -> FusedPeriods | None:
-        """The fused runner, or None where no period of this pair can be compiled (no
-        extension, a plant or controller without the compiled period, or one whose
-        :data:`OWN_METHODS` are replaced on the instance)."""
-        # (the classes': a wrapper that forwards attributes to an inner controller must not
-        # have the inner one's compiled period stand in for its own step)
-        if not native.AVAILABLE or getattr(type(plant), "_fused_begin", None) is None \
-                or getattr(type(controller), "_fused_begin", None) is None:
+        """The fused runner, or None where no period of this pair can be compiled
+        (:meth:`_excluded`)."""
+        if cls._excluded(plant, controller) is not None:
             return None
-        for obj, kind in ((plant, "plant"), (controller, "controller")):
-            if any(name in vars(obj) for name in OWN_METHODS[kind]):
-                return None
         return cls(plant, controller, logs)
 
     def due(self, k: int) -> bool:
