@@ -85,48 +85,6 @@ def test_step_one_matches_the_python_closed_form(cost_kind):
         assert seen["infeasible"] > 5, seen
 
 
-def test_step_two_matches_the_python_closed_form():
-    """Random step-2 problems (tests/test_step_two.py's, which certifies the Python method
-    against exact arithmetic): the compiled ``step_two`` gives the same outcome, the same
-    active set and v to 1e-10 relative. Except at a tie: an active bound whose multiplier is
-    zero to rounding is kept by one and released by the other, and the two active-set paths
-    part. (A bound held against the light velocity task alone has a multiplier of ~1e-6 |v|,
-    the size of the rounding of a gradient whose heavy rows, weight 1e10, reach ~1e7; the
-    two QR implementations round differently.) There the answer one of them gives must be
-    the exact optimum (``exact_weighted_optimum``), and ties must stay a small share (at most
-    5 % of the problems; measured: 8 in 1000)."""
-    from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
-    from test_step_two import weighted_problem
-    st, rng = _stack(), np.random.default_rng(23)
-    seen = {"solved": 0, "qp": 0, "active": 0, "tie": 0}
-    for trial in range(1000):
-        m, kc = int(rng.integers(3, 7)), int(rng.integers(0, 4))
-        rows, cons, lb, ub = weighted_problem(rng, m, kc, trial % 5 != 0)
-        st.native = False
-        ref = st._step_two(rows, cons, lb, ub)
-        ref_active = st.active
-        st.native, st.active = True, ("stale",)
-        fast = st._step_two(rows, cons, lb, ub)
-        if (ref is None) != (fast is None):
-            x, active = (fast, st.active) if ref is None else (ref, ref_active)
-            v, certified = exact_weighted_optimum(*weighted_factor(rows), *stacked_rows(cons, N),
-                                                  active, lb, ub)
-            assert certified, trial
-            assert np.abs(x - v).max() <= 1e-10 * max(1.0, float(np.abs(v).max())), trial
-            seen["tie"] += 1
-            continue
-        if ref is None:
-            seen["qp"] += 1
-            continue
-        scale = max(1.0, float(np.abs(ref).max()))
-        assert np.abs(fast - ref).max() <= 1e-10 * scale, trial
-        assert st.active == ref_active, trial
-        seen["solved"] += 1
-        seen["active"] += bool(ref_active)
-    assert seen["solved"] > 300 and seen["active"] > 100 and seen["qp"] > 50, seen
-    assert seen["tie"] <= 50, seen
-
-
 def test_step_one_refuses_what_the_python_form_refuses():
     """Rank-deficient rows, rows not finite, lb > ub, NaN bounds and a lower level without
     rows: the QP decides (None) both ways."""

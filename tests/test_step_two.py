@@ -1,10 +1,9 @@
-"""Step 2 of the task stack in closed form (``TaskStack._step_two``, issue 12's infeasible-QP
-path made cheap): the weighted problem ``min sum_t w_t ||A_t v - b_t||^2`` under the
-constraints and bounds, with the thesis's 1e10 : Ts^2 spread of weights, against the same
-problem solved in exact rational arithmetic (``conftest.exact_weighted_optimum``) on the
-active set the closed form found, and certified there as the optimum by its KKT conditions.
-The compiled kernel against this Python method: tests/test_native_stack.py; on the scenario
-states against daqp: tests/test_step_reference.py."""
+"""Step 2 of the task stack in closed form (``TaskStack._step_two``: the weighted problem
+``min sum_t w_t ||A_t v - b_t||^2`` under the constraints and bounds, with the thesis's
+1e10 : Ts^2 spread of weights; the compiled dual active-set method) against the same problem
+solved in exact rational arithmetic (``conftest.exact_weighted_optimum``) on the active set it
+found, and certified there as the optimum by its KKT conditions. On the scenario states
+against daqp: tests/test_step_reference.py."""
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from opspace.control.tasks import ImpedanceTask, JointVelocityTask
 N, TS = 7, 1e-3
 
 
-def _stack(native):
+def _stack(native=True):
     tasks = [ImpedanceTask(np.ones(3), np.ones(3), np.ones(3), priority=1, weight=1e10),
              JointVelocityTask(N, TS, priority=2, weight=1.0)]
     st = TaskStack(N, tasks, lexicographic=True)
@@ -47,25 +46,23 @@ def weighted_problem(rng, m, kc, bounded):
     return rows, cons, lb, ub
 
 
-@pytest.mark.parametrize("native", [False, True])
-def test_step_two_is_the_exact_optimum(native):
-    """On 300 random problems (3 to 6 top rows, 0 to 3 constraint rows, bounded or not) the
-    closed form, where it answers, is the exact optimum with its active set certified by
-    KKT, to 1e-10 relative to max(1, |v|); it answers on half of them and holds bounds
-    active on many (coverage, not a claim)."""
+def test_step_two_is_the_exact_optimum():
+    """On 300 random problems (3 to 6 top rows, 0 to 3 constraint rows that a point inside
+    the bounds meets, bounded or not: each one feasible) the closed form answers every one,
+    with the exact optimum: its active set certified by KKT in exact arithmetic, v to 1e-10
+    relative to max(1, |v|). (The dual method ends at the optimum of every strictly convex
+    feasible problem; the ones with bounds active are coverage, measured: 237 of 300.)"""
     from opspace.core import native as nat
-    if native and not nat.AVAILABLE:
+    if not nat.AVAILABLE:
         pytest.skip("the extension is not built")
-    st, rng = _stack(native), np.random.default_rng(17)
-    answered = active = 0
+    st, rng = _stack(), np.random.default_rng(17)
+    active = 0
     for trial in range(300):
         m, kc = int(rng.integers(3, 7)), int(rng.integers(0, 4))
         rows, cons, lb, ub = weighted_problem(rng, m, kc, trial % 5 != 0)
         st.active = ("stale",)
         x = st._step_two(rows, cons, lb, ub)
-        if x is None:
-            continue
-        answered += 1
+        assert x is not None, trial
         active += bool(st.active)
         F, f = weighted_factor(rows)
         E, e = stacked_rows(cons, N)
@@ -73,9 +70,7 @@ def test_step_two_is_the_exact_optimum(native):
         assert certified, (trial, st.active)
         scale = max(1.0, float(np.abs(v).max()))
         assert np.abs(x - v).max() <= 1e-10 * scale, (trial, np.abs(x - v).max() / scale)
-    # (measured: 162 answered, 99 with bounds active; the rest need more active-set
-    # changes than ACTIVE_SET_PASSES, and go to the QP)
-    assert answered >= 120 and active >= 50, (answered, active)
+    assert active >= 150, active
 
 
 def test_step_two_refuses_what_it_cannot_answer():
@@ -98,7 +93,8 @@ def test_step_two_refuses_what_it_cannot_answer():
     # a task weighted by a full matrix (the QP's add_task takes one): the QP's
     t, A, b = rows[0]
     cases.append(([(_Row(np.eye(len(b)) * 1e10), A, b), rows[1]], cons, lb, ub))
-    for native in (False, True):
-        st = _stack(native)
-        for c in cases:
-            assert st._step_two(*c) is None
+    st = _stack()
+    for c in cases:
+        assert st._step_two(*c) is None
+    st.native = False  # the reference path: the QP chain decides
+    assert st._step_two(*weighted_problem(rng, 3, 1, True)) is None

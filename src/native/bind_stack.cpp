@@ -86,9 +86,8 @@ void bind_stack(nb::module_ &m) {
           SVec v;
           std::vector<int> active;
           const SMat E_ = E.rows() > 0 ? E : SMat(0, core.n);
-          const int status = core.equality_optimum(nullptr, nullptr, E_, e,
-                                                   has_bounds ? &lb : nullptr,
-                                                   has_bounds ? &ub : nullptr, v, active, &F, &f);
+          const int status = core.weighted_optimum(F, f, E_, e, has_bounds ? &lb : nullptr,
+                                                   has_bounds ? &ub : nullptr, v, active);
           return answered(status, v, active, v_out, active_out);
         },
         nb::arg("F"), nb::arg("f"), nb::arg("E"), nb::arg("e"), nb::arg("lb"), nb::arg("ub"),

@@ -213,8 +213,8 @@ struct SMPCCore {
       const SMat Ec = Eq.bottomRows(kc);
       const SVec ec = e.tail(kc);
       if (!F.allFinite() || !f.allFinite()) return {0, 0};
-      status = stack.equality_optimum(nullptr, nullptr, Ec, ec, has_limits ? &lb : nullptr,
-                                      has_limits ? &ub : nullptr, v_eq, active, &F, &f);
+      status = stack.weighted_optimum(F, f, Ec, ec, has_limits ? &lb : nullptr,
+                                      has_limits ? &ub : nullptr, v_eq, active);
       if (status != STEP1_SOLVED) return {0, 0};
       // TaskStack._gave_way on the top level: a residual above 1e-6 of the rows' scale
       const double r = (Eq.topRows(m) * v_eq - e.head(m)).cwiseAbs().maxCoeff();

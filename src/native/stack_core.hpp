@@ -8,6 +8,8 @@
 
 #include <Eigen/Dense>
 
+#include "dual_active_set.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -136,40 +138,51 @@ struct StackCore {
     return L.stuck || (L.lo > L.hi && (L.lo - L.hi) * L.z_lo * L.z_hi / (L.z_lo + L.z_hi) > margin);
   }
 
+  /// One pass of _equality_optimum: v solving the equalities with the bounds in ``active``
+  /// held (+-(joint + 1)), each held bound exactly on its value; Q, R the QR of the rows.
+  /// False where the pass is rank deficient or not finite, or the rows E v = e are not met
+  /// to kkt_tol (relative to 1 + max|E| max|v|).
+  bool solve_on(const SMat *H, const SVec *g, const SMat *F, const SVec *f, const SMat &E,
+                const SVec &e, const SVec *lb, const SVec *ub, const std::vector<int> &active,
+                SVec &v, SMat &Q, SMat &R) const {
+    const int k0 = static_cast<int>(e.size()), na = static_cast<int>(active.size());
+    SMat Ea(k0 + na, n);
+    SVec ea(k0 + na), val(na);
+    Ea.topRows(k0) = E;
+    ea.head(k0) = e;
+    for (int j = 0; j < na; ++j) {
+      const int i = std::abs(active[j]) - 1;
+      val[j] = active[j] < 0 ? (*lb)[i] : (*ub)[i];
+      Ea.row(k0 + j).setZero();
+      Ea(k0 + j, i) = 1.0;
+      ea[k0 + j] = val[j];
+    }
+    if (!null_space_solve(H, g, F, f, Ea, ea, v, Q, R)) return false;
+    for (int j = 0; j < na; ++j) v[std::abs(active[j]) - 1] = val[j];
+    if (!k0) return true;
+    const double scale = 1.0 + E.cwiseAbs().maxCoeff() * v.cwiseAbs().maxCoeff();
+    return (E * v - e).cwiseAbs().maxCoeff() <= kkt_tol * scale;
+  }
+
   /// _equality_optimum. ``active`` gets the bounds held at the answer as +-(joint + 1)
   /// (+ upper, - lower), in the order they became active. F, f (then H, g null): the
   /// factored cost 1/2 ||F v - f||^2 of step 2 (TaskStack._step_two); E may have no rows.
   int equality_optimum(const SMat *H, const SVec *g, const SMat &E, const SVec &e,
                        const SVec *lb, const SVec *ub, SVec &v, std::vector<int> &active,
-                       const SMat *F = nullptr, const SVec *f = nullptr) const {
+                       const SMat *F = nullptr, const SVec *f = nullptr,
+                       const std::vector<int> *warm = nullptr) const {
     active.clear();
+    if (warm != nullptr) active = *warm;
     const int k0 = static_cast<int>(e.size());
     if (k0 > n || !E.allFinite() || !e.allFinite()) return STEP1_QP;
     if (lb != nullptr) {
       for (int i = 0; i < n; ++i)
         if (!((*lb)[i] <= (*ub)[i])) return STEP1_QP;  // also for a NaN bound
     }
-    const double Emax = k0 ? E.cwiseAbs().maxCoeff() : 0.0;
-    SMat Q, R, Ea;
-    SVec ea, val;
+    SMat Q, R;
     for (int pass = 0; pass <= passes; ++pass) {
       const int na = static_cast<int>(active.size());
-      Ea.resize(k0 + na, n);
-      ea.resize(k0 + na);
-      Ea.topRows(k0) = E;
-      ea.head(k0) = e;
-      val.resize(na);
-      for (int j = 0; j < na; ++j) {
-        const int i = std::abs(active[j]) - 1;
-        val[j] = active[j] < 0 ? (*lb)[i] : (*ub)[i];
-        Ea.row(k0 + j).setZero();
-        Ea(k0 + j, i) = 1.0;
-        ea[k0 + j] = val[j];
-      }
-      if (!null_space_solve(H, g, F, f, Ea, ea, v, Q, R)) return STEP1_QP;
-      for (int j = 0; j < na; ++j) v[std::abs(active[j]) - 1] = val[j];
-      const double scale = 1.0 + Emax * v.cwiseAbs().maxCoeff();
-      if (k0 && (E * v - e).cwiseAbs().maxCoeff() > kkt_tol * scale) return STEP1_QP;
+      if (!solve_on(H, g, F, f, E, e, lb, ub, active, v, Q, R)) return STEP1_QP;
       if (lb == nullptr) { active.clear(); return STEP1_SOLVED; }
       // the worst violated bound (np.argmax: the first of equal maxima)
       int worst = 0;
@@ -212,6 +225,45 @@ struct StackCore {
     }
     active.clear();
     return STEP1_QP;
+  }
+
+  /// Step 2 (TaskStack._step_two): min 1/2 ||F v - f||^2 subject to E v = e and the bounds.
+  /// The active set from the dual method (dual_active_set.hpp), whose multipliers are never
+  /// negative by construction; the answer solved on that set from F's rows (solve_on) and
+  /// taken where it meets the rows and every other bound (to 1e-12 (1 + max|v|), then on
+  /// it). The multipliers are not recomputed from v: the gradient F^T (F v - f) carries a
+  /// rounding of eps |F|^T |F| |v|, with the 1e10 weight far above the multipliers (~1e-3)
+  /// of the light task's bounds. Where rounding left the set one change off,
+  /// equality_optimum's passes continue from it. STEP1_QP where neither finds an answer, or
+  /// the dual method proves the constraints and bounds contradict (the QP chain relaxes).
+  int weighted_optimum(const SMat &F, const SVec &f, const SMat &E, const SVec &e,
+                       const SVec *lb, const SVec *ub, SVec &v, std::vector<int> &active) const {
+    std::vector<int> set;
+    active.clear();
+    if (!E.allFinite() || !e.allFinite()) return STEP1_QP;
+    if (lb != nullptr && !(lb->array() <= ub->array()).all()) return STEP1_QP;  // also NaN
+    const int dual = dual_active_set(F, f, E, e, lb, ub, set);
+    if (dual == DUAL_INFEASIBLE) return STEP1_QP;
+    if (dual == DUAL_OPTIMAL) {
+      SMat Q, R;
+      if (solve_on(nullptr, nullptr, &F, &f, E, e, lb, ub, set, v, Q, R) &&
+          (lb == nullptr || met_bounds(v, *lb, *ub))) {
+        active = set;
+        return STEP1_SOLVED;
+      }
+    }
+    return equality_optimum(nullptr, nullptr, E, e, lb, ub, v, active, &F, &f,
+                            dual == DUAL_OPTIMAL ? &set : nullptr);
+  }
+
+  /// Whether v meets the bounds to 1e-12 (1 + max|v|) (the dual method's own tolerance);
+  /// where it does, v is moved onto any bound it passes by that rounding.
+  static bool met_bounds(SVec &v, const SVec &lb, const SVec &ub) {
+    const double tol = 1e-12 * (1.0 + v.cwiseAbs().maxCoeff());
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+      if (lb[i] - v[i] > tol || v[i] - ub[i] > tol) return false;
+    v = v.cwiseMax(lb).cwiseMin(ub);
+    return true;
   }
 };
 

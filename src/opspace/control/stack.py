@@ -33,12 +33,15 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
   ``ACTIVE_SET_PASSES``) step 1 goes to the QP. Compiled (``opspace._native.step_one``,
   the same algorithm on Eigen's QR) when :attr:`TaskStack.native`; the Python methods are
   its reference (``tests/test_native_stack.py``);
-* step 2, where step 1 was proved infeasible: the same null-space method and active-set
-  passes on the weighted problem, its cost kept as its factor ``F = [sqrt(w_t) A_t]`` (a
-  Householder QR of ``F Z``, heavy rows first, never ``F^T F``, whose 1e16 spread of weights
-  rounds the light ones away), the constraints as equalities (:meth:`TaskStack._step_two`,
-  compiled as ``opspace._native.step_two``). A KKT point is the weighted QP's unique
-  optimum; where none is found step 2 goes to the QP as before.
+* step 2, where step 1 was proved infeasible: the weighted problem, its cost kept as its
+  factor ``F = [sqrt(w_t) A_t]`` (never ``F^T F``, whose 1e16 spread of weights rounds the
+  light ones away), the constraints as equalities. Goldfarb and Idnani's dual active-set
+  method, on the problem rewritten in ``u = R v`` (``F = Q R``: an identity Hessian), finds
+  the active bounds in finitely many steps from the unconstrained optimum; the answer is
+  then solved on that set by the null-space method on ``F``'s rows (a Householder QR of
+  ``F Z``, heavy rows first), whose accuracy does not pass through ``R^-1``. Compiled only
+  (``opspace._native.step_two``, src/native/dual_active_set.hpp); where it finds no answer,
+  or the constraints and bounds contradict, step 2 goes to the QP.
 
 An event is recorded when an episode of relaxation starts (the set of relaxed rows changes
 to a non-empty one), not at every step of it.
@@ -376,7 +379,7 @@ class TaskStack:
     #: what :meth:`_equality_optimum` returns for a step 1 proved infeasible
     INFEASIBLE = "infeasible"
 
-    def _equality_optimum(self, cost, eq_rows, lb, ub, factor=None) -> np.ndarray | str | None:
+    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | str | None:
         """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
         g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
         equalities ``E v = e`` and the bounds ``lb <= v <= ub``.
@@ -394,12 +397,7 @@ class TaskStack:
         :attr:`ACTIVE_SET_PASSES` changes of the active set; :attr:`INFEASIBLE` when, with
         one degree of freedom left, no point of the equalities' line meets the bounds
         (:meth:`_line_infeasible`). ``self.active``: the bounds held at the answer,
-        ``((joint, "lower"|"upper"), ...)``.
-
-        ``factor = (F, f)`` (then ``cost`` is None): the cost is the least squares
-        ``1/2 ||F v - f||^2`` itself, solved on its factor (:meth:`_null_space_solve`), never
-        through ``F^T F``: step 2's weighted problem (:meth:`_step_two`), whose ``F^T F``
-        would round its small weights away. ``eq_rows`` may then be empty."""
+        ``((joint, "lower"|"upper"), ...)``."""
         n = self.n
         E, e = self._stacked(eq_rows)
         k0 = e.shape[0]
@@ -418,7 +416,7 @@ class TaskStack:
                 Ea, ea = np.vstack([E, S]), np.concatenate([e, val])
             else:
                 Ea, ea = E, e
-            sol = self._null_space_solve(H, g, Ea, ea, factor)
+            sol = self._null_space_solve(H, g, Ea, ea)
             if sol is None:
                 return None
             v, qr, Q = sol
@@ -447,10 +445,7 @@ class TaskStack:
                 self.active = ()
                 return v
             # multipliers of Ea^T nu = -(H v + g): a lower bound's must be <= 0, an upper's >= 0
-            if factor is not None:
-                r = -(factor[0].T @ (factor[0] @ v - factor[1]))
-            else:
-                r = -(v if H is None else H @ v + g)
+            r = -(v if H is None else H @ v + g)
             k = ea.shape[0]
             nu, info = lapack.dtrtrs(qr[:k, :k], Q[:, :k].T @ r, lower=0, trans=0)
             if info != 0 or not np.isfinite(nu).all():
@@ -513,28 +508,17 @@ class TaskStack:
         return L.stuck or (L.lo > L.hi
                            and (L.lo - L.hi) * L.z_lo * L.z_hi / (L.z_lo + L.z_hi) > margin)
 
-    def _null_space_solve(self, H, g, E, e, factor=None):
+    def _null_space_solve(self, H, g, E, e):
         """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)
         subject to ``E v = e`` by the null-space method on ``E^T = [Q1 Q2] [R; 0]``: ``v =
         Q1 R^-T e + Q2 w`` with ``(Q2^T H Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps
         cond(E)`` on the rows, where the KKT system's LU loses ``cond(E)^2``); ``qr`` is
         LAPACK's Householder form of ``E^T`` (R in its upper triangle), ``Q`` the complete
-        orthogonal factor (n, n). None when ``E`` has more rows than columns, is rank deficient
-        (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite.
-
-        ``factor = (F, f)``: the cost ``1/2 ||F v - f||^2``; ``w`` is then the least-squares
-        solution of ``F Q2 w = f - F v_p`` by a Householder QR of ``[F Q2, f - F v_p]`` (the
-        heavy rows first, as the stack orders its levels: row-wise stable for weights
-        apart by 1e16, where the normal equations lose the light ones), None when ``F Q2``
-        is rank deficient (``|R_ii| <= 1e-14 max|R_ii|``, the factored formulation's test)."""
+        orthogonal factor (n, n). None when ``E`` has no rows or more rows than columns, is
+        rank deficient (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite."""
         n, k = self.n, e.shape[0]
-        if k > n:
+        if k == 0 or k > n:
             return None
-        if k == 0:  # no equalities (step 2 without constraints or active bounds)
-            if factor is None:
-                return None
-            Q = np.eye(n)
-            return self._factor_solve(factor, np.zeros(n), Q, np.zeros((n, 0)), Q)
         # LAPACK directly (numpy.linalg's wrappers cost ~10x the 7 x 6 factorisation)
         qr, tau, _, info = lapack.dgeqrf(E.T)  # E^T = Q R, Householder form (n, k)
         d = np.abs(np.diag(qr[:k, :k]))
@@ -547,8 +531,6 @@ class TaskStack:
         if info != 0 or info2 != 0:
             return None
         vp = Q[:, :k] @ y
-        if factor is not None:
-            return self._factor_solve(factor, vp, Q[:, k:], qr, Q)
         if k < n and H is not None:
             Q2 = Q[:, k:]
             _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
@@ -561,48 +543,25 @@ class TaskStack:
             return None
         return v, qr, Q
 
-    @staticmethod
-    def _factor_solve(factor, vp, Q2, qr, Q):
-        """:meth:`_null_space_solve`'s factored case: ``(vp + Q2 w, qr, Q)`` with ``w`` the
-        least-squares solution of ``F Q2 w = f - F vp``; None when rank deficient or not
-        finite."""
-        F, f = factor
-        k2 = Q2.shape[1]
-        v = vp.copy()
-        if k2:
-            if F.shape[0] < k2:
-                return None
-            Rf, _, _, info = lapack.dgeqrf(np.column_stack((F @ Q2, f - F @ vp)))
-            d = np.abs(np.diag(Rf[:k2, :k2]))
-            if info != 0 or not np.isfinite(Rf).all() or d.min() <= 1e-14 * d.max():
-                return None
-            w, info = lapack.dtrtrs(Rf[:k2, :k2], Rf[:k2, k2], lower=0, trans=0)
-            if info != 0:
-                return None
-            v += Q2 @ w
-        if not np.isfinite(v).all():
-            return None
-        return v, qr, Q
-
     def _step_two(self, task_rows, cons, lb, ub) -> np.ndarray | None:
         """Step 2 in closed form, where step 1 was proved infeasible: the weighted problem
         ``min sum_t w_t ||A_t v - b_t||^2`` subject to the constraints ``E v = e`` and the
-        bounds, the same QP the factored formulation gives daqp, solved by
-        :meth:`_equality_optimum` on its factor ``F = [sqrt(w_t) A_t]`` (the levels in
-        priority order, heavy first). The velocity task makes the cost strictly convex, so
-        a KKT point is the unique optimum. None (the QP decides) where it finds none;
-        compiled (``opspace._native.step_two``) when :attr:`native`. A task weighted by a
-        full matrix (``(m, m)``) goes to the QP."""
-        if any(np.ndim(t.weight) > 1 for t, _, _ in task_rows):
+        bounds, the same QP the factored formulation gives daqp, on its factor ``F =
+        [sqrt(w_t) A_t]`` (the levels in priority order, heavy first), by the compiled
+        ``opspace._native.step_two``: Goldfarb and Idnani's dual active-set method finds the
+        active bounds, the answer is solved on them from ``F``'s rows (see the module doc).
+        The velocity task makes the cost strictly convex, so the optimum is unique. None (the
+        QP decides) where it finds none, where the constraints and bounds contradict, on the
+        reference path (:attr:`native` off: the QP chain is the reference) and for a task
+        weighted by a full matrix (``(m, m)``)."""
+        if not (self.native and native.enabled()) or any(
+                np.ndim(t.weight) > 1 for t, _, _ in task_rows):
             return None
         A, b = self._stacked(task_rows)
         w = np.sqrt(self._row_weights(task_rows))
         F, f = w[:, None] * A, w * b
         if not (np.isfinite(F).all() and np.isfinite(f).all()):
             return None
-        if not (self.native and native.enabled()):
-            x = self._equality_optimum(None, cons, lb, ub, factor=(F, f))
-            return x if isinstance(x, np.ndarray) else None
         E, e = self._stacked(cons)
         v = np.empty(self.n)
         status, na = native._native.step_two(
