@@ -201,13 +201,13 @@ def test_no_runner_without_the_compiled_period():
     assert res.meta["fused_periods"] == 0 and res.meta["success"]
 
 
-POSTURE = ('controller.tasks=[{type="posture", priority=2, weight=1e-4, kp=25.0, kd=10.0, '
+POSTURE = ('controller.tasks=[{type="posture", priority=%d, weight=1e-4, kp=25.0, kd=10.0, '
            'q_p=[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]}]')
 
 
 @pytest.mark.parametrize(("overrides", "says"), [
     ([], None),  # the default: compiled, but for the steps that need the QP (counted)
-    ([POSTURE], "the task stack has 3 tasks"),
+    ([POSTURE % 2], None),  # a posture task below the impedance: compiled too
     (["plant.engine='mujoco'"], "the plant (MujocoPlant) has no compiled period"),
     ("fig5_13_smpc3", "OpSpaceSMPC3 has no compiled period of its own"),
 ])
@@ -227,6 +227,20 @@ def test_the_run_says_which_part_kept_it_in_python(overrides, says):
         assert part is not None and part.startswith(says), part
         assert res.meta["fused_periods"] == 0
     assert compute_metrics(res)["cost"]["python_part"] == part
+
+
+def test_a_task_the_compiled_step_does_not_take_is_named():
+    """A task other than the impedance, the joint-velocity and posture tasks below it (here
+    a posture task at the impedance's own level, which a scenario cannot ask for) keeps the
+    periods in Python, and the run says which task."""
+    from opspace.control.tasks import PostureTask
+
+    b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05"]).build()
+    st = b.controller.stack
+    st.tasks.insert(1, PostureTask(b.controller.n, b.plant.q.copy(), priority=1, weight=1e-4))
+    res = simulate(b.plant, b.controller, 0.05)
+    assert res.meta["fused_periods"] == 0 and res.meta["success"]
+    assert res.meta["python_part"].startswith("the task stack's posture task at priority 1")
 
 
 def test_a_users_switching_function_is_named():

@@ -1,12 +1,13 @@
 """The task stack's compiled closed forms (``opspace._native.step_one``,
-``joint_limit_bounds``) against their Python methods, the reference (``TaskStack._lower_cost``
-+ ``_equality_optimum``, ``JointLimits.bounds``' float path). Scenario states are covered by
+``joint_limit_bounds``) against their readable references (tests/stack_reference.py's
+step 1, ``JointLimits.bounds``' float path). Scenario states are covered by
 ``tests/test_step_reference.py`` (the compiled step 1 against SciPy's SVD solution) and
 ``tests/test_native_step.py`` (the whole step)."""
 
 import numpy as np
 import pytest
 from conftest import joint_limit_states
+from stack_reference import StepOneReference
 
 from opspace.control.joint_limits import JointLimits
 from opspace.control.stack import TaskStack
@@ -32,10 +33,10 @@ class _Rows:
 
 
 def _both(st, lower, eq, lb, ub):
-    st.native = False
-    ref = st._step_one(lower, eq, lb, ub)
+    st.active = ()
+    ref = StepOneReference(st).step_one(lower, eq, lb, ub)
     ref_active = st.active
-    st.native, st.active = True, ("stale",)
+    st.active = ("stale",)
     fast = st._step_one(lower, eq, lb, ub)
     return ref, ref_active, fast, st.active
 
@@ -59,7 +60,7 @@ def _problem(rng, k, bounded, cost_kind):
 
 
 @pytest.mark.parametrize("cost_kind", ["none", "velocity", "general"])
-def test_step_one_matches_the_python_closed_form(cost_kind):
+def test_step_one_matches_the_readable_reference(cost_kind):
     """Random step-1 problems (3 to 7 equality rows, with and without bounds, widths that
     make zero to several bounds active): the same outcome (solved / QP / infeasible), the
     same active set and v to 1e-10 relative; each outcome occurs."""
@@ -150,10 +151,10 @@ def test_one_degree_of_freedom_holds_the_bound_that_ends_the_line(compiled):
     tasks = [ImpedanceTask(np.ones(3), np.ones(3), np.ones(3), priority=1, weight=1e10),
              JointVelocityTask(3, 1e-3, priority=2, weight=1.0)]
     st = TaskStack(3, tasks, lexicographic=True)
-    st.native = compiled
     E, e = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, -3.0]]), np.zeros(2)
     lb, ub = np.array([-1.0, 0.3, 0.2]), np.full(3, 5.0)
-    v = st._step_one([], [(None, E, e)], lb, ub)
+    step_one = st._step_one if compiled else StepOneReference(st).step_one
+    v = step_one([], [(None, E, e)], lb, ub)
     assert isinstance(v, np.ndarray), v
     np.testing.assert_allclose(v, [0.0, 0.6, 0.2], rtol=0, atol=1e-15)
     assert st.active == ((2, "lower"),)

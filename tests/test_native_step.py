@@ -2,9 +2,10 @@
 step is the default (every compiled path on: the op-space SMPC's whole step, the kinematics
 pass, the task stack's step 1 and step 2, the joint-limit bounds, the filtered channel's
 step), the reference the same controller with every compiled path off
-(:func:`opspace.core.native.reference_path`: the Python code, whose step-1 closed form
-``tests/test_step_reference.py`` checks against SciPy's SVD solution, and daqp's QP chain
-for what has no Python closed form: step 2).
+(:func:`opspace.core.native.reference_path`: the Python code, with step 1's closed form by
+its readable reference, tests/stack_reference.py, which tests/test_native_stack.py compares
+with the compiled one and tests/test_step_reference.py's independent references check, and
+daqp's QP chain for step 2).
 
 At every step of a scenario's run (closed loop, 150 periods) the controller is copied just
 before the step and the copy steps on the same measurement with the compiled paths off. The
@@ -33,6 +34,8 @@ import threading
 
 import numpy as np
 import pytest
+from stack_reference import StepOneReference
+from test_step_reference import _stacks
 
 from opspace.control.base import Controller
 from opspace.core import native
@@ -83,6 +86,8 @@ def _compare(ctrl, log, log_failed):
 
             st.solve = spy
         compiled_before = getattr(ref, "compiled_steps", 0)
+        for st_ref in _stacks(ref):  # step 1 by its readable reference (the product's: QP)
+            st_ref._step_one = StepOneReference(st_ref).step_one
         with native.reference_path():
             tau_ref = type(ref).step(ref, meas)
         # the reference really is the Python step: no compiled step, no core built
@@ -133,7 +138,7 @@ def test_fast_step_torques_match_the_reference_step(name):
 
 
 @pytest.mark.parametrize("name", ["yumi_f2_smpc_fl", "showcase", "fig4_14_smpc_friction",
-                                  "panda_smpc"])
+                                  "panda_smpc", "fig4_1_smpc_posture"])
 def test_the_compiled_whole_step_answers_most_steps(name):
     """The op-space SMPC's compiled step (``OpSpaceSMPC._step_compiled``) answers a good
     share of the steps of these runs (the rest: a step that needs the QP, handed back to

@@ -60,8 +60,7 @@ from opspace.sim.simulate import simulate
 def _through_the_stack(monkeypatch):
     """The op-space SMPC's compiled whole step bypasses ``TaskStack.solve`` (it has its own
     comparison, tests/test_native_step.py): off here, so every step goes through the solve
-    compared below (whose step 1 is the compiled ``step_one`` unless ``TaskStack.native`` is
-    off)."""
+    compared below (whose step 1 is the compiled ``step_one``)."""
     monkeypatch.setattr(OpSpaceSMPC, "native_step", False)
 
 

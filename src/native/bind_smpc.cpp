@@ -23,7 +23,12 @@ void bind_smpc(nb::module_ &m) {
       .def_rw("position_only", &SMPCCore::position_only)
       .def_rw("Rref", &SMPCCore::Rref)
       .def_rw("Q1", &SMPCCore::Q1)
-      .def_rw("Q2", &SMPCCore::Q2)
+      .def("add_velocity_task", &SMPCCore::add_velocity_task, nb::arg("w"),
+           "the lower level's next task: the joint-velocity task (rows Ts I, -qd), weight w")
+      .def("add_posture_task", &SMPCCore::add_posture_task, nb::arg("q_p"), nb::arg("kp"),
+           nb::arg("kd"), nb::arg("w"),
+           "the lower level's next task: a posture task (rows I, -kd qd - kp (q - q_p)), "
+           "weight w")
       .def_rw("pA", &SMPCCore::pA)
       .def_rw("pBv", &SMPCCore::pBv)
       .def_rw("locked", &SMPCCore::locked)

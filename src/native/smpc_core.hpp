@@ -1,7 +1,8 @@
 // The op-space SMPC's whole control step, compiled (opspace.control.opspace_smpc.
 // OpSpaceSMPC._step, order 2, constant gains and target): the integrals over the measured
 // interval, the d-step prediction of the chain, the kinematics pass at the predicted state,
-// the QP's rows (impedance, joint velocity, locked joints, orientation hold) and the joint
+// the QP's rows (impedance; the lower level's joint-velocity and posture tasks; locked
+// joints, orientation hold) and the joint
 // limits' bounds, step 1 of the task stack in closed form (stack_core.hpp), the sliding
 // variable with its null-space surface, the switching function, and the torque (the belief's
 // inverse dynamics with its friction compensation, or the filtered channel's step,
@@ -46,7 +47,14 @@ struct SMPCCore {
   bool position_only = true;
   Eigen::Matrix3d Rref = Eigen::Matrix3d::Identity();
   double Q1 = 1e10;         // the impedance task's weight (the top level; step 2)
-  double Q2 = 1.0;          // the joint-velocity task's weight (the lower level)
+  /// A task of the lower level, in the stack's order: the joint-velocity task (rows Ts I,
+  /// -qd) or a posture task (rows I, -kd qd - kp (q - q_p)), with its weight.
+  struct LowerTask {
+    bool posture = false;
+    Vec q_p;
+    double kp = 0.0, kd = 0.0, w = 1.0;
+  };
+  std::vector<LowerTask> lower;
   Mat pA;                   // the predictor's chain (2, 2) and input column (2,)
   Vec pBv;
   IVec locked, hold;        // locked joints (priority 0), held Euler angles (priority 1)
@@ -65,6 +73,11 @@ struct SMPCCore {
   double n_scale = 1.0;
 
   explicit SMPCCore(Dynamics &dynamics) : dyn(&dynamics) { n = dyn->n; }
+
+  void add_velocity_task(double w) { lower.push_back({false, Vec(), 0.0, 0.0, w}); }
+  void add_posture_task(const Vec &q_p, double kp, double kd, double w) {
+    lower.push_back({true, q_p, kp, kd, w});
+  }
 
   void set_channel(ChannelCore &ch) { channel = &ch; }
   void clear_channel() { channel = nullptr; }
@@ -186,11 +199,26 @@ struct SMPCCore {
       e[m + nl + j] = -JdA_qd[a] - (l1 + l2) * JA.row(a).dot(qd) -
                       l1 * l2 * wrap_angle(theta[a] - theta0[a]);
     }
-    // the lower level: the joint-velocity task Ts I, -qd with weight Q2
-    Mat A_low = Ts * Mat::Identity(n, n);
+    // the lower level: its tasks' rows at the predicted state, stacked in the stack's order
+    const int nlow = static_cast<int>(lower.size()) * n;
+    if (nlow == 0) return {0, 0};
+    Mat A_low(nlow, n);
+    Vec b_low(nlow), w_low(nlow);
+    for (std::size_t t = 0; t < lower.size(); ++t) {
+      const LowerTask &L = lower[t];
+      const Eigen::Index r = static_cast<Eigen::Index>(t) * n;
+      if (L.posture) {
+        A_low.middleRows(r, n).setIdentity();
+        b_low.segment(r, n) = -L.kd * qd - L.kp * (q - L.q_p);
+      } else {
+        A_low.middleRows(r, n) = Ts * Mat::Identity(n, n);
+        b_low.segment(r, n) = -qd;
+      }
+      w_low.segment(r, n).setConstant(L.w);
+    }
     SMat H;
     SVec g;
-    StackCore::lower_cost(A_low, Vec(-qd), Vec::Constant(n, Q2), H, g);
+    StackCore::lower_cost(A_low, b_low, w_low, H, g);
     Vec lb, ub;
     if (has_limits) joint_limit_bounds(q_min, q_max, qd_max, qdd_max, lim_Ts, q, qd, lb, ub);
     SVec v_eq;
@@ -200,16 +228,17 @@ struct SMPCCore {
                                         has_limits ? &ub : nullptr, v_eq, active);
     int answered = 1;  // 1: step 1; 2: step 2, the impedance gave way; 3: step 2, it held
     if (status == STEP1_INFEASIBLE) {
-      // step 2 (TaskStack._step_two): Q1 ||A_imp v - b_imp||^2 + Q2 ||Ts v + qd||^2 on its
-      // factor, the constraints hard, the bounds
+      // step 2 (TaskStack._step_two): Q1 ||A_imp v - b_imp||^2 + sum_t w_t ||A_t v - b_t||^2
+      // over the lower tasks, on its factor, the constraints hard, the bounds
       const int kc = k0 - m;
-      SMat F(m + n, n);
-      SVec f(m + n);
-      const double s1 = std::sqrt(Q1), s2 = std::sqrt(Q2);
+      SMat F(m + nlow, n);
+      SVec f(m + nlow);
+      const double s1 = std::sqrt(Q1);
       F.topRows(m) = s1 * Eq.topRows(m);
       f.head(m) = s1 * e.head(m);
-      F.bottomRows(n) = s2 * A_low;
-      f.tail(n) = s2 * Vec(-qd);
+      const Vec s_low = w_low.cwiseSqrt();
+      F.bottomRows(nlow) = s_low.asDiagonal() * A_low;
+      f.tail(nlow) = s_low.cwiseProduct(b_low);
       const SMat Ec = Eq.bottomRows(kc);
       const SVec ec = e.tail(kc);
       if (!F.allFinite() || !f.allFinite()) return {0, 0};

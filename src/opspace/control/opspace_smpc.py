@@ -63,6 +63,7 @@ from .stack import TaskStack
 from .switching import SwitchingFunction
 from .target_limiter import TargetLimiter
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
+from .tasks.posture import PostureTask
 
 if TYPE_CHECKING:
     from .filtered_channel import FilteredTorqueChannel
@@ -379,7 +380,8 @@ class OpSpaceSMPC(Controller):
     def _step_core(self):
         """The compiled step of this controller, or None where it does not apply: it takes
         this class's order-2 law with constant gains and target, the impedance and
-        joint-velocity tasks alone, locked joints and the orientation hold, joint-limit
+        joint-velocity tasks with any posture tasks below the impedance, locked joints and
+        the orientation hold, joint-limit
         bounds, the lexicographic closed-form step 1 (and step 2 where step 1 is proved
         infeasible), the six switching functions, and the
         torque by inverse dynamics (with friction at the predicted velocity) or the filtered
@@ -434,7 +436,8 @@ class OpSpaceSMPC(Controller):
                 id(self.friction_compensation), self.model.n_scale, id(self.model.R_ref),
                 id(self.limits), self.l1, self.l2, id(self.idx), id(self.locked),
                 id(self.hold_idx), self.d, *map(id, st.constraints), *map(id, st.tasks),
-                st.tasks[0].weight, st.tasks[-1].weight, getattr(st.tasks[-1], "Ts", None))
+                *(t.weight for t in st.tasks), *(getattr(t, "Ts", None) for t in st.tasks),
+                *((id(t.q_p), t.kp, t.kd) for t in st.tasks if type(t) is PostureTask))
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -447,10 +450,17 @@ class OpSpaceSMPC(Controller):
         n, st = self.n, self.stack
         if type(self) is not OpSpaceSMPC:
             return self._python(f"{type(self).__name__} has no compiled step of its own")
-        if len(st.tasks) != 2:
-            return self._python(f"the task stack has {len(st.tasks)} tasks (the compiled step "
-                                "takes the impedance and the joint-velocity task)")
-        imp, vel = st.tasks
+        if len(st.tasks) < 2:
+            return self._python("the task stack has no joint-velocity task")
+        imp, vel, *postures = st.tasks
+        for i, t in enumerate(st.tasks[1:], 1):
+            if not (type(t) is JointVelocityTask if i == 1 else (
+                    type(t) is PostureTask and t.priority > imp.priority
+                    and np.ndim(t.weight) == 0 and t.q_p is not None)):
+                return self._python(f"the task stack's {t.name} task at priority {t.priority} "
+                                    "(the compiled step takes the impedance, then the "
+                                    "joint-velocity task, then posture tasks below the "
+                                    "impedance)")
         if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
                 and imp.priority < vel.priority and np.ndim(vel.weight) == 0
                 and np.ndim(imp.weight) == 0 and vel.Ts == self.Ts
@@ -486,7 +496,10 @@ class OpSpaceSMPC(Controller):
         c.idx = self.idx.astype(np.int32)
         c.position_only = self._position_only
         c.Rref = np.asarray(self.model.R_ref, dtype=float)
-        c.Q1, c.Q2 = float(imp.weight), float(vel.weight)
+        c.Q1 = float(imp.weight)
+        c.add_velocity_task(float(vel.weight))
+        for p in postures:
+            c.add_posture_task(np.asarray(p.q_p, dtype=float), p.kp, p.kd, float(p.weight))
         c.pA, c.pBv = self.predictor.A, self.predictor.Bv
         c.locked = self.locked.astype(np.int32)
         c.hold = self.hold_idx.astype(np.int32)

@@ -30,9 +30,9 @@ Solve order (each QP goes through one residual check, :meth:`SafeQPSolver.attemp
   (a violated bound held, a wrong-signed one released); an answer is taken only when it is
   a KKT point, hence step 1's optimum (the cost is strictly convex on the equalities' null
   space), and the QP is skipped. Otherwise (dependent or unmet rows, no KKT point in
-  ``ACTIVE_SET_PASSES``) step 1 goes to the QP. Compiled (``opspace._native.step_one``,
-  the same algorithm on Eigen's QR) when :attr:`TaskStack.native`; the Python methods are
-  its reference (``tests/test_native_stack.py``);
+  ``ACTIVE_SET_PASSES``) step 1 goes to the QP. Compiled only (``opspace._native.step_one``
+  on Eigen's QR, src/native/stack_core.hpp); its readable reference is in the tests
+  (``tests/stack_reference.py``);
 * step 2, where step 1 was proved infeasible: the weighted problem, its cost kept as its
   factor ``F = [sqrt(w_t) A_t]`` (never ``F^T F``, whose 1e16 spread of weights rounds the
   light ones away), the constraints as equalities. Goldfarb and Idnani's dual active-set
@@ -50,25 +50,12 @@ Equations: docs/equations.md §8.8.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
-from scipy.linalg import lapack
 
 from ..core import native
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
 
-
-class Line(NamedTuple):
-    """Step 1's bounds along its equalities' line ``v + t z`` (:meth:`TaskStack._line`)."""
-
-    lo: float     # t in [lo, hi] meets every bound of a joint that moves along the line
-    hi: float
-    z_lo: float   # |z| of the moving joints that set lo and hi
-    z_hi: float
-    binding: tuple[int, str] | None  # the bound ending [lo, hi] nearest t = 0, if 0 is outside
-    stuck: bool   # a joint that does not move along the line leaves a bound
 
 class TaskStack:
     """Parameters
@@ -264,17 +251,25 @@ class TaskStack:
         return tuple(out)
 
     def _step_one(self, lower, eq_rows, lb, ub) -> np.ndarray | str | None:
-        """Step 1 in closed form: :meth:`_equality_optimum` on the lower levels' cost
-        :meth:`_lower_cost`, compiled (``opspace._native.step_one``) when :attr:`native` and
-        the extension is there, else these Python methods (the reference)."""
-        if not (self.native and native.enabled()):
-            cost = self._lower_cost(lower) if lower else None
-            return self._equality_optimum(cost, eq_rows, lb, ub)
+        """Step 1 in closed form, compiled (``opspace._native.step_one``,
+        src/native/stack_core.hpp): the minimiser of the lower levels' cost (normalised,
+        :meth:`_lower_cost`; none: the regularisation ``1/2 ||v||^2``) subject to the
+        equalities ``eq_rows`` and the bounds, by the null-space method on a QR of the rows
+        with primal active-set passes on the bounds (a violated bound held, with one degree
+        of freedom left the one that ends the equalities' line nearest the minimiser; a
+        wrong-signed one released), taken only at a KKT point: rows met to :attr:`KKT_TOL`,
+        every bound met, the active bounds' multipliers of the right sign (the cost is
+        strictly convex on the equalities' null space, so that is the unique optimum).
+        :attr:`INFEASIBLE` where, with one degree of freedom left, no point of the line
+        meets the bounds by more than :attr:`INFEASIBLE_MARGIN`; None (the QP decides)
+        where a pass is rank deficient, no KKT point is found in :attr:`ACTIVE_SET_PASSES`
+        changes of the active set, lower levels have no rows, or on the reference path
+        (:attr:`native` off). ``self.active``: the bounds held at the answer, ``((joint,
+        "lower"|"upper"), ...)``. Its readable reference: tests/stack_reference.py."""
+        if not (self.native and native.enabled()) or (
+                lower and not sum(len(b) for _, _, b in lower)):
+            return None
         n = self.n
-        if lower and not sum(len(b) for _, _, b in lower):
-            # lower levels without rows: a zero cost, which the Python form's solve refuses
-            cost = self._lower_cost(lower)
-            return self._equality_optimum(cost, eq_rows, lb, ub)
         A_low, b_low = self._stacked(lower)
         w_low = self._row_weights(lower)
         E, e = self._stacked(eq_rows)
@@ -364,8 +359,8 @@ class TaskStack:
             scale = 1.0
         return H / scale, g / scale
 
-    #: step 1's closed form compiled (``opspace._native.step_one``) when the extension is
-    #: there; False: the Python methods below, the reference (tests/test_native_stack.py)
+    #: the closed forms (compiled: ``opspace._native.step_one``, ``step_two``) when the
+    #: extension is there; False: the QP chain answers every step (the reference path)
     native = True
 
     #: the closed-form equality optimum is accepted with row residuals up to this times
@@ -376,172 +371,13 @@ class TaskStack:
     #: QR solution); beyond that the QP decides
     ACTIVE_SET_PASSES = 4
 
-    #: what :meth:`_equality_optimum` returns for a step 1 proved infeasible
-    INFEASIBLE = "infeasible"
-
-    def _equality_optimum(self, cost, eq_rows, lb, ub) -> np.ndarray | str | None:
-        """Step 1 in closed form: the minimiser of the lower levels' cost ``1/2 v^T H v +
-        g^T v`` (``cost = (H, g)``, None: the regularisation ``1/2 ||v||^2``) subject to the
-        equalities ``E v = e`` and the bounds ``lb <= v <= ub``.
-
-        Each pass solves the equalities plus the bounds held active (``v_i`` = its bound) by
-        the null-space method on a QR factorisation (:meth:`_null_space_solve`); a bound the
-        solution violates becomes active (the worst one; with one degree of freedom left,
-        the bound that ends the equalities' line nearest the solution, :meth:`_line`, which
-        is the optimum's), an active bound whose multiplier has the wrong sign is released;
-        the answer is returned only when it is a KKT point: rows met to :attr:`KKT_TOL`,
-        every bound satisfied, every active bound's multiplier of the right sign. The cost
-        is strictly convex on the null space of ``E`` (the velocity task's identity, or the
-        regularisation), so a KKT point is the unique optimum. None (the QP decides) when a
-        pass is rank deficient or not finite, or no KKT point is found in
-        :attr:`ACTIVE_SET_PASSES` changes of the active set; :attr:`INFEASIBLE` when, with
-        one degree of freedom left, no point of the equalities' line meets the bounds
-        (:meth:`_line_infeasible`). ``self.active``: the bounds held at the answer,
-        ``((joint, "lower"|"upper"), ...)``."""
-        n = self.n
-        E, e = self._stacked(eq_rows)
-        k0 = e.shape[0]
-        if k0 > n or not (np.isfinite(E).all() and np.isfinite(e).all()):
-            return None
-        if lb is not None and not (lb <= ub).all():  # also False for a NaN bound
-            return None
-        H, g = cost if cost is not None else (None, None)
-        active: list[tuple[int, str]] = []
-        for _ in range(self.ACTIVE_SET_PASSES + 1):
-            if active:
-                idx = [i for i, _ in active]
-                S = np.zeros((len(active), n))
-                S[np.arange(len(active)), idx] = 1.0
-                val = np.array([lb[i] if side == "lower" else ub[i] for i, side in active])
-                Ea, ea = np.vstack([E, S]), np.concatenate([e, val])
-            else:
-                Ea, ea = E, e
-            sol = self._null_space_solve(H, g, Ea, ea)
-            if sol is None:
-                return None
-            v, qr, Q = sol
-            if active:
-                v[idx] = val  # on the bound exactly (the rows hold to rounding)
-            if k0:
-                scale = 1.0 + float(np.abs(E).max()) * float(np.abs(v).max())
-                if float(np.abs(E @ v - e).max()) > self.KKT_TOL * scale:
-                    return None
-            if lb is None:
-                self.active = ()
-                return v
-            below, above = lb - v, v - ub
-            worst = int(np.argmax(np.maximum(below, above)))
-            if max(below[worst], above[worst]) > 0.0:  # violated (never an active one)
-                if not active and n - k0 == 1:  # one degree of freedom: the line's interval
-                    line = self._line(v, Q[:, k0], lb, ub)
-                    if self._line_infeasible(v, Q[:, k0], lb, ub, line):
-                        return self.INFEASIBLE
-                    if line.binding is not None:  # the bound that ends it nearest v
-                        active.append(line.binding)
-                        continue
-                active.append((worst, "lower" if below[worst] > 0.0 else "upper"))
-                continue
-            if not active:
-                self.active = ()
-                return v
-            # multipliers of Ea^T nu = -(H v + g): a lower bound's must be <= 0, an upper's >= 0
-            r = -(v if H is None else H @ v + g)
-            k = ea.shape[0]
-            nu, info = lapack.dtrtrs(qr[:k, :k], Q[:, :k].T @ r, lower=0, trans=0)
-            if info != 0 or not np.isfinite(nu).all():
-                return None
-            mu = nu[k0:] * np.array([-1.0 if side == "lower" else 1.0 for _, side in active])
-            tol = 1e-12 * (1.0 + float(np.abs(r).max()))
-            bad = int(np.argmin(mu))
-            if mu[bad] >= -tol:
-                self.active = tuple(active)
-                return v
-            active.pop(bad)
-        return None
-
     #: step 1 is declared infeasible only when every point of its equalities' line leaves a
     #: bound by more than this times ``1 + max|v|`` (far beyond the QP's own tolerances, so
     #: the exact QP this skips would have failed too)
     INFEASIBLE_MARGIN = 1e-6
 
-    def _line(self, v, z, lb, ub) -> Line:
-        """The bounds along the line ``v + t z`` the equalities leave (one degree of freedom;
-        ``z`` the unit null-space direction, ``v`` the cost's minimiser on it): a
-        :class:`Line`, ``t`` in ``[lo, hi]`` meeting every bound of a joint
-        that moves along it (``z_lo``, ``z_hi`` the moving joints' ``|z|`` that set ``lo`` and
-        ``hi``); ``binding`` the bound ``(joint, "lower"|"upper")`` at the end of the interval
-        nearest ``t = 0`` where ``0`` is outside it and ``lo <= hi`` (the cost along the line
-        is ``c t^2``: the constrained optimum holds that bound), else None; ``stuck``: a joint
-        that does not move along the line leaves a bound by more than the margin."""
-        margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
-        lo, hi, z_lo, z_hi = -np.inf, np.inf, 1.0, 1.0
-        b_lo = b_hi = None
-        stuck = False
-        for i in range(self.n):
-            zi = float(z[i])
-            if abs(zi) <= 1e-12:  # this joint does not move along the line
-                stuck = stuck or lb[i] - v[i] > margin or v[i] - ub[i] > margin
-                continue
-            a, b = (lb[i] - v[i]) / zi, (ub[i] - v[i]) / zi
-            side_a, side_b = "lower", "upper"
-            if zi < 0:
-                a, b, side_a, side_b = b, a, side_b, side_a
-            if a > lo:
-                lo, z_lo, b_lo = a, abs(zi), (i, side_a)
-            if b < hi:
-                hi, z_hi, b_hi = b, abs(zi), (i, side_b)
-        binding = None
-        if not stuck and lo <= hi:
-            binding = b_lo if lo > 0.0 else b_hi if hi < 0.0 else None
-        return Line(lo, hi, z_lo, z_hi, binding, stuck)
-
-    def _line_infeasible(self, v, z, lb, ub, line=None) -> bool:
-        """Whether no point ``v + t z`` of the line the equalities leave (one degree of
-        freedom; ``z`` the unit null-space direction) meets the bounds: the smallest, over
-        ``t``, of the largest bound violation exceeds :attr:`INFEASIBLE_MARGIN` (a
-        certificate: the two binding bounds alone already force it). ``line``: its
-        :meth:`_line`, if computed."""
-        margin = self.INFEASIBLE_MARGIN * (1.0 + float(np.abs(v).max()))
-        L = self._line(v, z, lb, ub) if line is None else line
-        # below lo bound i_lo is violated by (lo - t)|z_lo|, above hi i_hi by (t - hi)|z_hi|:
-        # the best t balances the two
-        return L.stuck or (L.lo > L.hi
-                           and (L.lo - L.hi) * L.z_lo * L.z_hi / (L.z_lo + L.z_hi) > margin)
-
-    def _null_space_solve(self, H, g, E, e):
-        """``(v, qr, Q)``: the minimiser of ``1/2 v^T H v + g^T v`` (H None: ``1/2 ||v||^2``)
-        subject to ``E v = e`` by the null-space method on ``E^T = [Q1 Q2] [R; 0]``: ``v =
-        Q1 R^-T e + Q2 w`` with ``(Q2^T H Q2) w = -Q2^T (H v_p + g)`` (accurate to ``eps
-        cond(E)`` on the rows, where the KKT system's LU loses ``cond(E)^2``); ``qr`` is
-        LAPACK's Householder form of ``E^T`` (R in its upper triangle), ``Q`` the complete
-        orthogonal factor (n, n). None when ``E`` has no rows or more rows than columns, is
-        rank deficient (``|R_ii| <= 1e-12 max|R_ii|``) or ``v`` is not finite."""
-        n, k = self.n, e.shape[0]
-        if k == 0 or k > n:
-            return None
-        # LAPACK directly (numpy.linalg's wrappers cost ~10x the 7 x 6 factorisation)
-        qr, tau, _, info = lapack.dgeqrf(E.T)  # E^T = Q R, Householder form (n, k)
-        d = np.abs(np.diag(qr[:k, :k]))
-        if info != 0 or d.min() <= 1e-12 * d.max():
-            return None
-        y, info = lapack.dtrtrs(qr[:k, :k], e, lower=0, trans=1)  # R^T y = e
-        full = np.zeros((n, n))
-        full[:, :k] = qr
-        Q, _, info2 = lapack.dorgqr(full, tau)  # the complete Q (n, n)
-        if info != 0 or info2 != 0:
-            return None
-        vp = Q[:, :k] @ y
-        if k < n and H is not None:
-            Q2 = Q[:, k:]
-            _, _, w, info = lapack.dgesv(Q2.T @ H @ Q2, -(Q2.T @ (H @ vp + g)))
-            if info != 0:
-                return None
-            v = vp + Q2 @ w
-        else:  # no freedom left, or the regularisation 1/2 ||v||^2: v_p is the minimiser
-            v = vp
-        if not np.isfinite(v).all():
-            return None
-        return v, qr, Q
+    #: what :meth:`_step_one` returns for a step 1 proved infeasible
+    INFEASIBLE = "infeasible"
 
     def _step_two(self, task_rows, cons, lb, ub) -> np.ndarray | None:
         """Step 2 in closed form, where step 1 was proved infeasible: the weighted problem

@@ -733,8 +733,8 @@ def showcase() -> Claim:
             "above 10 Hz " + " / ".join(_g(f[f"hf_{j}"]) for j in WRIST) + " (target 0.10), "
             + ("verdict ok" if f["ok"] else "verdict " + m["verdict"]["verdict"])
             + "; the wrist's share moves with round-off: the Python reference path (every "
-            "compiled part off, its torques equal to the compiled step's to 1e-10 on the "
-            "same state, to daqp's 1e-8 where step 2 answers) parts from this run at t = "
+            "compiled part off, the task stack answered by daqp's QP chain, equal to the "
+            "compiled closed forms to 1e-8 on the same state) parts from this run at t = "
             f"{_g(f['parting_s'])} s and gives held angles "
             + " / ".join(_g(f[f"held_{k}_python"]) for k in range(len(held)))
             + " rad, wrist shares " + " / ".join(_g(f[f"hf_{j}_python"]) for j in WRIST))
