@@ -92,7 +92,7 @@ def _compare(ctrl, log, log_failed):
             tau_ref = type(ref).step(ref, meas)
         # the reference really is the Python step: no compiled step, no core built
         assert getattr(ref, "compiled_steps", 0) == compiled_before
-        assert getattr(ref, "_core", None) is None
+        assert getattr(getattr(ref, "_kernel", None), "core", None) is None
         assert getattr(getattr(ref, "channel", None), "_core", None) is None
         scale = max(1.0, float(np.abs(tau_ref).max()))
         err = float(np.abs(np.asarray(tau) - tau_ref).max()) / scale
@@ -218,7 +218,7 @@ def test_a_replaced_part_is_followed_by_the_compiled_step():
         compiled_before = ref.compiled_steps
         with native.reference_path():
             tau_ref = type(ref).step(ref, meas)
-        assert ref.compiled_steps == compiled_before and ref._core is None
+        assert ref.compiled_steps == compiled_before and ref._kernel.core is None
         log.append(float(np.abs(tau - tau_ref).max()) / max(1.0, float(np.abs(tau_ref).max())))
         return tau
 
@@ -244,7 +244,7 @@ def test_the_reference_path_is_scoped_to_its_block_and_context():
         worker.join()
         simulate(plant, ctrl, 0.01)
     assert in_thread == [True]
-    assert ctrl.compiled_steps == 0 and ctrl._core is None
+    assert ctrl.compiled_steps == 0 and ctrl._kernel.core is None
     assert native.enabled()
     with pytest.raises(RuntimeError), native.reference_path():
         raise RuntimeError

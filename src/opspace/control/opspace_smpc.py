@@ -59,17 +59,14 @@ from .impedance_schedule import ImpedanceSchedule
 from .joint_limits import JointLimits
 from .predictor import ChainPredictor
 from .qp import get_solver
+from .smpc_kernel import NULL_SPACE_SURFACES, SMPCKernel
 from .stack import TaskStack
 from .switching import SwitchingFunction
 from .target_limiter import TargetLimiter
 from .tasks import EqualityConstraint, ImpedanceTask, JointVelocityTask, StepState, Task
-from .tasks.posture import PostureTask
 
 if TYPE_CHECKING:
     from .filtered_channel import FilteredTorqueChannel
-
-NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
-
 
 
 class CompiledStepState(NamedTuple):
@@ -240,7 +237,7 @@ class OpSpaceSMPC(Controller):
             self.limiter = TargetLimiter(target_v_max, target_a_max, m, self._angle_rows)
         #: the controller's gains or target change during a run (the generalized surface)
         self.configured_varying = bool(schedule) or self.limiter is not None
-        self._core = self._core_key = None  # the compiled step (_step_core)
+        self._kernel = SMPCKernel(OpSpaceSMPC)  # the compiled step's core (_step_core)
         #: steps answered by the compiled step (since construction)
         self.compiled_steps = 0
         self._zero_n, self._zero3 = np.zeros(self.n), np.zeros(3)
@@ -378,157 +375,15 @@ class OpSpaceSMPC(Controller):
         return self._step_python(meas, dt)
 
     def _step_core(self):
-        """The compiled step of this controller, or None where it does not apply: it takes
-        this class's order-2 law with constant gains and target, the impedance and
-        joint-velocity tasks with any posture tasks below the impedance, locked joints and
-        the orientation hold, joint-limit
-        bounds, the lexicographic closed-form step 1 (and step 2 where step 1 is proved
-        infeasible), the six switching functions, and the
-        torque by inverse dynamics (with friction at the predicted velocity) or the filtered
-        channel's compiled step; with every compiled part it uses switched on."""
-        st = self.stack
-        if not (st.closed_form and st.native and st.lexicographic and native.enabled()):
-            return self._python("the task stack's closed forms are off (or the reference "
-                                "path is on)")
-        if self.limits is not None and not self.limits.native:
-            return self._python("the joint limits' compiled bounds are off")
-        ch = self.channel
-        ch_core = None
-        if ch is not None:
-            ch_core = ch._native_core() if ch.native else None
-            if ch_core is None:
-                return self._python("the filtered channel has no compiled step here")
-        twin = self.model._native_twin()
-        if twin is None:
-            return self._python("the model's compiled kinematics are off or its joints are "
-                                "not 1-DOF")
-        key = self._core_signature(twin, ch_core)
-        if key != self._core_key:  # first use, or a part the core copied has changed
-            self._python_reason = None
-            self._core, self._core_key = self._build_core(twin, ch_core), key
-        return self._core if self._core is not None else self._python(self._python_reason)
-
-    def _python(self, reason: str | None):
-        """Record why this controller's step is the Python one (:meth:`compiled_reason`);
-        returns None."""
-        self._python_reason = reason
-        return None
+        """The compiled core for this step (:class:`~opspace.control.smpc_kernel.SMPCKernel`
+        decides and builds it), or None: the Python step."""
+        return self._kernel.core_for(self)
 
     def compiled_reason(self) -> str | None:
         """Why the last step (or run of periods) was not the compiled one, in a few words;
         None where it was (a step the stack hands to the QP is counted, not named, by the
         simulation: ``meta["fused_handbacks"]``)."""
-        return getattr(self, "_python_reason", None)
-
-    def _core_signature(self, twin, ch_core) -> tuple:
-        """What :meth:`_build_core` copies, compared at every step: the compiled core is
-        rebuilt when any of it is replaced (another switching function or gain array, null
-        space surface, friction compensation, R_ref, limits, task or constraint, a changed
-        n_scale ...), so the compiled step follows the controller as the Python step does.
-        Arrays are compared by identity: change the switching function's gains, R_ref or the
-        limits by assigning new arrays, not in place (the gains, target and impedance the
-        step reads, ``M, D, K, x_d``, are passed at every step and may change in place)."""
-        sw, st = self.switching, self.stack
-        return (id(twin), id(ch_core), id(sw), id(getattr(sw, "K", None)),
-                id(getattr(sw, "delta", None)), id(getattr(sw, "k1", None)),
-                id(getattr(sw, "k2", None)), id(getattr(sw, "w", None)),
-                getattr(sw, "Ts", None), self.null_space, self.ismc, self.use_wrench,
-                id(self.friction_compensation), self.model.n_scale, id(self.model.R_ref),
-                id(self.limits), self.l1, self.l2, id(self.idx), id(self.locked),
-                id(self.hold_idx), self.d, *map(id, st.constraints), *map(id, st.tasks),
-                *(t.weight for t in st.tasks), *(getattr(t, "Ts", None) for t in st.tasks),
-                *((id(t.q_p), t.kp, t.kd) for t in st.tasks if type(t) is PostureTask))
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_core"] = state["_core_key"] = None  # compiled objects do not pickle
-        return state
-
-    def _build_core(self, twin, ch_core):
-        """A ``_native.SMPCCore`` for this controller's structure, or None if it has a part
-        the compiled step does not take (then every step is the Python one)."""
-        n, st = self.n, self.stack
-        if type(self) is not OpSpaceSMPC:
-            return self._python(f"{type(self).__name__} has no compiled step of its own")
-        if len(st.tasks) < 2:
-            return self._python("the task stack has no joint-velocity task")
-        imp, vel, *postures = st.tasks
-        for i, t in enumerate(st.tasks[1:], 1):
-            if not (type(t) is JointVelocityTask if i == 1 else (
-                    type(t) is PostureTask and t.priority > imp.priority
-                    and np.ndim(t.weight) == 0 and t.q_p is not None)):
-                return self._python(f"the task stack's {t.name} task at priority {t.priority} "
-                                    "(the compiled step takes the impedance, then the "
-                                    "joint-velocity task, then posture tasks below the "
-                                    "impedance)")
-        if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
-                and imp.priority < vel.priority and np.ndim(vel.weight) == 0
-                and np.ndim(imp.weight) == 0 and vel.Ts == self.Ts
-                and imp.M is self.M and imp.D is self.D and imp.K is self.K):
-            return self._python("the stack's tasks are not this controller's impedance and "
-                                "joint-velocity task")
-        if tuple(st.constraints) != self._own_constraints:  # the Python step composes them
-            return self._python("the stack has constraints of its own")
-        for c in st.constraints:  # (its own LockedJoints, OrientationHold: changed since?)
-            mine = c.joints if type(c) is LockedJoints else c.angles
-            if not np.array_equal(mine, self.locked if type(c) is LockedJoints else self.hold_idx):
-                return self._python("a constraint's joints or angles were changed")
-        if not (np.all((self.idx >= 0) & (self.idx < 6)) and np.all(self.locked >= 0)
-                and np.all(self.locked < n) and np.all(self.hold_idx >= 0)
-                and np.all(self.hold_idx < 3)):
-            return self._python("a negative task, locked-joint or held-angle index")
-        if any((c.l1, c.l2) != (self.l1, self.l2) for c in st.constraints):
-            return self._python("a constraint's gains differ from the controller's")
-        if any(c.priority != imp.priority for c in st.constraints if type(c) is OrientationHold):
-            return self._python("the orientation hold is not at the impedance's priority")
-        if len(st.bounds) > 1 or (st.bounds and st.bounds[0].limits is not self.limits):
-            return self._python("the stack has bounds of its own")
-        sw = self.switching
-        if sw.code is None:
-            return self._python(f"the switching function {type(sw).__name__} is the user's "
-                                "(Python)")
-        fc = self.friction_compensation
-        if ch_core is None and fc is not None and (fc.velocity != "model" or fc.params is None):
-            return self._python("friction compensation other than the model's at the "
-                                "predicted velocity")
-        c = native._native.SMPCCore(twin)
-        c.m, c.d, c.Ts = self.m, self.d, self.Ts
-        c.idx = self.idx.astype(np.int32)
-        c.position_only = self._position_only
-        c.Rref = np.asarray(self.model.R_ref, dtype=float)
-        c.Q1 = float(imp.weight)
-        c.add_velocity_task(float(vel.weight))
-        for p in postures:
-            c.add_posture_task(np.asarray(p.q_p, dtype=float), p.kp, p.kd, float(p.weight))
-        c.pA, c.pBv = self.predictor.A, self.predictor.Bv
-        c.locked = self.locked.astype(np.int32)
-        c.hold = self.hold_idx.astype(np.int32)
-        c.l1, c.l2 = self.l1, self.l2
-        if self.limits is not None:
-            lim = self.limits
-            c.has_limits = True
-            c.q_min, c.q_max, c.qd_max = lim.q_min, lim.q_max, lim.qd_max
-            c.qdd_max, c.lim_Ts = lim.qdd_max, lim.Ts
-        c.passes, c.kkt_tol = st.ACTIVE_SET_PASSES, st.KKT_TOL
-        c.infeasible_margin = st.INFEASIBLE_MARGIN
-        c.null_space = NULL_SPACE_SURFACES.index(self.null_space)
-        c.ismc, c.use_wrench = self.ismc, self.use_wrench
-        g = sw.gains(n)
-        c.switching, c.sta_delta, c.sta_Ts = sw.code, g.sta_delta, g.Ts
-        c.sw_K, c.sw_delta, c.sw_k1, c.sw_k2 = (np.array(a) for a in (g.K, g.delta, g.k1, g.k2))
-        c.n_scale = float(self.model.n_scale)
-        if ch_core is not None:
-            c.set_channel(ch_core)
-        elif fc is not None:
-            c.friction_comp, c.fc = True, native.friction(fc._model)
-        return c
-
-    def _gains_compiled(self) -> bool:
-        """The target and gains are what the compiled step reads: (m,) float arrays (else
-        the Python step broadcasts them)."""
-        m = self.m
-        return all(type(a) is np.ndarray and a.shape == (m,) and a.dtype == np.float64
-                   for a in (self.x_d, self.M, self.D, self.K))
+        return self._kernel.reason
 
     def _compiled_state(self) -> CompiledStepState:
         """The compiled step's arguments besides the measurement and the gains; the arrays
@@ -556,7 +411,7 @@ class OpSpaceSMPC(Controller):
         """One step by the compiled core; None (nothing changed) where it hands the step
         back (step 1 or step 2 needs the QP, or ``J J^T`` is singular)."""
         n, m = self.n, self.m
-        if not self._gains_compiled():
+        if not SMPCKernel.gains_compiled(self):
             return None
         state = self._compiled_state()
         st, h = self.stack, meas.h
@@ -607,17 +462,7 @@ class OpSpaceSMPC(Controller):
         the compiled one: ``(run, commit)``, ``run`` calling ``_native.run_periods`` with the
         loop's common arguments (:meth:`opspace.sim.fused.FusedPeriods.run`), ``commit``
         leaving this controller as its compiled steps would."""
-        if type(self) is not OpSpaceSMPC:
-            return self._python(f"{type(self).__name__} has no compiled period of its own")
-        if not self.native_step:
-            return self._python("the compiled step is off (native_step)")
-        if self._varying or not self._gains_compiled() \
-                or tuple(self.signal_shapes()) != self.FUSED_SIGNALS:
-            return self._python("its gains or target vary during the run (a schedule, a "
-                                "target limiter or a step-API change)")
-        if self.Ts != Ts:
-            return self._python(f"its period {self.Ts:g} s is not the plant's {Ts:g} s")
-        if self._t_last is None:
+        if self._kernel.refuses_periods(self, Ts) or self._t_last is None:
             return None
         core = self._step_core()
         if core is None:
