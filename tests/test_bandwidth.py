@@ -1,4 +1,4 @@
-"""The torque-filter bandwidth sweep (issue 9, item 9): where each controller loses the
+"""The torque-filter bandwidth sweep: where each controller loses the
 impedance. The bounds are :data:`opspace.studies.bandwidth.RMS_LOST`'s (a quarter of the 0.22 m
 motion the impedance prescribes, see there)."""
 

@@ -1,4 +1,4 @@
-"""Contact on the MuJoCo engine (issue 11, item 3): the contact wrench against MuJoCo's own
+"""Contact on the MuJoCo engine: the contact wrench against MuJoCo's own
 generalised constraint force, the box geometry against closed forms, the scenario rules,
 the wall press against ``K * depth``, the collision detector's time, and (slow) the
 wiping's friction against Coulomb's law."""

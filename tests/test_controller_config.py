@@ -1,4 +1,4 @@
-"""Controller configurations as typed, validated objects (issue 8, item 2).
+"""Controller configurations as typed, validated objects.
 
 Like python-control's keyword-argument test, every keyword of every controller type is
 enumerated from the configuration classes themselves (:data:`opspace.control.config.CONFIGS`,

@@ -109,7 +109,7 @@ def test_bad_friction_settings_are_one_line_errors(name, overrides, field):
 def test_the_planned_velocity_compensation_does_not_chatter_where_the_predicted_one_does():
     """fig4_14_smpc_friction (C10: 0.9 N, delay 2, friction with its 5 % model error): the
     wrist joints 5 and 7 chatter bang-bang under the compensation at the predicted velocity
-    (issue 13: 75-78 % of their torque power above 10 Hz over 3 s); evaluated at the planned
+    (measured: 75-78 % of their torque power above 10 Hz over 3 s); evaluated at the planned
     velocity the compensation is a feed-forward. Bound: the wrist's share at least halved (the
     chatter is the compensation's own: without its feedback it must largely go), the run ok
     and its tracking no worse (measured over 3 s: 0.78 -> 0.12, 33 -> 20 mm)."""

@@ -82,7 +82,7 @@ def uncertain_x():
 def test_the_identified_stiffness_and_damping_are_the_ones_asked(uncertain_x):
     (f,) = uncertain_x.fits
     assert f.asked == {"K": 200.0, "D": 40.0, "M": 1.0}
-    # within 5 %: issue 11's bound for "the impedance is shaped"; M, the least excited,
+    # within 5 %: the bound for "the impedance is shaped"; M, the least excited,
     # is checked on the exact model below
     assert abs(f.relative_error["K"]) <= 0.05
     assert abs(f.relative_error["D"]) <= 0.05
@@ -99,7 +99,7 @@ def test_with_an_exact_model_the_mass_is_the_one_asked_too():
     ident = identify("impedance_wrench", ["model.n_scale=1.0"], axes=["z"],
                      amplitude=[4.0])
     (f,) = ident.fits
-    # issue 11's 5 % on every coefficient, with the controller's model exact
+    # the required 5 % on every coefficient, with the controller's model exact
     assert max(abs(v) for v in f.relative_error.values()) <= 0.05
 
 
@@ -107,7 +107,7 @@ def test_the_metric_fits_the_runs_own_wrench(uncertain_x):
     m = compute_metrics(uncertain_x.result)["identified_impedance"]
     (a,) = m["axes"]  # only x had a force
     assert a["axis"] == "x" and a["asked"]["K"] == 200.0
-    # over the whole run (the arm at rest at its target before the pulse): issue 11's 5 %
+    # over the whole run (the arm at rest at its target before the pulse): the required 5 %
     assert abs(a["relative_error"]["K"]) <= 0.05
     assert abs(a["target_m"] - uncertain_x.fits[0].target) < 1e-12
 
@@ -164,7 +164,7 @@ def test_a_bad_option_value_is_a_usage_error():
 @pytest.mark.slow
 def test_on_the_mujoco_plant_the_pulses_act_and_the_stiffness_is_the_one_asked():
     # the other engine reads plant.wrench through xfrc_applied: the pulse must move the arm
-    # (half its K^-1 h at least) and the stiffness must be the asked one to issue 11's 5 %
+    # (half its K^-1 h at least) and the stiffness must be the asked one to the required 5 %
     ident = identify("impedance_wrench", ["plant.engine='mujoco'"], axes=["x"], hold=0.4)
     (f,) = ident.fits
     x = ident.x[:, 0]

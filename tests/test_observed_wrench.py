@@ -41,7 +41,7 @@ def test_the_scenario_builds_the_observer_and_the_sensor_gives_no_wrench():
 ])
 def test_with_an_exact_model_the_observer_reveals_the_stiffness_asked(channel):
     res, _ = run_scenario("impedance_wrench", [*OBSERVER, "model.n_scale=1.0", *channel])
-    # within 5 % on every axis: issue 11's bound for the impedance shaped with the
+    # within 5 % on every axis: the bound for the impedance shaped with the
     # estimated wrench (measured 1e-4)
     assert np.abs(stiffness_ratio(res) - 1.0).max() <= 0.05
     h_est = res.signals["h_est"]

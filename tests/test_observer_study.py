@@ -1,4 +1,4 @@
-"""The impedance shaped with the observer's wrench (issue 11, item 2), against independent
+"""The impedance shaped with the observer's wrench, against independent
 references: the phantom-force closed form (:func:`opspace.studies.observer_study.phantom_stiffness`)
 against the momentum observer's own residual at rest; the stiffness a force step reveals on
 the default controller against the ideal impedance model's response to the same step."""
@@ -124,7 +124,7 @@ def test_with_an_exact_model_the_observer_follows_the_ideal_step_response_on_the
     t, dx, dx_ideal = np.asarray(run.t), np.asarray(run.dx), np.asarray(run.dx_ideal)
     after = t > 0.0
     assert after.sum() >= 40  # the second after the step is there (20 ms apart)
-    # issue 11's 5 %, of each axis's steady displacement h / K (measured 1.6 %: the
+    # the required 5 %, of each axis's steady displacement h / K (measured 1.6 %: the
     # observer's 20 ms lag; the exact sensor 0.4 %)
     h_over_k = np.abs(np.asarray(STEP) / 8.0)
     assert np.all(np.abs(dx[after] - dx_ideal[after]).max(axis=0) <= 0.05 * h_over_k)
@@ -135,14 +135,14 @@ def test_with_an_exact_model_the_observer_reveals_the_stiffness_asked_on_the_def
     # held torque as it is
     run = step_run("exact", "observer")
     assert run.verdict == "ok"
-    # issue 11's bound: the revealed stiffness within 5 % of the one asked, per axis,
+    # the required bound: the revealed stiffness within 5 % of the one asked, per axis,
     # against the ideal impedance's response to the same step at the same time
     assert np.abs(np.asarray(run.k_ratio) - 1.0).max() <= 0.05
 
 
 @pytest.mark.slow
 def test_with_the_default_model_error_the_observer_loses_the_soft_impedance():
-    # partly: issue 11's 5 % does not hold with N_hat = 0.9 N on K = 8 N/m. The claim this
+    # partly: the required 5 % does not hold with N_hat = 0.9 N on K = 8 N/m. The claim this
     # project makes instead is the closed form's: K + K_ph has a negative eigenvalue at the
     # study pose (test above), so the hand runs away under the phantom force. Asserted: the
     # run is not "ok" and the hand has left the impedance's ideal response by more than the

@@ -344,7 +344,7 @@ def test_forced_non_convergence_is_noticed_and_handled(max_iter, formulation):
 
 
 def test_proxsuite_accepts_exact_answers_of_large_costs():
-    """Regression (issue 7): H = I, |g| ~ 1e4, bounds inactive, so x = -g. The duality gap's terms
+    """Regression: H = I, |g| ~ 1e4, bounds inactive, so x = -g. The duality gap's terms
     are ~|g|^2 ~ 1e9 and its rounding ~1e-7 > 1e-9: with only an absolute gap tolerance ProxQP
     ran to its iteration limit on an exact answer for 5 of these 40 seeds, which ones depending
     on the BLAS kernels. The stopping test must accept an answer exact to rounding (dual residual

@@ -1,4 +1,4 @@
-"""Extra tasks composed by name from a scenario (issue 8): ``controller.tasks = [{type =
+"""Extra tasks composed by name from a scenario: ``controller.tasks = [{type =
 "posture", ...}]`` of an opspace_smpc controller, validated like any scenario field and built
 into the QP's task stack (:data:`opspace.control.tasks.TASKS`)."""
 

@@ -1,4 +1,4 @@
-"""The controller step contract outside the simulator (issue 8, item 3).
+"""The controller step contract outside the simulator.
 
 ``controller.reset(meas)`` then ``controller.step(meas) -> tau`` with time-stamped
 :class:`opspace.core.measurement.Measurement` s: a step before any reset and a time stamp that does

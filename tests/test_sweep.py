@@ -1,4 +1,4 @@
-"""`opspace sweep`: reproducible, resumable Monte-Carlo studies on Dask (issue 13, 1-2)."""
+"""`opspace sweep`: reproducible, resumable Monte-Carlo studies on Dask."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Truth and belief are built apart (issue 8, item 5).
+"""Truth and belief are built apart.
 
 The plant's model (the truth) and the controller's (the belief) come from the same robot
 description, and neither holds an array, a Pinocchio model or a Pinocchio data object of the

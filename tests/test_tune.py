@@ -1,4 +1,4 @@
-"""`opspace tune`: Optuna gain tuning over a common Monte-Carlo set (issue 13, item 3)."""
+"""`opspace tune`: Optuna gain tuning over a common Monte-Carlo set."""
 
 from __future__ import annotations
 

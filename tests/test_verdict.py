@@ -1,5 +1,5 @@
 """The run verdict (opspace.sim.verdict): each verdict from what happened, the most severe wins,
-the lost-control command of issue 7 is not `ok`, the default scenario is."""
+the lost-control command is not `ok`, the default scenario is."""
 
 import numpy as np
 import pytest
