@@ -1,7 +1,6 @@
 """Joint limits as acceleration bounds: each bound's closed form and its promise."""
 
 import numpy as np
-from conftest import joint_limit_states
 
 from opspace.control.joint_limits import JointLimits
 
@@ -53,16 +52,3 @@ def test_braking_with_the_bounds_never_crosses_the_limit():
 def test_beyond_rescue_brakes_at_maximum():
     lb, ub = _lim().bounds(np.array([0.99]), np.array([1.9]))
     np.testing.assert_allclose([lb[0], ub[0]], [-10.0, -10.0])
-
-
-def test_float_path_is_bit_for_bit_the_array_expressions(yumi):
-    """bounds() on one state (the per-joint float path) equals bounds_array() exactly,
-    signs of zero included: random states inside and up to 0.2 rad beyond the limits, at
-    the limits to 1e-12, speeds over three decades, nan and +-inf in q or qd."""
-    L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
-    L.native = False  # the Python float path (the compiled one: tests/test_native_stack.py)
-    with np.errstate(invalid="ignore"):
-        for q, qd in joint_limit_states(L, yumi.q_min, yumi.q_max):
-            for fast, ref in zip(L.bounds(q, qd), L.bounds_array(q, qd), strict=True):
-                np.testing.assert_array_equal(fast, ref)
-                np.testing.assert_array_equal(np.signbit(fast), np.signbit(ref))

@@ -1,6 +1,6 @@
 """The task stack's compiled closed forms (``opspace._native.step_one``,
 ``joint_limit_bounds``) against their readable references (tests/stack_reference.py's
-step 1, ``JointLimits.bounds``' float path). Scenario states are covered by
+step 1, ``JointLimits.bounds_array``). Scenario states are covered by
 ``tests/test_step_reference.py`` (the compiled step 1 against SciPy's SVD solution) and
 ``tests/test_native_step.py`` (the whole step)."""
 
@@ -127,10 +127,11 @@ def test_lower_cost_matches_the_python_method():
         np.testing.assert_allclose(gn, g, rtol=0, atol=1e-14 * max(1.0, np.abs(g).max()))
 
 
-def test_compiled_joint_limit_bounds_are_bit_for_bit_the_float_path(yumi):
-    """The same IEEE operations in the same order, compiled without FMA contraction: equal
-    to the last bit (signs of zero included) on the states of test_joint_limits' float-path
-    test, NaN and infinities included."""
+def test_compiled_joint_limit_bounds_are_bit_for_bit_the_array_expressions(yumi):
+    """The same IEEE operations in the same order as ``bounds_array``, compiled without FMA
+    contraction: equal to the last bit (signs of zero included) on random states inside and
+    up to 0.2 rad beyond the limits, at the limits to 1e-12, speeds over three decades, NaN
+    and infinities in q or qd (``conftest.joint_limit_states``)."""
     L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
     ref = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
     ref.native = False

@@ -94,8 +94,9 @@ void bind_stack(nb::module_ &m) {
         nb::arg("passes"), nb::arg("kkt_tol"), nb::arg("infeasible_margin"), nb::arg("v_out"),
         nb::arg("active_out"),
         "TaskStack._step_two: the weighted problem min 1/2 ||F v - f||^2, E v = e, bounds, "
-        "by _equality_optimum on its factor: (status 0 QP / 1 solved / 2 infeasible, number "
-        "of active bounds); E may have no rows; empty lb, ub: no bounds.");
+        "by the dual active-set method, then solved on its active set from F's rows "
+        "(StackCore::weighted_optimum): (status 0 QP / 1 solved, number of active bounds); E "
+        "may have no rows; empty lb, ub: no bounds.");
   m.def("lower_cost", [](const SMat &A, const SVec &b, const SVec &w) {
           SMat H;
           SVec g;

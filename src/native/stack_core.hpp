@@ -1,9 +1,10 @@
-// The task stack's closed forms, compiled (opspace.control.stack.TaskStack): step 1's
-// equality-constrained least squares under bounds by the null-space method with its primal
-// active-set passes (TaskStack._equality_optimum, _null_space_solve, _line_infeasible), the
-// lower levels' normalised cost (TaskStack._lower_cost) and the joint limits' acceleration
-// bounds (JointLimits.bounds, its float path, in its operation order). The Python methods are
-// the reference (tests/test_native_stack.py). Eigen only: no Pinocchio here.
+// The task stack's closed forms (opspace.control.stack.TaskStack._step_one, _step_two): step
+// 1's equality-constrained least squares under bounds by the null-space method with its
+// primal active-set passes (its readable reference: tests/stack_reference.py), step 2's
+// weighted problem by the dual active-set method (dual_active_set.hpp) and the null-space
+// method on its factor, the lower levels' normalised cost (TaskStack._lower_cost) and the
+// joint limits' acceleration bounds (JointLimits.bounds_array's operations, in their
+// order). Eigen only: no Pinocchio here.
 #pragma once
 
 #include <Eigen/Dense>
@@ -21,7 +22,7 @@ namespace opspace_native {
 using SVec = Eigen::VectorXd;
 using SMat = Eigen::MatrixXd;
 
-/// Step 1's outcome, as TaskStack._equality_optimum returns it.
+/// Step 1's outcome, as TaskStack._step_one returns it (an array, None, INFEASIBLE).
 enum StepOneStatus { STEP1_QP = 0, STEP1_SOLVED = 1, STEP1_INFEASIBLE = 2 };
 
 struct StackCore {
@@ -267,7 +268,7 @@ struct StackCore {
   }
 };
 
-// -- JointLimits.bounds' float path, in its operation order ------------------------------------
+// -- JointLimits.bounds_array's operations, in their order -------------------------------------
 inline double np_max(double a, double b) { return (a > b || a != a) ? a : b; }
 inline double np_min(double a, double b) { return (a < b || a != a) ? a : b; }
 

@@ -45,8 +45,6 @@ Equations: docs/equations.md §8.7.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..core import native
@@ -61,7 +59,8 @@ class JointLimits:
     #: the default ``qddd_max`` [rad/s^3] is ``qdd_max`` divided by this [s]
     JERK_RAMP_TIME = 0.02
 
-    #: :meth:`bounds` compiled when the extension is there (False: its Python float path)
+    #: :meth:`bounds` compiled when the extension is there (False: :meth:`bounds_array`, the
+    #: reference)
     native = True
 
     def __init__(self, q_min, q_max, qd_max, qdd_max, Ts: float, margin: float = 0.0,
@@ -73,9 +72,6 @@ class JointLimits:
                                        self.q_min.shape).copy()
         self.Ts = float(Ts)
         self._A2 = np.concatenate((self.qdd_max, self.qdd_max))
-        # per joint (q_min, q_max, qd_max, qdd_max) as floats, for bounds()' float path
-        self._rows = list(zip(self.q_min.tolist(), self.q_max.tolist(), self.qd_max.tolist(),
-                              self.qdd_max.tolist(), strict=True))
         self.qddd_max = (self.qdd_max / self.JERK_RAMP_TIME if qddd_max is None else
                          np.broadcast_to(np.asarray(qddd_max, dtype=float),
                                          self.q_min.shape).copy())
@@ -102,42 +98,24 @@ class JointLimits:
         return lb, ub, lb_pos, ub_pos
 
     def bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdd, each (n,).
-
-        One state (float (n,) arrays) takes a per-joint float path with the same IEEE
-        operations in the same order as the array expressions of :meth:`bounds_array` (the
-        reference: any other input; bit for bit the same, ``tests/test_joint_limits.py``),
-        about a quarter of their cost on 7 joints (numpy's ~1 us per call is most of it);
-        compiled (``opspace._native.joint_limit_bounds``, the same operations, no FMA
-        contraction) when :attr:`native` and the extension is there."""
+        """(lb, ub) on qdd, each (n,). One state (float (n,) arrays) is compiled
+        (``opspace._native.joint_limit_bounds``: the IEEE operations of :meth:`bounds_array`
+        in their order, compiled without FMA contraction, so bit for bit the same,
+        ``tests/test_native_stack.py``) when :attr:`native` and the extension is there; any
+        other input, or the reference path, takes :meth:`bounds_array`."""
         n = self.q_min.shape[0]
-        if not (type(q) is np.ndarray and type(qd) is np.ndarray and q.shape == (n,)
-                and qd.shape == (n,) and q.dtype == np.float64 and qd.dtype == np.float64):
-            return self.bounds_array(q, qd)
-        if self.native and native.enabled():
+        if (self.native and native.enabled() and type(q) is np.ndarray
+                and type(qd) is np.ndarray and q.shape == (n,) and qd.shape == (n,)
+                and q.dtype == np.float64 and qd.dtype == np.float64):
             lb, ub = np.empty(n), np.empty(n)
             native._native.joint_limit_bounds(self.q_min, self.q_max, self.qd_max,
                                               self.qdd_max, self.Ts, q, qd, lb, ub)
             return lb, ub
-        Ts = self.Ts
-        a = Ts * Ts
-        Ts2, a4, a2 = 2 * Ts, 4 * a, 2 * a
-        lbs, ubs = [], []
-        for (lo, hi, vmax, A), x, v in zip(self._rows, q.tolist(), qd.tolist(), strict=True):
-            # the position bound toward the upper limit, then the lower one mirrored
-            # (_position_upper2 on (q_max - q, qd) and (q - q_min, -qd))
-            ub_pos = _upper2(hi - x, v, Ts, a, Ts2, a4, a2, A)
-            lb_pos = -_upper2(x - lo, -v, Ts, a, Ts2, a4, a2, A)
-            ub = _min(_min(A, (vmax - v) / Ts), ub_pos)
-            lb = _max(_max(-A, (-vmax - v) / Ts), lb_pos)
-            if lb > ub:  # beyond what the bounds can save: brake with the position bound
-                lb = ub = _min(_max(ub_pos if v > 0 else lb_pos, -A), A)
-            lbs.append(lb)
-            ubs.append(ub)
-        return np.array(lbs), np.array(ubs)
+        return self.bounds_array(q, qd)
 
     def bounds_array(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`bounds` as array expressions (the reference of its float path)."""
+        """:meth:`bounds` as array expressions, for any input (the reference of the compiled
+        one)."""
         A = self.qdd_max
         lb, ub, lb_pos, ub_pos = self._unresolved(q, qd)
         bad = lb > ub
@@ -180,23 +158,3 @@ class JointLimits:
             lb = np.where(bad, brake, lb)
             ub = np.where(bad, brake, ub)
         return lb, ub
-
-
-def _max(a: float, b: float) -> float:
-    """``np.maximum`` on two floats: NaN propagates; of two equal values, ``b``."""
-    return a if (a > b or a != a) else b
-
-
-def _min(a: float, b: float) -> float:
-    """``np.minimum`` on two floats: NaN propagates; of two equal values, ``b``."""
-    return a if (a < b or a != a) else b
-
-
-def _upper2(dist: float, qd: float, Ts: float, a: float, Ts2: float, a4: float, a2: float,
-            A: float) -> float:
-    """:meth:`JointLimits._position_upper2` for one side of one joint, in its operation
-    order (``Ts2 = 2 Ts``, ``a = Ts^2``, ``a4 = 4 a``, ``a2 = 2 a``)."""
-    b = Ts2 * qd + A * a
-    disc = b * b - a4 * (qd * qd - (2 * A) * (dist - Ts * qd))
-    root = (-b + math.sqrt(_max(disc, 0.0))) / a2
-    return root if disc >= 0 else -A
