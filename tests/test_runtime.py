@@ -88,12 +88,14 @@ def test_a_clean_run_completes_and_reports_its_timing(tmp_path):
     runner, server, files = run_link(tmp_path)
     r = runner.report
     assert r["ended"] == "completed" and r["safe_hold"] is None
-    # the controller's 0.5 s on the robot's clock: its periods, less any state superseded
+    # the controller's 0.5 s on the robot's clock: its periods with a fresh state, less any
+    # state superseded (a period whose read timed out before the state came, on a loaded
+    # machine, is a stale period besides them)
     a = runner.log.arrays()
     t = a["t"][a["phase"] == PHASES.index("control")]
     assert t[-1] - t[0] == pytest.approx(0.5 - 1.0 / RATE, abs=0.5 / RATE)
-    assert round(0.5 * RATE) - r["superseded_states"] <= r["control_periods"] \
-        <= round(0.5 * RATE)
+    fresh = r["control_periods"] - r["stale_periods"]
+    assert round(0.5 * RATE) - r["superseded_states"] <= fresh <= round(0.5 * RATE)
     for key in ("compute_s", "state_interval_s", "one_way_latency_s"):
         assert r[key]["median"] > 0
     # the link measured: one period of the link plus the robot's own delay (0 here)
@@ -363,6 +365,7 @@ def test_rt_against_a_separately_started_server(tmp_path, capsys):
     server = json.loads(report.read_text())
     assert server["sessions"] == 1 and server["holds"][-1]["reason"] == "bye"
     r = json.loads((tmp_path / "rt" / "runtime.json").read_text())["runtime"]
-    # the controller's 0.3 s on the robot's clock: its periods, less any state superseded
-    assert round(0.3 * RATE) - r["superseded_states"] <= r["control_periods"] \
-        <= round(0.3 * RATE)
+    # the controller's 0.3 s on the robot's clock: its periods with a fresh state, less any
+    # state superseded
+    fresh = r["control_periods"] - r["stale_periods"]
+    assert round(0.3 * RATE) - r["superseded_states"] <= fresh <= round(0.3 * RATE)
