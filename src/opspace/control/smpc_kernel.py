@@ -44,16 +44,19 @@ class SMPCKernel:
         """Whether ``ctrl`` cannot run compiled periods with a plant of period ``Ts`` [s]
         (besides its step's own conditions, :meth:`core_for`); the reason recorded."""
         if type(ctrl) is not self.served:
-            return self._python(f"{type(ctrl).__name__} has no compiled period of its own") is None
-        if not ctrl.native_step:
-            return self._python("the compiled step is off (native_step)") is None
-        if ctrl._varying or not self.gains_compiled(ctrl) \
+            reason = f"{type(ctrl).__name__} has no compiled period of its own"
+        elif not ctrl.native_step:
+            reason = "the compiled step is off (native_step)"
+        elif ctrl._varying or not self.gains_compiled(ctrl) \
                 or tuple(ctrl.signal_shapes()) != ctrl.FUSED_SIGNALS:
-            return self._python("its gains or target vary during the run (a schedule, a "
-                                "target limiter or a step-API change)") is None
-        if ctrl.Ts != Ts:
-            return self._python(f"its period {ctrl.Ts:g} s is not the plant's {Ts:g} s") is None
-        return False
+            reason = ("its gains or target vary during the run (a schedule, a target limiter "
+                      "or a step-API change)")
+        elif ctrl.Ts != Ts:
+            reason = f"its period {ctrl.Ts:g} s is not the plant's {Ts:g} s"
+        else:
+            return False
+        self.reason = reason
+        return True
 
     def core_for(self, ctrl: OpSpaceSMPC):
         """The compiled core for ``ctrl``'s step, or None where it does not apply (the
