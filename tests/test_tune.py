@@ -306,6 +306,37 @@ def test_joint_indexed_gain_errors_are_one_line(tmp_path, capsys, entry, says):
     assert not out.exists()
 
 
+def test_a_fixed_length_vector_is_tuned_element_by_element(tmp_path):
+    """``k_fl`` (the outer loop's k0, k1, k2: three gains, no broadcast) is tuned as
+    ``k_fl[i]``: the trial's override is the scenario's vector with that element replaced,
+    and the scenario built from it has exactly that vector."""
+    from opspace.studies.tune import make_tuning
+
+    space = _space(tmp_path, '[space]\n"k_fl[3]" = {low = 40.0, high = 300.0, log = true}\n')[1]
+    tn = make_tuning("fig5_7_smpc_fl", 0, 1, [], space)
+    assert [(p.field, p.joints) for p in tn.space] == [("k_fl", (3,))]
+    base = load_scenario("fig5_7_smpc_fl").data["controller"]["k_fl"]
+    assert tn.baseline == {"k_fl[3]": base[2]}
+    got = tn.overrides({"k_fl[3]": 150.0})
+    assert got == [f"controller.k_fl={[*map(float, base[:2]), 150.0]!r}"]
+    assert load_scenario("fig5_7_smpc_fl", got).data["controller"]["k_fl"] == [
+        *base[:2], 150.0]
+
+
+@pytest.mark.parametrize("entry, says", [
+    ('"k_fl"', "k_fl[i] (i in 1..3)"), ('"k_fl[4]"', "elements in 1..3"),
+    ('"k_fl[0]"', "elements in 1..3"),
+])
+def test_element_indexed_gain_errors_are_one_line(tmp_path, capsys, entry, says):
+    extra = _space(tmp_path, f"[space]\n{entry} = {{low = 1.0, high = 2.0}}\n")
+    out = tmp_path / "out"
+    assert tune_main(["fig5_7_smpc_fl", "--draws", "1", "--duration", "0.1", "--quiet",
+                      "--trials", "1", "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("opspace: error:") and "\n" not in err and says in err, err
+    assert not out.exists()
+
+
 def test_overlapping_joint_groups_are_refused(tmp_path, capsys):
     extra = _space(tmp_path, '[space]\nW = {low = 1.0, high = 2.0}\n'
                              '"W[5,6,7]" = {low = 1.0, high = 2.0}\n')

@@ -45,6 +45,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         epilog=COST_HELP + "\n\n--space FILE.toml:\n  [space]\n  W = {low = 0.1, high = 200.0, "
                "log = true}   # controller.W, one value for all joints\n  \"W[5,6,7]\" = "
                "{low = 10.0, high = 3000.0, log = true}   # or only joints 5-7 (1-based)\n"
+               "  \"k_fl[3]\" = {low = 40.0, high = 300.0, log = true}   # one element of a "
+               "fixed-length gain vector\n"
                "  u_g = {low = 0.5, "
                "high = 5.0}\n  [weights]\n  tracking = 100.0\n  [targets]   # optional: "
                "thresholds, only the excess costs\n  constraint = 0.02\n\nwrites "

@@ -208,14 +208,23 @@ def parse_space(table: dict, ctype: str, path: str = "space", n: int = 0
     ``FIELD[i,j,...]``, joints 1..``n``) for controller type ``ctype``; one-line
     :class:`ScenarioError` naming ``space.NAME[.key]``."""
     fields = {f.name: f for f in controller_type(ctype).fields}
-    tunable = sorted(n for n, f in fields.items() if _tunable(f))
+    tunable = sorted(k + ("[i]" if _by_elements(f) else "") for k, f in fields.items()
+                     if _tunable(f))
     if not isinstance(table, dict) or not table:
         raise ScenarioError(path, table, "a table of NAME = {low = .., high = .., log = "
                             f"false}} entries; tunable for {ctype}: {', '.join(tunable)}")
     out, taken = [], {}
     for name, spec in table.items():
         p = f"{path}.{name}"
-        field, joints = _split_name(p, name, spec, n)
+        field = name.split("[", 1)[0]
+        f = fields.get(field)
+        if f is not None and _by_elements(f):
+            field, joints = _split_name(p, name, spec, f.length, "elements")
+            if joints is None:
+                raise ScenarioError(p, spec, f"{field} has {f.length} elements, each its own "
+                                    f"gain: tune them as {field}[i] (i in 1..{f.length})")
+        else:
+            field, joints = _split_name(p, name, spec, n)
         if field not in fields:
             raise ScenarioError(p, spec, f"not a field of controller type {ctype}; "
                                 f"tunable: {', '.join(tunable)}")
@@ -228,7 +237,7 @@ def parse_space(table: dict, ctype: str, path: str = "space", n: int = 0
         if joints is not None and fields[field].kind != "vector":
             raise ScenarioError(p, spec, f"{field} is one number, not a per-joint vector: "
                                 f"give it as {field}, without joints")
-        mine = set(range(1, n + 1)) if joints is None else set(joints)
+        mine = set(range(1, n + 1)) if joints is None else set(joints)  # (or elements)
         for other, theirs in taken.get(field, []):
             if mine & theirs:
                 raise ScenarioError(p, spec, f"its joints overlap {other}'s: each joint of "
@@ -262,13 +271,14 @@ def _distinct_joints(joints: tuple[int, ...], n: int) -> bool:
     return bool(joints) and len(set(joints)) == len(joints) and all(1 <= j <= n for j in joints)
 
 
-def _split_name(path: str, name: str, spec, n: int) -> tuple[str, tuple[int, ...] | None]:
-    """``FIELD`` -> (FIELD, None); ``FIELD[i,j,...]`` -> (FIELD, joints), each in 1..n, no
-    repeats (one-line :class:`ScenarioError` otherwise)."""
+def _split_name(path: str, name: str, spec, n: int, what: str = "joints"
+                ) -> tuple[str, tuple[int, ...] | None]:
+    """``FIELD`` -> (FIELD, None); ``FIELD[i,j,...]`` -> (FIELD, indices), each in 1..n, no
+    repeats (one-line :class:`ScenarioError` otherwise); ``what`` names the indices."""
     if "[" not in name:
         return name, None
     field, rest = name.split("[", 1)
-    allowed = f"FIELD[i,j,...] with distinct joints in 1..{n}, e.g. W[5,6,7]"
+    allowed = f"FIELD[i,j,...] with distinct {what} in 1..{n}, e.g. W[5,6,7]"
     if not field or not rest.endswith("]"):
         raise ScenarioError(path, spec, f"not a field name or {allowed}")
     try:
@@ -288,7 +298,13 @@ def _tunable(f) -> bool:
         return False
     if f.kind in ("float", "int"):
         return True
-    return f.kind == "vector" and f.broadcast and f.length == "n"
+    return f.kind == "vector" and (f.broadcast and f.length == "n" or _by_elements(f))
+
+
+def _by_elements(f) -> bool:
+    """A vector of fixed length that does not broadcast (e.g. ``k_fl``, the outer loop's
+    three gains): tuned element by element, ``FIELD[i]`` with ``i`` in 1..its length."""
+    return f.kind == "vector" and isinstance(f.length, int) and not f.broadcast
 
 
 def _part_numbers(table, path: str, known, what: str) -> dict[str, float]:
