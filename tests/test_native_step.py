@@ -227,6 +227,53 @@ def test_a_replaced_part_is_followed_by_the_compiled_step():
     assert ctrl.compiled_steps >= 30 and max(log) <= TOL, (ctrl.compiled_steps, max(log))
 
 
+def _hold_poles(ctrl, l1: float) -> None:
+    """The orientation hold's first pole, in the controller and its constraint alike (the
+    compiled core takes the hold only where the two agree)."""
+    ctrl.l1 = ctrl.stack.constraints[-1].l1 = l1
+
+
+#: declared changes (opspace.core.declared) of parts the compiled core copies, each by
+#: assignment between two steps
+DECLARED_CHANGES = {
+    "switching gains": lambda c: setattr(c.switching, "K", c.switching.K * 2.0),
+    "the joint-velocity task's weight": lambda c: setattr(c.stack.tasks[1], "weight", 3.0),
+    "the orientation hold's poles": lambda c: _hold_poles(c, 5.0),
+    "the model's n_scale": lambda c: setattr(c.model, "n_scale", 0.8),
+    "the null-space surface": lambda c: setattr(c, "null_space", "one_step"),
+}
+
+
+@pytest.mark.parametrize("change", list(DECLARED_CHANGES))
+def test_a_declared_change_rebuilds_the_core_and_nothing_else_does(change):
+    """The compiled core is built once for a run (no step declares a change) and again
+    after a declared attribute is assigned; the step after the change is the reference's
+    step of the changed controller."""
+    plant, ctrl = _panda_smpc(hold_orientation=True)
+    log: list = []
+    fast_step = ctrl.step
+
+    def step(meas):
+        if abs(meas.t - 0.015) < 1e-9:
+            DECLARED_CHANGES[change](ctrl)
+        ref = copy.deepcopy(ctrl)
+        builds, compiled = ctrl._kernel.builds, ctrl.compiled_steps
+        tau = fast_step(meas)
+        if ctrl.compiled_steps > compiled:
+            with native.reference_path():
+                tau_ref = type(ref).step(ref, meas)
+            err = float(np.abs(tau - tau_ref).max()) / max(1.0, float(np.abs(tau_ref).max()))
+            log.append((meas.t, ctrl._kernel.builds - builds, err))
+        return tau
+
+    ctrl.step = step
+    simulate(plant, ctrl, 0.03)
+    rebuilt = [t for t, b, _ in log if b]
+    assert ctrl._kernel.builds == 2 and len(log) >= 25, (ctrl._kernel.builds, len(log))
+    assert len(rebuilt) == 2 and abs(rebuilt[1] - 0.015) < 1e-9, rebuilt
+    assert max(e for _, _, e in log) <= TOL, log
+
+
 def test_the_reference_path_is_scoped_to_its_block_and_context():
     """``native.reference_path()`` turns the compiled paths off inside its block only, and
     only in the context that opened it: another thread keeps them, and after the block

@@ -27,6 +27,7 @@ import pinocchio as pin
 import pytest
 
 from opspace.control.registry import CONTROLLERS
+from opspace.core.declared import SLOT_PREFIX as DECLARED_SLOT
 from opspace.core.model import RobotModel
 from opspace.robots import ROBOTS
 from opspace.sim.scenario import Scenario, load_scenario
@@ -125,8 +126,8 @@ def arrays(root, max_depth: int = 8) -> list[tuple[str, np.ndarray]]:
                     continue
                 walk(v, f"{path}.{name}", depth + 1)
         elif hasattr(obj, "__dict__"):
-            for k, v in vars(obj).items():
-                walk(v, f"{path}.{k}", depth + 1)
+            for k, v in vars(obj).items():  # (a declared attribute by its own name)
+                walk(v, f"{path}.{k.removeprefix(DECLARED_SLOT)}", depth + 1)
     walk(root, "", 0)
     out.keep = seen  # the visited objects live as long as the list (see the docstring)
     return out

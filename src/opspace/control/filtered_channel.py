@@ -40,6 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import native
+from ..core.declared import Structure
 from ..core.model import RobotModel
 from .feedback_linearization import FeedbackLinearization
 from .filter_estimate import FilterEstimate
@@ -189,8 +190,8 @@ class FilteredTorqueChannel:
     #: :meth:`step` compiled (``opspace._native.ChannelCore``) where it applies: the
     #: extension there, the belief's compiled twin (``RobotModel._native_twin``), the
     #: analytic rate terms and the "acceleration" reference. False: its Python methods
-    #: (the reference, ``tests/test_native_channel.py``)
-    native = True
+    #: (the reference, ``tests/test_native_channel.py``); declared (opspace.core.declared)
+    native = Structure(True)
 
     def step(self, q, qd, meas_q, meas_qd, dt: float, a,
              ext: np.ndarray | None = None) -> np.ndarray:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.declared import Structure
 from ..core.friction import FrictionModel, FrictionParams
 
 #: the friction compensation modes (controller field ``friction_velocity``)
@@ -43,6 +44,9 @@ class FrictionCompensation:
     :data:`FRICTION_VELOCITIES`; band: (n,) or scalar smoothing width of the desired
     velocity's sign [rad/s] (> 0; used by ``"desired"``).
     """
+
+    #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
+    params, velocity = Structure(), Structure()
 
     def __init__(self, params: FrictionParams | None, velocity: str = "model",
                  band: float | np.ndarray = 0.05):

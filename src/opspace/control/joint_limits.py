@@ -48,6 +48,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import native
+from ..core.declared import Structure
 
 
 class JointLimits:
@@ -61,7 +62,9 @@ class JointLimits:
 
     #: :meth:`bounds` compiled when the extension is there (False: :meth:`bounds_array`, the
     #: reference)
-    native = True
+    native = Structure(True)
+    #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
+    q_min, q_max, qd_max, qdd_max, Ts = (Structure() for _ in range(5))
 
     def __init__(self, q_min, q_max, qd_max, qdd_max, Ts: float, margin: float = 0.0,
                  qddd_max=None):

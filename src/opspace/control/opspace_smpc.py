@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from ..core import native
+from ..core.declared import Structure
 from ..core.errors import ConfigError
 from ..core.measurement import Measurement
 from ..core.model import RobotModel
@@ -155,6 +156,11 @@ class OpSpaceSMPC(Controller):
     """
 
     name = "opspace_smpc"
+    #: the parts and choices the compiled core copies, declared
+    #: (:mod:`opspace.core.declared`: assigning one rebuilds the core before the next step)
+    (channel, idx, m, switching, null_space, hold_idx, l1, l2, locked, limits, d, predictor,
+     stack, friction_compensation, use_wrench, ismc, _position_only,
+     _own_constraints) = (Structure() for _ in range(18))
 
     def __init__(self, model: RobotModel, Ts: float, task_idx, M, D, K, x_d,
                  switching: SwitchingFunction, null_space: str = "velocity", Q1: float = 1e10,
@@ -363,7 +369,7 @@ class OpSpaceSMPC(Controller):
     #: the whole step compiled (``opspace._native.SMPCCore``) where it applies (see
     #: :meth:`_step_core`); False: the Python step below, the reference
     #: (``tests/test_native_step.py``)
-    native_step = True
+    native_step = Structure(True)
 
     def _step(self, meas: Measurement, dt: float) -> np.ndarray:
         if self.native_step and not self._varying and native.enabled():

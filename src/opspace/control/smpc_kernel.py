@@ -1,5 +1,6 @@
 """The op-space SMPC's compiled core: which controllers it takes, building it from one, and
-building it again when a part it copied changes (``_native.SMPCCore``,
+building it again when a part it copied changes (a declared change,
+:mod:`opspace.core.declared`) (``_native.SMPCCore``,
 src/native/smpc_core.hpp). The controller (:mod:`opspace.control.opspace_smpc`) holds an
 :class:`SMPCKernel` and asks it for the core at each step; every "no" states its reason, which
 the run reports (``Result.meta["python_part"]``)."""
@@ -10,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..core import native
+from ..core import declared, native
 from .constraints import LockedJoints, OrientationHold
 from .tasks import ImpedanceTask, JointVelocityTask
 from .tasks.posture import PostureTask
@@ -24,21 +25,23 @@ NULL_SPACE_SURFACES = ("velocity", "one_step", "simplified", "none")
 
 class SMPCKernel:
     """The compiled core of one :class:`~opspace.control.opspace_smpc.OpSpaceSMPC`: built on
-    first use (:meth:`core_for`), rebuilt when :meth:`signature` changes, None with a
+    first use (:meth:`core_for`), rebuilt after a declared change, None with a
     :attr:`reason` where the controller has a part the core does not take."""
 
     def __init__(self, served: type):
         #: the controller class whose law the core computes (a subclass has its own law)
         self.served = served
         self.core = None    # the _native.SMPCCore, or None
-        self.key = None     # the signature it was built for
+        self.key = None     # the declared revision it was built at
+        self.builds = 0     # cores built (or found ineligible) since construction
         #: why the last step (or run of periods) was not the compiled one, in a few words;
         #: None where it was
         self.reason: str | None = None
 
     def __getstate__(self):
         # (the compiled core does not pickle: built again on first use)
-        return {"served": self.served, "core": None, "key": None, "reason": self.reason}
+        return {"served": self.served, "core": None, "key": None, "builds": 0,
+                "reason": self.reason}
 
     def refuses_periods(self, ctrl: OpSpaceSMPC, Ts: float) -> bool:
         """Whether ``ctrl`` cannot run compiled periods with a plant of period ``Ts`` [s]
@@ -66,11 +69,24 @@ class SMPCKernel:
         lexicographic closed-form step 1 (and step 2 where step 1 is proved infeasible), the
         six switching functions, and the torque by inverse dynamics (with friction at the
         predicted velocity) or the filtered channel's compiled step; with every compiled
-        part it uses switched on."""
+        part it uses switched on. Built on first use and again after any declared change
+        (:mod:`opspace.core.declared`: the parts' attributes it copies are declared, so one
+        integer compared per step tells whether the core is up to date)."""
+        if not native.enabled():
+            return self._python("the reference path is on")
+        if self.key != declared.revision():  # first use, or a declared part changed
+            self.reason = None
+            self.core = self._eligible_build(ctrl)
+            self.key = declared.revision()
+            self.builds += 1
+        return self.core
+
+    def _eligible_build(self, ctrl: OpSpaceSMPC):
+        """:meth:`build` where every compiled part the core uses is on, else None with the
+        reason recorded."""
         st = ctrl.stack
-        if not (st.closed_form and st.native and st.lexicographic and native.enabled()):
-            return self._python("the task stack's closed forms are off (or the reference "
-                                "path is on)")
+        if not (st.closed_form and st.native and st.lexicographic):
+            return self._python("the task stack's closed forms are off")
         if ctrl.limits is not None and not ctrl.limits.native:
             return self._python("the joint limits' compiled bounds are off")
         ch = ctrl.channel
@@ -83,37 +99,13 @@ class SMPCKernel:
         if twin is None:
             return self._python("the model's compiled kinematics are off or its joints are "
                                 "not 1-DOF")
-        key = self.signature(ctrl, twin, ch_core)
-        if key != self.key:  # first use, or a part the core copied has changed
-            self.reason = None
-            self.core, self.key = self.build(ctrl, twin, ch_core), key
-        return self.core if self.core is not None else self._python(self.reason)
+        return self.build(ctrl, twin, ch_core)
 
     def _python(self, reason: str | None):
         """Record why the controller's step is the Python one (:attr:`reason`); returns
         None."""
         self.reason = reason
         return None
-
-    @staticmethod
-    def signature(ctrl: OpSpaceSMPC, twin, ch_core) -> tuple:
-        """What :meth:`build` copies, compared at every step: the compiled core is
-        rebuilt when any of it is replaced (another switching function or gain array, null
-        space surface, friction compensation, R_ref, limits, task or constraint, a changed
-        n_scale ...), so the compiled step follows the controller as the Python step does.
-        Arrays are compared by identity: change the switching function's gains, R_ref or the
-        limits by assigning new arrays, not in place (the gains, target and impedance the
-        step reads, ``M, D, K, x_d``, are passed at every step and may change in place)."""
-        sw, st = ctrl.switching, ctrl.stack
-        return (id(twin), id(ch_core), id(sw), id(getattr(sw, "K", None)),
-                id(getattr(sw, "delta", None)), id(getattr(sw, "k1", None)),
-                id(getattr(sw, "k2", None)), id(getattr(sw, "w", None)),
-                getattr(sw, "Ts", None), ctrl.null_space, ctrl.ismc, ctrl.use_wrench,
-                id(ctrl.friction_compensation), ctrl.model.n_scale, id(ctrl.model.R_ref),
-                id(ctrl.limits), ctrl.l1, ctrl.l2, id(ctrl.idx), id(ctrl.locked),
-                id(ctrl.hold_idx), ctrl.d, *map(id, st.constraints), *map(id, st.tasks),
-                *(t.weight for t in st.tasks), *(getattr(t, "Ts", None) for t in st.tasks),
-                *((id(t.q_p), t.kp, t.kd) for t in st.tasks if type(t) is PostureTask))
 
     def build(self, ctrl: OpSpaceSMPC, twin, ch_core):
         """A ``_native.SMPCCore`` for this controller's structure, or None if it has a part

@@ -53,6 +53,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import native
+from ..core.declared import Structure
 from .qp import QP, SafeQPSolver
 from .tasks.base import BoundConstraint, EqualityConstraint, StepState, Task
 
@@ -361,7 +362,10 @@ class TaskStack:
 
     #: the closed forms (compiled: ``opspace._native.step_one``, ``step_two``) when the
     #: extension is there; False: the QP chain answers every step (the reference path)
-    native = True
+    native = Structure(True)
+    #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
+    tasks, constraints, bounds = Structure(), Structure(), Structure()
+    lexicographic, closed_form = Structure(), Structure()
 
     #: the closed-form equality optimum is accepted with row residuals up to this times
     #: ``1 + max|E| ||v||_inf`` (the exact layer's own primal tolerance)

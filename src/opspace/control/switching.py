@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core import native
+from ..core.declared import Structure
 from ..core.errors import UnknownNameError
 
 #: the switching laws by name, in the order of their compiled codes
@@ -37,6 +38,8 @@ class SwitchingFunction(ABC):
     #: the compiled law's index in :data:`SWITCHING_NAMES`; None for a switching function
     #: that only Python evaluates (a compiled controller then calls it between its halves)
     code: int | None = None
+    #: the gains, declared (:mod:`opspace.core.declared`): a compiled controller copies them
+    K, delta, k1, k2, Ts, smooth = (Structure() for _ in range(6))
 
     @abstractmethod
     def __call__(self, sigma: np.ndarray, dt: float | None = None) -> np.ndarray:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from . import native
+from . import declared, native
 from .errors import ModelError
 from .friction import FrictionModel, FrictionParams
 from .rotations import (
@@ -135,6 +135,9 @@ class RobotModel:
     n_scale : factor on ``N = C qd + g`` (the thesis's ``N_hat = rho N``).
     R_ref : reference orientation for the Euler angles (3, 3) (None: identity; copied).
     """
+
+    #: declared (:mod:`opspace.core.declared`): the compiled controllers copy them
+    n_scale, R_ref = declared.Structure(), declared.Structure()
 
     def __init__(self, model: pin.Model, ee_frame: str, friction: FrictionParams | None = None,
                  n_scale: float = 1.0, R_ref: np.ndarray | None = None, name: str = "robot"):
@@ -328,8 +331,8 @@ class RobotModel:
     #: compute the library pass of :meth:`kinematics`, :meth:`pose` and :meth:`position`
     #: compiled (:mod:`opspace.core.native`: Pinocchio's C++ templates on a twin of this model)
     #: where the extension supports the model; False: through Pinocchio's Python bindings
-    #: (the reference, ``tests/test_native.py``)
-    native_kinematics = True
+    #: (the reference, ``tests/test_native.py``); declared (opspace.core.declared)
+    native_kinematics = declared.Structure(True)
 
     def _native_twin(self):
         """The compiled twin with the end-effector frame, or None (no extension, a joint
@@ -352,8 +355,10 @@ class RobotModel:
 
     def model_changed(self) -> None:
         """Call after changing :attr:`model` (the Pinocchio model) in place: the compiled
-        twin, a copy made on first use, is rebuilt from it on the next call."""
+        twin, a copy made on first use, is rebuilt from it on the next call (and every
+        compiled kernel built on it: a declared change)."""
         self._twin = None
+        declared.changed()
 
     def __getstate__(self):
         state = self.__dict__.copy()

@@ -5,6 +5,7 @@ Equations: docs/equations.md §8.7."""
 
 from __future__ import annotations
 
+from ...core.declared import Structure
 from ..joint_limits import JointLimits
 from ..tasks.base import BoundConstraint, StepState, check_order, require_fields
 
@@ -12,6 +13,7 @@ from ..tasks.base import BoundConstraint, StepState, check_order, require_fields
 class JointLimitBounds(BoundConstraint):
     name = "joint_limits"
     orders = (2, 3)
+    limits = Structure()  # declared (opspace.core.declared)
 
     def __init__(self, limits: JointLimits):
         self.limits = limits

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.declared import Structure
 from ..tasks.base import EqualityConstraint, StepState, check_order, require_fields
 
 
@@ -27,6 +28,7 @@ class LockedJoints(EqualityConstraint):
     """
 
     name = "locked_joints"
+    joints = Structure()  # declared (opspace.core.declared)
 
     def __init__(self, joints, n: int, l1: float = 3.0, l2: float = 2.0, priority: int = 0,
                  *, l3: float | None = None):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.declared import Structure
 from ..tasks.base import EqualityConstraint, StepState, check_order, require_fields
 
 
@@ -39,6 +40,7 @@ class OrientationHold(EqualityConstraint):
     """
 
     name = "orientation_hold"
+    angles = Structure()  # declared (opspace.core.declared)
 
     def __init__(self, angles, l1: float = 3.0, l2: float = 2.0, priority: int = 1, *,
                  l3: float | None = None):

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...core.declared import Structure
 from ...core.model import Kinematics
 from ..jerk_kinematics import TaskJerk
 
@@ -91,6 +92,8 @@ class Task:
     #: True when :meth:`rows` always returns ``A = I`` (n, n): alone in a stack with bounds
     #: only, the QP is then solved in closed form (:class:`~opspace.control.stack.TaskStack`)
     identity_rows = False
+    #: declared (:mod:`opspace.core.declared`): a compiled stack copies them
+    priority, weight = Structure(), Structure()
 
     def __init__(self, priority: int = 1, weight: float = 1.0, name: str | None = None):
         if int(priority) < 1:
@@ -116,6 +119,8 @@ class EqualityConstraint:
 
     name = "constraint"
     orders: tuple[int, ...] = (2,)
+    #: declared (:mod:`opspace.core.declared`): a compiled stack copies them
+    priority, l1, l2, l3 = Structure(), Structure(), Structure(), Structure()
 
     def __init__(self, priority: int = 0, name: str | None = None):
         self.priority = int(priority)

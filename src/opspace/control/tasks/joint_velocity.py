@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.declared import Structure
 from .base import StepState, Task, check_order, require_fields
 
 
@@ -24,6 +25,7 @@ class JointVelocityTask(Task):
 
     name = "joint_velocity"
     orders = (2, 3)
+    Ts = Structure()  # declared (opspace.core.declared)
 
     def __init__(self, n: int, Ts: float, priority: int = 2, weight: float = 1.0):
         super().__init__(priority, weight)

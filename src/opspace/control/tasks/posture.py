@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.declared import Structure
 from .base import StepState, Task, check_order
 
 
@@ -13,6 +14,7 @@ class PostureTask(Task):
     """q_p [rad] (n,) or None (the first measured q); kp [1/s^2], kd [1/s]."""
 
     name = "posture"
+    q_p, kp, kd = Structure(), Structure(), Structure()  # declared (opspace.core.declared)
 
     def __init__(self, n: int, q_p=None, kp: float = 25.0, kd: float = 10.0,
                  priority: int = 2, weight: float = 1.0):
