@@ -25,15 +25,15 @@ def test_the_guide_shows_the_stored_table():
 
 
 def test_the_held_out_draws_are_not_the_tuning_draws():
-    tuned = json.loads((ROOT / "benchmarks" / "results" / "showcase_search" /
-                        "tune_robust.json").read_text())
-    tuning = {d["seed"] for d in tuned["draws"] if d["seed"] is not None}
+    rep = tool_module("robust_report")
+    tuned = {k: json.loads(f.read_text()) for k, f in rep.TUNED.items()}
+    tuning = {d["seed"] for t in tuned.values() for d in t["draws"] if d["seed"] is not None}
+    assert {c["name"] for c in STORED["cases"]} >= set(tuned)
     for c in STORED["cases"]:
         assert c["seed"] == VALIDATION_SEED_OFFSET and c["draws"] >= 100
         held_out = set(range(c["seed"], c["seed"] + c["draws"]))
         assert not held_out & tuning
-        if c["name"] == "robust":
-            assert c["gains"] == tuned["best_overrides"]
+        assert c["gains"] == (tuned[c["name"]]["best_overrides"] if c["name"] in tuned else [])
 
 
 def test_a_stored_draw_re_runs_to_its_numbers():

@@ -10,7 +10,10 @@ torque power share above 10 Hz, each draw's raw parts as ``opspace tune`` comput
 (:func:`opspace.studies.tune.study_parts`). The robust study's gains are the best of
 ``benchmarks/results/showcase_search/tune_robust.json`` (``opspace tune showcase --trials
 60 --draws 8 --nominal --statistic p90 --target-box 0.05 --chattering-joints 5,6,7 --space
-benchmarks/results/showcase_search/space_robust.toml --workers 2``). About 6 minutes on the
+benchmarks/results/showcase_search/space_robust.toml --workers 2``); the study with the
+filtered channel's outer-loop gain tuned too, ``tune_robust_k2.json`` (``opspace tune showcase
+--trials 120 --draws 16 --nominal --statistic p90 --seed 20 --chattering-joints 5,6,7 --space
+benchmarks/results/showcase_search/space_robust_k2.toml --workers 2``). About 3 minutes on the
 2-core machine.
 """
 
@@ -28,11 +31,16 @@ from opspace.studies.tune import VALIDATION_SEED_OFFSET, study_parts  # noqa: E4
 
 DRAWS = 100
 WRIST = (5, 6, 7)
-TUNED = ROOT / "benchmarks" / "results" / "showcase_search" / "tune_robust.json"
+SEARCH = ROOT / "benchmarks" / "results" / "showcase_search"
+#: the studies whose best gains are validated, by case name
+TUNED = {"robust": SEARCH / "tune_robust.json", "robust_k2": SEARCH / "tune_robust_k2.json"}
 OUT = ROOT / "benchmarks" / "results" / "robust_validation.json"
-#: (case name, gains source, target box [m])
-CASES = (("showcase", "showcase", 0.0), ("showcase", "showcase", 0.05),
-         ("robust", "tuned", 0.0), ("robust", "tuned", 0.02), ("robust", "tuned", 0.05))
+#: (case name, target box [m]): the showcase's own gains, or a study's of TUNED
+CASES = (("showcase", 0.0), ("showcase", 0.05), ("robust", 0.0), ("robust", 0.02),
+         ("robust", 0.05), ("robust_k2", 0.0), ("robust_k2", 0.02))
+#: the gains' names in the table
+GAINS = {"showcase": "the showcase's", "robust": "the robust study's best",
+         "robust_k2": "the robust study with `k2`, its best"}
 #: the held-out targets: the ok share, and the p95 of tracking, held angles, wrist share
 TARGETS = {"ok_share": 0.98, "tracking": 0.006, "constraint": 0.03, "chattering": 0.15}
 
@@ -57,7 +65,7 @@ def table(stored: dict) -> str:
 
     for c in stored["cases"]:
         p = c["parts"]
-        gains = "the showcase's" if c["name"] == "showcase" else "the robust study's best"
+        gains = GAINS[c["name"]]
         box = "kept" if c["target_box"] == 0 else f"±{c['target_box'] * 1e3:.0f} mm"
         rows.append(f"| {gains} | {box} | {100 * c['ok_share']:.0f} % | "
                     f"{cells(p, 'tracking', 1e3, '{:.2f}')} | "
@@ -67,10 +75,11 @@ def table(stored: dict) -> str:
 
 
 def main() -> int:
-    tuned = json.loads(TUNED.read_text())["best_overrides"]
-    out = {"targets": TARGETS, "tuned_from": str(TUNED.relative_to(ROOT)), "cases": []}
-    for name, src, box in CASES:
-        gains = tuned if src == "tuned" else []
+    tuned = {k: json.loads(f.read_text())["best_overrides"] for k, f in TUNED.items()}
+    out = {"targets": TARGETS,
+           "tuned_from": {k: str(f.relative_to(ROOT)) for k, f in TUNED.items()}, "cases": []}
+    for name, box in CASES:
+        gains = tuned.get(name, [])
         r = case(gains, box, ROOT / "runs" / "robust" / f"{name}_box{box:g}")
         out["cases"].append({"name": name, **r})
         p = r["parts"]
