@@ -54,8 +54,6 @@ def test_the_extension_runs_with_the_pinocchio_it_was_built_against():
 
     from opspace.core import native
 
-    if not native.AVAILABLE:
-        pytest.skip("the extension is not built")
     assert str(native._native.PINOCCHIO_VERSION) == pinocchio.__version__
     native.check_pinocchio("4.1.0", "4.1.0")
     with pytest.raises(native.PinocchioMismatch, match=r"pip install pin==4\.1\.0"):

@@ -16,7 +16,6 @@ from opspace.sim.scenario import REFERENCE_SCENARIO, catalogue, load_scenario
 from opspace.sim.simulate import simulate
 
 DURATION = 0.25  # [s]: the default's start transient (its step-2 steps) is in it
-pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 
 
 def _run(name: str, fused_on: bool, duration: float = DURATION, extra=()):

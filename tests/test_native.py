@@ -12,7 +12,6 @@ from opspace.robots import ROBOTS, load_robot
 def test_the_extension_is_built():
     # the install builds it (pyproject.toml, CMakeLists.txt); a missing one would silently
     # leave every run on the Python path
-    assert native.AVAILABLE
     assert native._native.PINOCCHIO_VERSION.count(".") == 2
 
 

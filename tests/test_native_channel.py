@@ -10,11 +10,8 @@ import numpy as np
 import pytest
 
 from opspace.control.filtered_channel import FilteredTorqueChannel
-from opspace.core import native
 from opspace.core.torque_filter import F1
 from opspace.robots import load_robot
-
-pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 
 Ts = 1e-3
 

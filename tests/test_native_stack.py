@@ -12,9 +12,6 @@ from stack_reference import StepOneReference
 from opspace.control.joint_limits import JointLimits
 from opspace.control.stack import TaskStack
 from opspace.control.tasks import ImpedanceTask, JointVelocityTask
-from opspace.core import native
-
-pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 
 N = 7
 
@@ -112,19 +109,28 @@ def test_step_one_refuses_what_the_python_form_refuses():
     assert ref is None and fast is None
 
 
-def test_lower_cost_matches_the_python_method():
+def test_lower_cost_is_the_weighted_normal_equations_scaled():
+    """The stack's lower-level cost (one kernel, ``_native.lower_cost``) against the closed
+    form ``H = sum_k w_k A_k^T A_k``, ``g = -sum_k w_k A_k^T b_k`` over the rows, both divided
+    by ``max diag H``: per-row and scalar weights, and a zero cost left unscaled."""
     rng = np.random.default_rng(5)
     st = _stack()
     for _ in range(50):
         rows = [(_Rows(rng.uniform(0.1, 3.0, 5)), rng.normal(size=(5, N)), rng.normal(size=5)),
                 (_Rows(2.0), rng.normal(size=(2, N)), rng.normal(size=2))]
         H, g = st._lower_cost(rows)
-        A = np.vstack([r[1] for r in rows])
-        b = np.concatenate([r[2] for r in rows])
-        w = np.concatenate([np.broadcast_to(r[0].weight, (len(r[2]),)) for r in rows])
-        Hn, gn = native._native.lower_cost(A, b, w)
-        np.testing.assert_allclose(Hn, H, rtol=0, atol=1e-14 * np.abs(H).max())
-        np.testing.assert_allclose(gn, g, rtol=0, atol=1e-14 * max(1.0, np.abs(g).max()))
+        H_ref, g_ref = np.zeros((N, N)), np.zeros(N)
+        for t, A, b in rows:
+            for k in range(len(b)):
+                wk = float(np.broadcast_to(t.weight, (len(b),))[k])
+                H_ref += wk * np.outer(A[k], A[k])
+                g_ref -= wk * A[k] * b[k]
+        scale = np.max(np.diag(H_ref))
+        np.testing.assert_allclose(H, H_ref / scale, rtol=0, atol=1e-13)
+        g_tol = 1e-13 * max(1.0, np.abs(g_ref).max() / scale)
+        np.testing.assert_allclose(g, g_ref / scale, rtol=0, atol=g_tol)
+    H, g = st._lower_cost([(_Rows(1.0), np.zeros((2, N)), np.ones(2))])
+    assert not H.any() and not g.any()
 
 
 def test_compiled_joint_limit_bounds_are_bit_for_bit_the_array_expressions(yumi):

@@ -48,7 +48,6 @@ TOL = 1e-10  # fast vs reference torques, on the exact layers' steps
 #: from the hand-over at 2.42 s
 LATE_START = {"fig6_4_experiment": 2.45}
 
-pytestmark = pytest.mark.skipif(not native.AVAILABLE, reason="the extension is not built")
 
 
 def _inner_controllers(ctrl):

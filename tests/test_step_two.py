@@ -6,7 +6,6 @@ found, and certified there as the optimum by its KKT conditions. On the scenario
 against daqp: tests/test_step_reference.py."""
 
 import numpy as np
-import pytest
 from conftest import exact_weighted_optimum, stacked_rows, weighted_factor
 
 from opspace.control.stack import TaskStack
@@ -52,9 +51,6 @@ def test_step_two_is_the_exact_optimum():
     with the exact optimum: its active set certified by KKT in exact arithmetic, v to 1e-10
     relative to max(1, |v|). (The dual method ends at the optimum of every strictly convex
     feasible problem; the ones with bounds active are coverage, measured: 237 of 300.)"""
-    from opspace.core import native as nat
-    if not nat.AVAILABLE:
-        pytest.skip("the extension is not built")
     st, rng = _stack(), np.random.default_rng(17)
     active = 0
     for trial in range(300):

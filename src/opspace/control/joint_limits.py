@@ -60,7 +60,7 @@ class JointLimits:
     #: the default ``qddd_max`` [rad/s^3] is ``qdd_max`` divided by this [s]
     JERK_RAMP_TIME = 0.02
 
-    #: :meth:`bounds` compiled when the extension is there (False: :meth:`bounds_array`, the
+    #: :meth:`bounds` compiled (False: :meth:`bounds_array`, the
     #: reference)
     native = Structure(True)
     #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
@@ -104,7 +104,7 @@ class JointLimits:
         """(lb, ub) on qdd, each (n,). One state (float (n,) arrays) is compiled
         (``opspace._native.joint_limit_bounds``: the IEEE operations of :meth:`bounds_array`
         in their order, compiled without FMA contraction, so bit for bit the same,
-        ``tests/test_native_stack.py``) when :attr:`native` and the extension is there; any
+        ``tests/test_native_stack.py``) when :attr:`native` is on; any
         other input, or the reference path, takes :meth:`bounds_array`."""
         n = self.q_min.shape[0]
         if (self.native and native.enabled() and type(q) is np.ndarray

@@ -347,21 +347,17 @@ class TaskStack:
         self.active = self._active_bounds(int(na[last]))  # (_active_out: the last step's)
 
     def _lower_cost(self, rows) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, g)`` of the lower levels' weighted cost divided by its largest diagonal
-        (same minimiser, unit-scale Hessian); ``rows`` not empty."""
-        H = np.zeros((self.n, self.n))
-        g = np.zeros(self.n)
-        for t, A, b in rows:  # sum of w A^T A, -w A^T b (no cost factors: step 1 is "normal")
-            wA = (np.asarray(t.weight)[:, None] * A) if np.ndim(t.weight) else t.weight * A
-            H += A.T @ wA
-            g -= wA.T @ b
-        scale = float(np.max(np.diag(H)))
-        if not (scale > 0.0 and np.isfinite(scale)):
-            scale = 1.0
-        return H / scale, g / scale
+        """``(H, g)`` of the lower levels' weighted cost ``sum w A^T A``, ``-sum w A^T b``
+        divided by its largest diagonal (same minimiser, unit-scale Hessian), by the compiled
+        kernel the compiled steps use (``opspace._native.lower_cost``); ``rows`` not empty."""
+        A = np.vstack([a for _, a, _ in rows])
+        b = np.concatenate([bb for _, _, bb in rows])
+        w = np.concatenate([np.broadcast_to(np.asarray(t.weight, dtype=float), (len(bb),))
+                            for t, _, bb in rows])
+        return native._native.lower_cost(A, b, w)
 
-    #: the closed forms (compiled: ``opspace._native.step_one``, ``step_two``) when the
-    #: extension is there; False: the QP chain answers every step (the reference path)
+    #: the closed forms (compiled: ``opspace._native.step_one``, ``step_two``); False: the
+    #: QP chain answers every step (the reference path)
     native = Structure(True)
     #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
     tasks, constraints, bounds = Structure(), Structure(), Structure()

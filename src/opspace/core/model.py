@@ -335,7 +335,7 @@ class RobotModel:
     native_kinematics = declared.Structure(True)
 
     def _native_twin(self):
-        """The compiled twin with the end-effector frame, or None (no extension, a joint
+        """The compiled twin with the end-effector frame, or None (a joint
         type it does not rebuild, :attr:`native_kinematics` off or a
         :func:`opspace.core.native.reference_path` block open). Built on first use from
         the Pinocchio model as it is then (see :meth:`model_changed`)."""

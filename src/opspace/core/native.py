@@ -3,9 +3,11 @@ of Python objects to them.
 
 ``opspace._native`` runs Pinocchio's own C++ algorithms (its header-only templates) on a
 model rebuilt joint by joint from the Python model (:func:`dynamics`), so both sides compute
-with the same joint types, placements, inertias, armature and gravity; the Python code it
-stands in for stays the reference the tests compare against (``tests/test_native.py``).
-Without the extension (:data:`AVAILABLE` False) everything runs in Python.
+with the same joint types, placements, inertias, armature and gravity. The extension is part
+of the package (built by its install; the switching laws, the task stack's closed forms and
+the controllers' kernels exist only there): without it, importing opspace fails with one line
+saying how to build it. :func:`reference_path` turns the compiled paths that have a Python
+reference off, for the tests.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ if TYPE_CHECKING:
 
 try:
     from .. import _native
-except ImportError:  # pragma: no cover - the extension is built at install
-    _native = None
+except ImportError as exc:  # pragma: no cover - the extension is built at install
+    raise ImportError(f"opspace's compiled extension (opspace._native) does not import "
+                      f"({exc}): reinstall opspace to build it (pip install -e . in a "
+                      "checkout)") from None
 
 
 class PinocchioMismatch(ImportError):
@@ -40,11 +44,7 @@ def check_pinocchio(built: str, running: str) -> None:
                                 f"pin=={built} (or reinstall opspace to rebuild it)")
 
 
-if _native is not None:
-    check_pinocchio(str(_native.PINOCCHIO_VERSION), pin.__version__)
-
-#: whether the compiled extension was built and imports
-AVAILABLE = _native is not None
+check_pinocchio(str(_native.PINOCCHIO_VERSION), pin.__version__)
 
 #: the joint types the compiled side rebuilds (Pinocchio's short names)
 JOINT_KINDS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
@@ -52,8 +52,8 @@ JOINT_KINDS = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevolu
 
 
 def supports(model: pin.Model) -> bool:
-    """True if the extension is there and every joint of ``model`` is one it rebuilds."""
-    if not AVAILABLE or model.nq != model.nv:
+    """True if every joint of ``model`` is one the extension rebuilds."""
+    if model.nq != model.nv:
         return False
     return all(model.joints[i].shortname() in JOINT_KINDS for i in range(1, model.njoints))
 
@@ -63,7 +63,7 @@ def dynamics(model: pin.Model):
     ``mass_matrix`` (both triangles) and ``rnea``. Raises ValueError for joint types it does
     not rebuild (see :func:`supports`)."""
     if not supports(model):
-        raise ValueError("native dynamics: the extension is missing or the model has joints "
+        raise ValueError("native dynamics: the model has joints "
                          f"other than {', '.join(JOINT_KINDS)}")
     parents, kinds, axes, rots, trans, masses, levers, inertias = ([] for _ in range(8))
     for i in range(1, model.njoints):
@@ -118,6 +118,6 @@ def reference_path():
 
 
 def enabled() -> bool:
-    """True where the control step may take its compiled paths: the extension is there and
-    no :func:`reference_path` block is open in this context."""
-    return AVAILABLE and not _REFERENCE_PATH.get()
+    """True where the control step may take its compiled paths: no :func:`reference_path`
+    block is open in this context."""
+    return not _REFERENCE_PATH.get()

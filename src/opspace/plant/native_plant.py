@@ -39,8 +39,8 @@ def stage_fractions(friction: bool) -> list[float]:
 
 
 def plant_core(plant: Plant, node_row):
-    """The ``_native.PlantCore`` of ``plant``, or None if the extension is missing or the
-    model has joints it does not rebuild. ``node_row(s)`` gives the filter's output row
+    """The ``_native.PlantCore`` of ``plant``, or None if the model has joints it does not
+    rebuild. ``node_row(s)`` gives the filter's output row
     ``(cA, gB)`` at the fraction ``s`` of a sub-step (``_FilterNodes._row``)."""
     model = plant.model
     if not native.supports(model.model):

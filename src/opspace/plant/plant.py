@@ -408,7 +408,7 @@ class Plant(PlantOutputs):
         return state
 
     def _native_core(self):
-        """The compiled period for this plant's present parts, or None (no extension, a
+        """The compiled period for this plant's present parts, or None (a
         joint type it does not rebuild, a filter of order 0, fixed joints: the compiled
         period integrates the whole arm and has no constraint to hold one)."""
         filt = self.filter

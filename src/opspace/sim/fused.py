@@ -29,8 +29,6 @@ import threading
 
 import numpy as np
 
-from ..core import native
-
 #: periods per call at most (the progress bar and Ctrl-C are served between calls)
 CHUNK = 50
 #: after a run that could not begin, the periods to wait before the next try, doubling to
@@ -63,13 +61,11 @@ class FusedPeriods:
 
     @staticmethod
     def _excluded(plant, controller) -> str | None:
-        """Why this pair cannot run a compiled period at all (no extension, a plant or
+        """Why this pair cannot run a compiled period at all (a plant or
         controller without the compiled period, or one whose :data:`OWN_METHODS` are
         replaced on the instance), in a few words; None where it can."""
         # (the classes': a wrapper that forwards attributes to an inner controller must not
         # have the inner one's compiled period stand in for its own step)
-        if not native.AVAILABLE:
-            return "the compiled extension is not built"
         if getattr(type(plant), "_fused_begin", None) is None:
             return f"the plant ({type(plant).__name__}) has no compiled period"
         if getattr(type(controller), "_fused_begin", None) is None:
