@@ -208,7 +208,7 @@ POSTURE = ('controller.tasks=[{type="posture", priority=%d, weight=1e-4, kp=25.0
     ([], None),  # the default: compiled, but for the steps that need the QP (counted)
     ([POSTURE % 2], None),  # a posture task below the impedance: compiled too
     (["plant.engine='mujoco'"], "the plant (MujocoPlant) has no compiled period"),
-    ("fig5_13_smpc3", "OpSpaceSMPC3 has no compiled period of its own"),
+    ("fig5_13_smpc3", "the 3rd-order law has no compiled period"),
 ])
 def test_the_run_says_which_part_kept_it_in_python(overrides, says):
     """``meta["python_part"]`` names the part that kept a run's periods in Python, and the

@@ -1,9 +1,10 @@
 """The task stack's compiled closed forms (``opspace._native.step_one``,
 ``joint_limit_bounds``) against their readable references (tests/stack_reference.py's
-step 1, ``JointLimits.bounds_array``). Scenario states are covered by
+step 1, ``tests/joint_limits_reference.py``). Scenario states are covered by
 ``tests/test_step_reference.py`` (the compiled step 1 against SciPy's SVD solution) and
 ``tests/test_native_step.py`` (the whole step)."""
 
+import joint_limits_reference as limits_ref
 import numpy as np
 import pytest
 from conftest import joint_limit_states
@@ -134,16 +135,23 @@ def test_lower_cost_is_the_weighted_normal_equations_scaled():
 
 
 def test_compiled_joint_limit_bounds_are_bit_for_bit_the_array_expressions(yumi):
-    """The same IEEE operations in the same order as ``bounds_array``, compiled without FMA
-    contraction: equal to the last bit (signs of zero included) on random states inside and
-    up to 0.2 rad beyond the limits, at the limits to 1e-12, speeds over three decades, NaN
-    and infinities in q or qd (``conftest.joint_limit_states``)."""
+    """The kernels (``bounds``; at order 3 ``acceleration_targets`` and ``jerk_bounds``) do
+    the IEEE operations of the readable reference (tests/joint_limits_reference.py) in their
+    order, compiled without FMA contraction: equal to the last bit (signs of zero included)
+    on random states inside and up to 0.2 rad beyond the limits, at the limits to 1e-12,
+    speeds over three decades, NaN and infinities in q or qd
+    (``conftest.joint_limit_states``), accelerations across and beyond qdd_max."""
     L = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
-    ref = JointLimits(yumi.q_min, yumi.q_max, yumi.qd_max, 20.0, 1e-3, margin=0.05)
-    ref.native = False
+    rng = np.random.default_rng(3)
     with np.errstate(invalid="ignore"):
         for q, qd in joint_limit_states(L, yumi.q_min, yumi.q_max):
-            for fast, slow in zip(L.bounds(q, qd), ref.bounds(q, qd), strict=True):
+            qdd = rng.uniform(-30.0, 30.0, q.shape)
+            pairs = [*zip(L.bounds(q, qd), limits_ref.bounds(L, q, qd), strict=True),
+                     *zip(L.acceleration_targets(q, qd),
+                          limits_ref.acceleration_targets(L, q, qd), strict=True),
+                     *zip(L.jerk_bounds(q, qd, qdd), limits_ref.jerk_bounds(L, q, qd, qdd),
+                          strict=True)]
+            for fast, slow in pairs:
                 np.testing.assert_array_equal(fast, slow)
                 np.testing.assert_array_equal(np.signbit(fast), np.signbit(slow))
 

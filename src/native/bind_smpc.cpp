@@ -61,6 +61,16 @@ void bind_smpc(nb::module_ &m) {
       .def_rw("friction_comp", &SMPCCore::friction_comp)
       .def_rw("fc", &SMPCCore::fc)
       .def_rw("n_scale", &SMPCCore::n_scale)
+      .def_rw("P3", &SMPCCore::P3)
+      .def_rw("Q3", &SMPCCore::Q3)
+      .def_rw("R3", &SMPCCore::R3)
+      .def_rw("T3", &SMPCCore::T3)
+      .def_rw("l3", &SMPCCore::l3)
+      .def_rw("qddd_max", &SMPCCore::qddd_max)
+      .def_rw("jerk_step_scale", &SMPCCore::jerk_step_scale)
+      .def("step3", &SMPCCore::step3,
+           "OpSpaceSMPC3._step compiled (the torques through the channel, required): as "
+           "step, with qdd_out the predicted acceleration.")
       .def("step", &SMPCCore::step,
            "OpSpaceSMPC._step compiled: (code, active bounds) when it answered (code 1: "
            "step 1; 2: step 2, the impedance gave way; 3: step 2, it held), (0, 0) when the "

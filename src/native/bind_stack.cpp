@@ -120,5 +120,41 @@ void bind_stack(nb::module_ &m) {
         },
         nb::arg("q_min"), nb::arg("q_max"), nb::arg("qd_max"), nb::arg("qdd_max"),
         nb::arg("Ts"), nb::arg("q"), nb::arg("qd"), nb::arg("lb_out"), nb::arg("ub_out"),
-        "JointLimits.bounds (its float path, the same operations) into lb_out, ub_out.");
+        "JointLimits.bounds: (lb, ub) on qdd into lb_out, ub_out.");
+  m.def("joint_limit_jerk_bounds",
+        [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
+           const SVec &qddd_max, double Ts, const SVec &q, const SVec &qd, const SVec &qdd,
+           Eigen::Ref<SVec> lb_out, Eigen::Ref<SVec> ub_out) {
+          const auto n = q.size();
+          if (qd.size() != n || qdd.size() != n || q_min.size() != n || q_max.size() != n ||
+              qd_max.size() != n || qdd_max.size() != n || qddd_max.size() != n ||
+              lb_out.size() != n || ub_out.size() != n)
+            throw std::invalid_argument("joint_limit_jerk_bounds: every array (n,)");
+          SVec lb, ub;
+          joint_limit_jerk_bounds(q_min, q_max, qd_max, qdd_max, qddd_max, Ts, q, qd, qdd, lb,
+                                  ub);
+          lb_out = lb;
+          ub_out = ub;
+        },
+        nb::arg("q_min"), nb::arg("q_max"), nb::arg("qd_max"), nb::arg("qdd_max"),
+        nb::arg("qddd_max"), nb::arg("Ts"), nb::arg("q"), nb::arg("qd"), nb::arg("qdd"),
+        nb::arg("lb_out"), nb::arg("ub_out"),
+        "JointLimits.jerk_bounds: (lb, ub) on the jerk into lb_out, ub_out.");
+  m.def("joint_limit_acceleration_targets",
+        [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
+           double Ts, const SVec &q, const SVec &qd, Eigen::Ref<SVec> lb_out,
+           Eigen::Ref<SVec> ub_out) {
+          const auto n = q.size();
+          if (qd.size() != n || q_min.size() != n || q_max.size() != n ||
+              qd_max.size() != n || qdd_max.size() != n || lb_out.size() != n ||
+              ub_out.size() != n)
+            throw std::invalid_argument("joint_limit_acceleration_targets: every array (n,)");
+          SVec lb, ub;
+          joint_limit_acceleration_targets(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb, ub);
+          lb_out = lb;
+          ub_out = ub;
+        },
+        nb::arg("q_min"), nb::arg("q_max"), nb::arg("qd_max"), nb::arg("qdd_max"),
+        nb::arg("Ts"), nb::arg("q"), nb::arg("qd"), nb::arg("lb_out"), nb::arg("ub_out"),
+        "JointLimits.acceleration_targets: (lb2, ub2) on qdd(k+1) into lb_out, ub_out.");
 }

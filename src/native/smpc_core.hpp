@@ -17,6 +17,7 @@
 #include "stack_core.hpp"
 #include "switching_core.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -71,6 +72,12 @@ struct SMPCCore {
   bool friction_comp = false;  // the belief's friction at the predicted velocity (no channel)
   Friction fc;
   double n_scale = 1.0;
+  // order 3 (OpSpaceSMPC3, step3): the 3rd-order impedance, the constraints' third pole, the
+  // jerk limits and the central difference's step scale of the task jerk
+  Vec P3, Q3, R3, T3;
+  double l3 = 1.1;
+  Vec qddd_max;
+  double jerk_step_scale = 1e-5;  // jerk_kinematics.STEP_SCALE
 
   explicit SMPCCore(Dynamics &dynamics) : dyn(&dynamics) { n = dyn->n; }
 
@@ -112,6 +119,86 @@ struct SMPCCore {
     return dx;
   }
 
+  /// The equivalent control from the QP's rows (TaskStack.solve on its closed forms): step 1
+  /// (the top level Eq[:m] and the constraints Eq[m:] as equalities, the lower level's
+  /// normalised cost, the bounds lb, ub if any), and step 2 (the weighted problem) where step 1
+  /// is proved infeasible. Returns 1 (step 1), 2 (step 2, the top level gave way), 3 (step
+  /// 2, it held), 0 where the Python step must (the QP).
+  int solve(const Mat &Eq, const Vec &e, const Mat &A_low, const Vec &b_low, const Vec &w_low,
+            const Vec &lb, const Vec &ub, SVec &v_eq, std::vector<int> &active) {
+    const int k0 = static_cast<int>(Eq.rows()), nlow = static_cast<int>(A_low.rows());
+    SMat H;
+    SVec g;
+    StackCore::lower_cost(A_low, b_low, w_low, H, g);
+    stack.n = n;
+    int status = stack.equality_optimum(&H, &g, Eq, e, has_limits ? &lb : nullptr,
+                                        has_limits ? &ub : nullptr, v_eq, active);
+    if (status == STEP1_SOLVED) return 1;
+    if (status != STEP1_INFEASIBLE) return 0;
+    // step 2 (TaskStack._step_two): Q1 ||A_imp v - b_imp||^2 + sum_t w_t ||A_t v - b_t||^2
+    // over the lower tasks, on its factor, the constraints hard, the bounds
+    const int kc = k0 - m;
+    SMat F(m + nlow, n);
+    SVec f(m + nlow);
+    const double s1 = std::sqrt(Q1);
+    F.topRows(m) = s1 * Eq.topRows(m);
+    f.head(m) = s1 * e.head(m);
+    const Vec s_low = w_low.cwiseSqrt();
+    F.bottomRows(nlow) = s_low.asDiagonal() * A_low;
+    f.tail(nlow) = s_low.cwiseProduct(b_low);
+    const SMat Ec = Eq.bottomRows(kc);
+    const SVec ec = e.tail(kc);
+    if (!F.allFinite() || !f.allFinite()) return 0;
+    status = stack.weighted_optimum(F, f, Ec, ec, has_limits ? &lb : nullptr,
+                                    has_limits ? &ub : nullptr, v_eq, active);
+    if (status != STEP1_SOLVED) return 0;
+    // TaskStack._gave_way on the top level: a residual above 1e-6 of the rows' scale
+    const double r = (Eq.topRows(m) * v_eq - e.head(m)).cwiseAbs().maxCoeff();
+    const double scale = 1.0 + e.head(m).cwiseAbs().maxCoeff() +
+                         Eq.topRows(m).cwiseAbs().maxCoeff() * v_eq.cwiseAbs().maxCoeff();
+    return r > 1e-6 * scale ? 2 : 3;
+  }
+
+  /// The sliding variable (OpSpaceSMPC._sigma) from S, the joint rate w of the null-space
+  /// surface and its equivalent-control integral w_eq (qd, qd_eq at order 2; qdd, qdd_eq at
+  /// order 3); false where J J^T is singular (the Python step's least squares).
+  bool sigma_of(const Mat &J, const Vec &S, const Vec &w, const Vec &w_prev,
+                const Vec &v_eq_prev_now, const Vec &w_eq, double dt, int answered,
+                Vec &sigma) const {
+    Vec sigma0 = null_space == NS_ONE_STEP ? Vec(w - (w_prev + dt * v_eq_prev_now))
+                                           : Vec(w - w_eq);
+    if (null_space == NS_SIMPLIFIED || answered == 2) {
+      // the simplified surface, and while the impedance gives way (OpSpaceSMPC._sigma:
+      // J^T S would drive the SMC through the constraints toward an impedance that
+      // cannot hold)
+      sigma = sigma0;
+      return true;
+    }
+    sigma = J.transpose() * S;
+    if (null_space != NS_NONE) {
+      const Mat JJt = J * J.transpose();
+      Eigen::PartialPivLU<Mat> lu(JJt);
+      const Mat &LU = lu.matrixLU();
+      for (int i = 0; i < LU.rows(); ++i)
+        if (LU(i, i) == 0.0) return false;  // singular: the Python step's least squares
+      const Vec y = lu.solve(J * sigma0);
+      sigma += sigma0 - J.transpose() * y;
+    }
+    return true;
+  }
+
+  /// The chain's states k .. k + d (ChainPredictor.predict, trajectory) from z at k, (L, n)
+  /// each, L the predictor's chain length.
+  std::vector<Mat> predict(const Mat &z0, const Eigen::Ref<RowMat> &pbuf, int p_i) const {
+    std::vector<Mat> traj{z0};
+    Mat z = z0;
+    for (int j = 0; j < d; ++j) {
+      z = pA * z + pBv * pbuf.row((p_i + j) % d);
+      traj.push_back(z);
+    }
+    return traj;
+  }
+
   /// One step. Returns (code, number of active bounds) when it answered (the state arrays
   /// advanced, the outputs written): code 1 by step 1, 2 by step 2 with the impedance given
   /// way, 3 by step 2 with it held; (0, 0) when the Python step must (nothing changed).
@@ -140,15 +227,10 @@ struct SMPCCore {
       qd_eq = qd_eq + dt * v_eq_prev;
     }
     // the chain's states k .. k + d (ChainPredictor.predict, trajectory)
-    std::vector<Mat> traj;
     Mat z(2, n);
     z.row(0) = meas_q.transpose();
     z.row(1) = meas_qd.transpose();
-    traj.push_back(z);
-    for (int j = 0; j < d; ++j) {
-      z = pA * z + pBv * pbuf.row((p_i + j) % d);
-      traj.push_back(z);
-    }
+    const std::vector<Mat> traj = predict(z, pbuf, p_i);
     const Vec q = traj.back().row(0).transpose(), qd = traj.back().row(1).transpose();
     // the kinematics pass at the predicted state
     Eigen::Vector3d p, theta, JdA_qd;
@@ -216,43 +298,12 @@ struct SMPCCore {
       }
       w_low.segment(r, n).setConstant(L.w);
     }
-    SMat H;
-    SVec g;
-    StackCore::lower_cost(A_low, b_low, w_low, H, g);
     Vec lb, ub;
     if (has_limits) joint_limit_bounds(q_min, q_max, qd_max, qdd_max, lim_Ts, q, qd, lb, ub);
     SVec v_eq;
     std::vector<int> active;
-    stack.n = n;
-    int status = stack.equality_optimum(&H, &g, Eq, e, has_limits ? &lb : nullptr,
-                                        has_limits ? &ub : nullptr, v_eq, active);
-    int answered = 1;  // 1: step 1; 2: step 2, the impedance gave way; 3: step 2, it held
-    if (status == STEP1_INFEASIBLE) {
-      // step 2 (TaskStack._step_two): Q1 ||A_imp v - b_imp||^2 + sum_t w_t ||A_t v - b_t||^2
-      // over the lower tasks, on its factor, the constraints hard, the bounds
-      const int kc = k0 - m;
-      SMat F(m + nlow, n);
-      SVec f(m + nlow);
-      const double s1 = std::sqrt(Q1);
-      F.topRows(m) = s1 * Eq.topRows(m);
-      f.head(m) = s1 * e.head(m);
-      const Vec s_low = w_low.cwiseSqrt();
-      F.bottomRows(nlow) = s_low.asDiagonal() * A_low;
-      f.tail(nlow) = s_low.cwiseProduct(b_low);
-      const SMat Ec = Eq.bottomRows(kc);
-      const SVec ec = e.tail(kc);
-      if (!F.allFinite() || !f.allFinite()) return {0, 0};
-      status = stack.weighted_optimum(F, f, Ec, ec, has_limits ? &lb : nullptr,
-                                      has_limits ? &ub : nullptr, v_eq, active);
-      if (status != STEP1_SOLVED) return {0, 0};
-      // TaskStack._gave_way on the top level: a residual above 1e-6 of the rows' scale
-      const double r = (Eq.topRows(m) * v_eq - e.head(m)).cwiseAbs().maxCoeff();
-      const double scale = 1.0 + e.head(m).cwiseAbs().maxCoeff() +
-                           Eq.topRows(m).cwiseAbs().maxCoeff() * v_eq.cwiseAbs().maxCoeff();
-      answered = r > 1e-6 * scale ? 2 : 3;
-    } else if (status != STEP1_SOLVED) {
-      return {0, 0};
-    }
+    const int answered = solve(Eq, e, A_low, b_low, w_low, lb, ub, v_eq, active);
+    if (!answered) return {0, 0};
     // the sliding variable
     Vec S = M.cwiseProduct(xd) + D.cwiseProduct(dx) + K.cwiseProduct(Ixp) - Ihp;
     const Vec &w = qd;
@@ -264,26 +315,8 @@ struct SMPCCore {
       if (ismc) c = -S;
     }
     S += c;
-    Vec sigma0 = null_space == NS_ONE_STEP ? Vec(w - (qd_prev + dt * v_eq_prev_now))
-                                           : Vec(w - qd_eq);
     Vec sigma;
-    if (null_space == NS_SIMPLIFIED || answered == 2) {
-      // the simplified surface, and while the impedance gives way (OpSpaceSMPC._sigma:
-      // J^T S would drive the SMC through the constraints toward an impedance that
-      // cannot hold)
-      sigma = sigma0;
-    } else {
-      sigma = J.transpose() * S;
-      if (null_space != NS_NONE) {
-        const Mat JJt = J * J.transpose();
-        Eigen::PartialPivLU<Mat> lu(JJt);
-        const Mat &LU = lu.matrixLU();
-        for (int i = 0; i < LU.rows(); ++i)
-          if (LU(i, i) == 0.0) return {0, 0};  // singular: the Python step's least squares
-        const Vec y = lu.solve(J * sigma0);
-        sigma += sigma0 - J.transpose() * y;
-      }
-    }
+    if (!sigma_of(J, S, w, qd_prev, v_eq_prev_now, qd_eq, dt, answered, sigma)) return {0, 0};
     // -- committed: the switching function, the torque, the state
     Vec v_smc(n);
     switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, sta_Ts, sigma, dt, sw_w,
@@ -316,6 +349,186 @@ struct SMPCCore {
     x_out = x;
     tau_out = tau;
     E_out = E;
+    for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
+    return {answered, static_cast<int>(active.size())};
+  }
+
+  /// The end-effector pose's acceleration (x, y, z, roll, pitch, yaw) at (q, qd, qdd):
+  /// J qdd + Jd qd with the Euler rows J_A, Jd_A qd (jerk_kinematics._acc).
+  Eigen::Matrix<double, 6, 1> pose_acceleration(const Vec &q, const Vec &qd, const Vec &qdd) {
+    Eigen::Vector3d p, theta, JdA_qd;
+    RowMat3 R, E;
+    RowMat J6(6, n), JA(3, n);
+    Eigen::Matrix<double, 6, 1> Jd6, acc;
+    dyn->task_kinematics(q, qd, RowMat3(Rref), p, R, theta, J6, Jd6, JA, JdA_qd, E);
+    acc.head<3>() = J6.topRows(3) * qdd + Jd6.head<3>();
+    acc.tail<3>() = JA * qdd + JdA_qd;
+    return acc;
+  }
+
+  /// One step of the 3rd-order law (OpSpaceSMPC3._step; docs/equations.md §12.3), the
+  /// torques through the filtered channel (required): as step, with the chain (q, qd, qdd)
+  /// predicted (qdd now the measured difference or the model's under x3 now), the task
+  /// jerk's bias by the central difference of jerk_kinematics.task_jerk, the order-3 rows
+  /// (ImpedanceTask3 P, Q, R, T; the joint-velocity task Ts^2/2 I, -(qd + Ts qdd); locked
+  /// joints and the orientation hold with the poles l1, l2, l3; the jerk bounds), S = P x'' +
+  /// Q x' + R (x - x_d) + T int(x - x_d) - int(h), the null-space surface on qdd - qdd_eq,
+  /// and tau = the channel's torque for the jerk v. qdd_out: the predicted qdd.
+  std::pair<int, int> step3(
+      const Vec &meas_q, const Vec &meas_qd, double dt, bool has_h, const Vec &h6,
+      const Vec &x_d, const Vec &theta0, const Vec &q_lock, bool first,
+      Eigen::Ref<Vec> Ix_io, Eigen::Ref<Vec> Ih_io, Eigen::Ref<Vec> c_io,
+      Eigen::Ref<Vec> qdd_eq_io, Eigen::Ref<Vec> qdd_prev_io, const Vec &v_eq_prev,
+      Eigen::Ref<Vec> dx_prev_io, Eigen::Ref<Vec> h_prev_io, Eigen::Ref<RowMat> pbuf,
+      int p_i, Eigen::Ref<Vec> sw_w, Eigen::Ref<Vec> sw_fprev, bool has_fprev,
+      Eigen::Ref<RowMat> ch_x, Eigen::Ref<RowMat> ch_line, Eigen::Ref<Vec> ch_u_last,
+      Eigen::Ref<Vec> ch_qd_prev, bool ch_first,
+      Eigen::Ref<Vec> sigma_out, Eigen::Ref<Vec> S_out, Eigen::Ref<Vec> v_eq_out,
+      Eigen::Ref<Vec> v_smc_out, Eigen::Ref<Vec> x_out, Eigen::Ref<Vec> tau_out,
+      Eigen::Ref<RowMat3> E_out, Eigen::Ref<IVec> active_out, Eigen::Ref<Vec> qdd_out) {
+    if (channel == nullptr) return {0, 0};
+    ChannelCore &ch = *channel;
+    // -- the pure part: nothing of the state changes until the QP has answered
+    const Vec x_meas = x_of(meas_q);
+    Vec Ix = Ix_io, Ih = Ih_io, qdd_eq = qdd_eq_io;
+    if (!first) {
+      Ix += dt * Vec(dx_prev_io);
+      Ih += dt * Vec(h_prev_io);
+      qdd_eq = qdd_eq + dt * v_eq_prev;
+    }
+    // the acceleration now, then the chain's states k .. k + d
+    Vec qdd_now;
+    if (ch.difference) {
+      qdd_now = ch_first ? Vec(Vec::Zero(n)) : Vec((meas_qd - Vec(ch_qd_prev)) / dt);
+    } else {
+      qdd_now = ch.acceleration(meas_q, meas_qd, ch.x3_now(ch_x, ch_line, ch_u_last));
+    }
+    const Vec x3 = ch.predict_x3(ch_x, ch_line, ch_u_last);
+    Mat z(3, n);
+    z.row(0) = meas_q.transpose();
+    z.row(1) = meas_qd.transpose();
+    z.row(2) = qdd_now.transpose();
+    const std::vector<Mat> traj = predict(z, pbuf, p_i);
+    const Vec q = traj.back().row(0).transpose(), qd = traj.back().row(1).transpose(),
+              qdd = traj.back().row(2).transpose();
+    // the kinematics pass at the predicted state, the task jerk's bias
+    Eigen::Vector3d p, theta, JdA_qd;
+    RowMat3 R, E;
+    RowMat J6(6, n), JA(3, n);
+    Eigen::Matrix<double, 6, 1> Jd6;
+    dyn->task_kinematics(q, qd, RowMat3(Rref), p, R, theta, J6, Jd6, JA, JdA_qd, E);
+    Eigen::Matrix<double, 6, 1> pose, acc6;
+    pose << p, theta;
+    acc6.head<3>() = J6.topRows(3) * qdd + Jd6.head<3>();
+    acc6.tail<3>() = JA * qdd + JdA_qd;
+    double wr = 1.0;
+    for (int i = 0; i < n; ++i)
+      wr = std::max(wr, std::max(std::abs(qd[i]), std::sqrt(std::abs(qdd[i]))));
+    const double hs = jerk_step_scale / wr;
+    const Eigen::Matrix<double, 6, 1> ap =
+        pose_acceleration(q + (hs * qd + 0.5 * hs * hs * qdd), qd + hs * qdd, qdd);
+    const Eigen::Matrix<double, 6, 1> am =
+        pose_acceleration(q + (-hs * qd + 0.5 * hs * hs * qdd), qd - hs * qdd, qdd);
+    const Eigen::Matrix<double, 6, 1> bias6 = (ap - am) / (2.0 * hs);
+    const Vec x = select(pose), xdd = select(acc6), bias = select(bias6);
+    Mat J(m, n);
+    for (int j = 0; j < m; ++j) {
+      const int i = idx[j];
+      J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
+    }
+    const Vec xd = J * qd;
+    Vec h = Vec::Zero(m);
+    if (use_wrench && has_h) {
+      Vec hf(6);
+      hf.head<3>() = h6.head<3>();
+      hf.tail<3>() = Eigen::Matrix3d(E).transpose() * Rref.transpose() * h6.tail<3>();
+      for (int j = 0; j < m; ++j) h[j] = hf[idx[j]];
+    }
+    Vec Ixp = Ix, Ihp = Ih + (d * Ts) * h;
+    for (int j = 0; j < d; ++j)
+      Ixp += Ts * dx_of(j ? x_of(Vec(traj[j].row(0).transpose())) : x_meas, x_d);
+    const Vec dx = dx_of(x, x_d);
+    // the QP's rows at jerk level
+    const int nl = static_cast<int>(locked.size()), nh = static_cast<int>(hold.size());
+    const int k0 = m + nl + nh;
+    if (k0 > n) return {0, 0};
+    const double c2 = l1 + l2 + l3, c1 = l1 * l2 + l2 * l3 + l1 * l3, c0 = l1 * l2 * l3;
+    Mat Eq(k0, n);
+    Vec e(k0);
+    Eq.topRows(m) = P3.asDiagonal() * J;
+    e.head(m) = h - T3.cwiseProduct(dx) - R3.cwiseProduct(xd) - Q3.cwiseProduct(xdd) -
+                P3.cwiseProduct(bias);
+    for (int j = 0; j < nl; ++j) {
+      const int i = locked[j];
+      Eq.row(m + j).setZero();
+      Eq(m + j, i) = 1.0;
+      e[m + j] = -c2 * qdd[i] - c1 * qd[i] - c0 * (q[i] - q_lock[i]);
+    }
+    for (int j = 0; j < nh; ++j) {
+      const int a = hold[j];
+      Eq.row(m + nl + j) = JA.row(a);
+      e[m + nl + j] = -bias6[3 + a] - c2 * acc6[3 + a] - c1 * JA.row(a).dot(qd) -
+                      c0 * wrap_angle(theta[a] - theta0[a]);
+    }
+    const int nlow = static_cast<int>(lower.size()) * n;
+    if (nlow == 0) return {0, 0};
+    Mat A_low(nlow, n);
+    Vec b_low(nlow), w_low(nlow);
+    for (std::size_t t = 0; t < lower.size(); ++t) {
+      const LowerTask &L = lower[t];
+      if (L.posture) return {0, 0};  // (a posture task has no order-3 rows)
+      const Eigen::Index r = static_cast<Eigen::Index>(t) * n;
+      A_low.middleRows(r, n) = (0.5 * (Ts * Ts)) * Mat::Identity(n, n);
+      b_low.segment(r, n) = -(qd + Ts * qdd);
+      w_low.segment(r, n).setConstant(L.w);
+    }
+    Vec lb, ub;
+    if (has_limits)
+      joint_limit_jerk_bounds(q_min, q_max, qd_max, qdd_max, qddd_max, lim_Ts, q, qd, qdd, lb,
+                              ub);
+    SVec v_eq;
+    std::vector<int> active;
+    const int answered = solve(Eq, e, A_low, b_low, w_low, lb, ub, v_eq, active);
+    if (!answered) return {0, 0};
+    // the sliding variable
+    Vec S = P3.cwiseProduct(xdd) + Q3.cwiseProduct(xd) + R3.cwiseProduct(dx) +
+            T3.cwiseProduct(Ixp) - Ihp;
+    const Vec &w = qdd;
+    Vec c = c_io, qdd_prev = qdd_prev_io, v_eq_prev_now = v_eq_prev;
+    if (first) {
+      qdd_eq = w;
+      qdd_prev = w;
+      v_eq_prev_now.setZero();
+      if (ismc) c = -S;
+    }
+    S += c;
+    Vec sigma;
+    if (!sigma_of(J, S, w, qdd_prev, v_eq_prev_now, qdd_eq, dt, answered, sigma))
+      return {0, 0};
+    // -- committed: the switching function, the torque, the state
+    Vec v_smc(n);
+    switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, sta_Ts, sigma, dt, sw_w,
+                  sw_fprev, has_fprev, v_smc);
+    const Vec v = v_eq + v_smc;
+    const Vec tau = ch.torque_for_jerk(q, qd, qdd, x3, v);
+    if (ch.difference) ch_qd_prev = meas_qd;
+    ch.push(tau, ch_x, ch_line, ch_u_last);
+    if (d) pbuf.row(p_i) = v.transpose();
+    Ix_io = Ix;
+    Ih_io = Ih;
+    c_io = c;
+    qdd_eq_io = qdd_eq;
+    qdd_prev_io = w;
+    dx_prev_io = dx_of(x_meas, x_d);
+    h_prev_io = h;
+    sigma_out = sigma;
+    S_out = S;
+    v_eq_out = v_eq;
+    v_smc_out = v_smc;
+    x_out = x;
+    tau_out = tau;
+    E_out = E;
+    qdd_out = qdd;
     for (std::size_t j = 0; j < active.size(); ++j) active_out[j] = active[j];
     return {answered, static_cast<int>(active.size())};
   }

@@ -3,8 +3,8 @@
 // primal active-set passes (its readable reference: tests/stack_reference.py), step 2's
 // weighted problem by the dual active-set method (dual_active_set.hpp) and the null-space
 // method on its factor, the lower levels' normalised cost (TaskStack._lower_cost) and the
-// joint limits' acceleration bounds (JointLimits.bounds_array's operations, in their
-// order). Eigen only: no Pinocchio here.
+// joint limits' acceleration bounds (JointLimits.bounds; at order 3 its acceleration targets
+// and jerk bounds; tests/joint_limits_reference.py's operations in their order). Eigen only.
 #pragma once
 
 #include <Eigen/Dense>
@@ -268,7 +268,7 @@ struct StackCore {
   }
 };
 
-// -- JointLimits.bounds_array's operations, in their order -------------------------------------
+// -- the joint limits' acceleration bounds (JointLimits.bounds; docs/equations.md) ----------
 inline double np_max(double a, double b) { return (a > b || a != a) ? a : b; }
 inline double np_min(double a, double b) { return (a < b || a != a) ? a : b; }
 
@@ -280,23 +280,75 @@ inline double upper2(double dist, double qd, double Ts, double a, double Ts2, do
   return disc >= 0 ? root : -A;
 }
 
-/// (lb, ub) on qdd [rad/s^2] from the position, velocity and acceleration limits (each (n,))
-/// at (q, qd), into lb, ub.
-inline void joint_limit_bounds(const SVec &q_min, const SVec &q_max, const SVec &qd_max,
-                               const SVec &qdd_max, double Ts, const SVec &q, const SVec &qd,
-                               SVec &lb, SVec &ub) {
+/// The bounds on qdd [rad/s^2] before an empty interval is resolved: lb, ub from the
+/// acceleration, velocity and position limits, lb_pos, ub_pos from the position limits alone
+/// (the largest qdd that can still stop before the limit).
+inline void joint_limit_unresolved(const SVec &q_min, const SVec &q_max, const SVec &qd_max,
+                                   const SVec &qdd_max, double Ts, const SVec &q,
+                                   const SVec &qd, SVec &lb, SVec &ub, SVec &lb_pos,
+                                   SVec &ub_pos) {
   const Eigen::Index n = q.size();
   const double a = Ts * Ts, Ts2 = 2 * Ts, a4 = 4 * a, a2 = 2 * a;
   lb.resize(n);
   ub.resize(n);
+  lb_pos.resize(n);
+  ub_pos.resize(n);
   for (Eigen::Index i = 0; i < n; ++i) {
     const double lo = q_min[i], hi = q_max[i], vmax = qd_max[i], A = qdd_max[i];
     const double x = q[i], v = qd[i];
-    const double ub_pos = upper2(hi - x, v, Ts, a, Ts2, a4, a2, A);
-    const double lb_pos = -upper2(x - lo, -v, Ts, a, Ts2, a4, a2, A);
-    double u = np_min(np_min(A, (vmax - v) / Ts), ub_pos);
-    double l = np_max(np_max(-A, (-vmax - v) / Ts), lb_pos);
-    if (l > u) l = u = np_min(np_max(v > 0 ? ub_pos : lb_pos, -A), A);
+    ub_pos[i] = upper2(hi - x, v, Ts, a, Ts2, a4, a2, A);
+    lb_pos[i] = -upper2(x - lo, -v, Ts, a, Ts2, a4, a2, A);
+    ub[i] = np_min(np_min(A, (vmax - v) / Ts), ub_pos[i]);
+    lb[i] = np_max(np_max(-A, (-vmax - v) / Ts), lb_pos[i]);
+  }
+}
+
+/// (lb, ub) on qdd [rad/s^2] from the position, velocity and acceleration limits (each (n,))
+/// at (q, qd), into lb, ub: an empty interval (lb > ub) becomes the braking value, the
+/// position bound of the side it moves toward clipped to [-qdd_max, qdd_max].
+inline void joint_limit_bounds(const SVec &q_min, const SVec &q_max, const SVec &qd_max,
+                               const SVec &qdd_max, double Ts, const SVec &q, const SVec &qd,
+                               SVec &lb, SVec &ub) {
+  SVec lb_pos, ub_pos;
+  joint_limit_unresolved(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb, ub, lb_pos, ub_pos);
+  for (Eigen::Index i = 0; i < q.size(); ++i) {
+    const double A = qdd_max[i];
+    if (lb[i] > ub[i]) lb[i] = ub[i] = np_min(np_max(qd[i] > 0 ? ub_pos[i] : lb_pos[i], -A), A);
+  }
+}
+
+/// (lb2, ub2) on qdd(k+1) [rad/s^2] (JointLimits.acceleration_targets): the unresolved
+/// bounds, an empty interval becoming the violated side's bound clipped to [-qdd_max,
+/// qdd_max] (ub moving up, lb otherwise).
+inline void joint_limit_acceleration_targets(const SVec &q_min, const SVec &q_max,
+                                             const SVec &qd_max, const SVec &qdd_max,
+                                             double Ts, const SVec &q, const SVec &qd,
+                                             SVec &lb2, SVec &ub2) {
+  SVec lb_pos, ub_pos;
+  joint_limit_unresolved(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb2, ub2, lb_pos, ub_pos);
+  for (Eigen::Index i = 0; i < q.size(); ++i) {
+    const double A = qdd_max[i];
+    if (lb2[i] > ub2[i]) lb2[i] = ub2[i] = np_min(np_max(qd[i] > 0 ? ub2[i] : lb2[i], -A), A);
+  }
+}
+
+/// (lb, ub) on the jerk qddd [rad/s^3] at (q, qd, qdd) (JointLimits.jerk_bounds): qdd +
+/// Ts v within the acceleration targets and |v| <= qddd_max; where those contradict, the
+/// jerk that mends the most, +-qddd_max.
+inline void joint_limit_jerk_bounds(const SVec &q_min, const SVec &q_max, const SVec &qd_max,
+                                    const SVec &qdd_max, const SVec &qddd_max, double Ts,
+                                    const SVec &q, const SVec &qd, const SVec &qdd, SVec &lb,
+                                    SVec &ub) {
+  SVec lb2, ub2;
+  joint_limit_acceleration_targets(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb2, ub2);
+  const Eigen::Index n = q.size();
+  lb.resize(n);
+  ub.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double Jm = qddd_max[i];
+    const double lo = (lb2[i] - qdd[i]) / Ts, hi = (ub2[i] - qdd[i]) / Ts;
+    double l = np_max(-Jm, lo), u = np_min(Jm, hi);
+    if (l > u) l = u = lo > Jm ? Jm : -Jm;
     lb[i] = l;
     ub[i] = u;
   }

@@ -60,11 +60,8 @@ class JointLimits:
     #: the default ``qddd_max`` [rad/s^3] is ``qdd_max`` divided by this [s]
     JERK_RAMP_TIME = 0.02
 
-    #: :meth:`bounds` compiled (False: :meth:`bounds_array`, the
-    #: reference)
-    native = Structure(True)
     #: declared (:mod:`opspace.core.declared`): a compiled controller copies them
-    q_min, q_max, qd_max, qdd_max, Ts = (Structure() for _ in range(5))
+    q_min, q_max, qd_max, qdd_max, qddd_max, Ts = (Structure() for _ in range(6))
 
     def __init__(self, q_min, q_max, qd_max, qdd_max, Ts: float, margin: float = 0.0,
                  qddd_max=None):
@@ -74,58 +71,31 @@ class JointLimits:
         self.qdd_max = np.broadcast_to(np.asarray(qdd_max, dtype=float),
                                        self.q_min.shape).copy()
         self.Ts = float(Ts)
-        self._A2 = np.concatenate((self.qdd_max, self.qdd_max))
         self.qddd_max = (self.qdd_max / self.JERK_RAMP_TIME if qddd_max is None else
                          np.broadcast_to(np.asarray(qddd_max, dtype=float),
                                          self.q_min.shape).copy())
 
-    def _position_upper2(self, dist: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Largest qdd keeping ``(qd + Ts x)^2 <= 2 A (dist - Ts qd - Ts^2/2 x)`` for motion
-        toward a limit at distance ``dist`` (> 0 inside), ``qd`` positive toward it; both
-        limits at once (arrays of length 2n: upper limits, then lower limits mirrored)."""
-        Ts, A = self.Ts, self._A2
-        a = Ts * Ts
-        b = 2 * Ts * qd + A * a
-        disc = b * b - 4 * a * (qd * qd - 2 * A * (dist - Ts * qd))
-        root = (-b + np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
-        return np.where(disc >= 0, root, -A)
-
-    def _unresolved(self, q: np.ndarray, qd: np.ndarray):
-        """(lb, ub, lb_pos, ub_pos) on qdd, each (n,), before the ``lb > ub`` handling."""
-        Ts, A, n = self.Ts, self.qdd_max, q.shape[0]
-        both = self._position_upper2(np.concatenate((self.q_max - q, q - self.q_min)),
-                                     np.concatenate((qd, -qd)))
-        ub_pos, lb_pos = both[:n], -both[n:]
-        ub = np.minimum(np.minimum(A, (self.qd_max - qd) / Ts), ub_pos)
-        lb = np.maximum(np.maximum(-A, (-self.qd_max - qd) / Ts), lb_pos)
-        return lb, ub, lb_pos, ub_pos
+    def _state(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """``q``, ``qd`` as the kernels take them: float (n,) arrays (a ValueError naming
+        the shapes otherwise)."""
+        n = self.q_min.shape[0]
+        q = np.ascontiguousarray(q, dtype=float)
+        qd = np.ascontiguousarray(qd, dtype=float)
+        if q.shape != (n,) or qd.shape != (n,):
+            raise ValueError(f"JointLimits: q and qd must be ({n},), got {q.shape} and "
+                             f"{qd.shape}")
+        return q, qd
 
     def bounds(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lb, ub) on qdd, each (n,). One state (float (n,) arrays) is compiled
-        (``opspace._native.joint_limit_bounds``: the IEEE operations of :meth:`bounds_array`
-        in their order, compiled without FMA contraction, so bit for bit the same,
-        ``tests/test_native_stack.py``) when :attr:`native` is on; any
-        other input, or the reference path, takes :meth:`bounds_array`."""
-        n = self.q_min.shape[0]
-        if (self.native and native.enabled() and type(q) is np.ndarray
-                and type(qd) is np.ndarray and q.shape == (n,) and qd.shape == (n,)
-                and q.dtype == np.float64 and qd.dtype == np.float64):
-            lb, ub = np.empty(n), np.empty(n)
-            native._native.joint_limit_bounds(self.q_min, self.q_max, self.qd_max,
-                                              self.qdd_max, self.Ts, q, qd, lb, ub)
-            return lb, ub
-        return self.bounds_array(q, qd)
-
-    def bounds_array(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`bounds` as array expressions, for any input (the reference of the compiled
-        one)."""
-        A = self.qdd_max
-        lb, ub, lb_pos, ub_pos = self._unresolved(q, qd)
-        bad = lb > ub
-        if bad.any():
-            brake = np.clip(np.where(qd > 0, ub_pos, lb_pos), -A, A)
-            lb = np.where(bad, brake, lb)
-            ub = np.where(bad, brake, ub)
+        """(lb, ub) on qdd, each (n,), at ``(q, qd)`` (float (n,) arrays): by the compiled
+        kernel the compiled steps run (``opspace._native.joint_limit_bounds``,
+        src/native/stack_core.hpp; ``tests/test_joint_limits.py`` and its readable
+        reference ``tests/joint_limits_reference.py``)."""
+        q, qd = self._state(q, qd)
+        n = q.shape[0]
+        lb, ub = np.empty(n), np.empty(n)
+        native._native.joint_limit_bounds(self.q_min, self.q_max, self.qd_max, self.qdd_max,
+                                          self.Ts, q, qd, lb, ub)
         return lb, ub
 
     def acceleration_targets(self, q: np.ndarray,
@@ -135,29 +105,28 @@ class JointLimits:
         clipped to ``[-qdd_max, qdd_max]`` (``ub`` moving up, ``lb`` otherwise) rather than
         the position bound alone: when the velocity limit is exceeded far from the position
         limits (which at order 3 the jerk ramp allows), this brakes the velocity at
-        ``qdd_max`` where :meth:`bounds` would allow accelerating on."""
-        A = self.qdd_max
-        lb, ub, _, _ = self._unresolved(q, qd)
-        bad = lb > ub
-        if bad.any():
-            brake = np.clip(np.where(qd > 0, ub, lb), -A, A)
-            lb = np.where(bad, brake, lb)
-            ub = np.where(bad, brake, ub)
+        ``qdd_max`` where :meth:`bounds` would allow accelerating on
+        (``opspace._native.joint_limit_acceleration_targets``)."""
+        q, qd = self._state(q, qd)
+        n = q.shape[0]
+        lb, ub = np.empty(n), np.empty(n)
+        native._native.joint_limit_acceleration_targets(self.q_min, self.q_max, self.qd_max,
+                                                        self.qdd_max, self.Ts, q, qd, lb, ub)
         return lb, ub
 
     def jerk_bounds(self, q: np.ndarray, qd: np.ndarray,
                     qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lb, ub) on the jerk qddd [rad/s^3], each (n,), at (q, qd, qdd) (see the module
         docstring): ``qdd + Ts v`` within :meth:`acceleration_targets` and
-        ``|v| <= qddd_max``."""
-        lb2, ub2 = self.acceleration_targets(q, qd)
-        Ts, Jm = self.Ts, self.qddd_max
-        lo, hi = (lb2 - qdd) / Ts, (ub2 - qdd) / Ts
-        lb = np.maximum(-Jm, lo)
-        ub = np.minimum(Jm, hi)
-        bad = lb > ub
-        if bad.any():  # lo > Jm (raise qdd at most) or hi < -Jm (lower it at most)
-            brake = np.where(lo > Jm, Jm, -Jm)
-            lb = np.where(bad, brake, lb)
-            ub = np.where(bad, brake, ub)
+        ``|v| <= qddd_max``; where the two contradict, ``+-qddd_max`` toward the targets
+        (``opspace._native.joint_limit_jerk_bounds``, the compiled 3rd-order step's)."""
+        q, qd = self._state(q, qd)
+        n = q.shape[0]
+        qdd = np.ascontiguousarray(qdd, dtype=float)
+        if qdd.shape != (n,):
+            raise ValueError(f"JointLimits: qdd must be ({n},), got {qdd.shape}")
+        lb, ub = np.empty(n), np.empty(n)
+        native._native.joint_limit_jerk_bounds(self.q_min, self.q_max, self.qd_max,
+                                               self.qdd_max, self.qddd_max, self.Ts, q, qd,
+                                               qdd, lb, ub)
         return lb, ub

@@ -420,14 +420,12 @@ class OpSpaceSMPC(Controller):
         if not SMPCKernel.gains_compiled(self):
             return None
         state = self._compiled_state()
-        st, h = self.stack, meas.h
+        st = self.stack
         sigma, S, v_eq, v_smc, x, tau = (np.empty(n), np.empty(m), np.empty(n), np.empty(n),
                                           np.empty(m), np.empty(n))
         E = np.empty((3, 3))
-        ok, na = core.step(
-            meas.q, meas.qd, dt, h is not None, self._no_h if h is None else h, self.x_d,
-            self.M, self.D, self.K, *state, sigma, S, v_eq, v_smc, x, tau, E,
-            st._active_out)
+        ok, na = self._core_step(core, meas, dt, state, (sigma, S, v_eq, v_smc, x, tau, E,
+                                                         st._active_out))
         if not ok:
             return None
         self.compiled_steps += 1
@@ -442,6 +440,14 @@ class OpSpaceSMPC(Controller):
         s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"] = sigma, S, v_eq, v_smc, x
         s["qp_fallback"] = np.zeros(1)
         return tau
+
+    def _core_step(self, core, meas: Measurement, dt: float, state: CompiledStepState,
+                   out: tuple) -> tuple[int, int]:
+        """The compiled core's step on the controller's state, its outputs into ``out``
+        (sigma, S, v_eq, v_smc, x, tau, E, the active bounds): ``(code, active bounds)``."""
+        h = meas.h
+        return core.step(meas.q, meas.qd, dt, h is not None, self._no_h if h is None else h,
+                         self.x_d, self.M, self.D, self.K, *state, *out)
 
     def _compiled_done(self, a, pred_i: int, E, v_eq) -> None:
         """The state a compiled step (or a run of them) leaves besides its arrays in place:

@@ -30,6 +30,7 @@ import dataclasses
 
 import numpy as np
 
+from ..core.declared import Structure
 from ..core.errors import ConfigError
 from ..core.measurement import Measurement
 from ..core.model import RobotModel
@@ -37,8 +38,9 @@ from .constraints import JointLimitBounds, LockedJoints, OrientationHold
 from .filtered_channel import FilteredTorqueChannel
 from .jerk_kinematics import task_jerk
 from .joint_limits import JointLimits
-from .opspace_smpc import OpSpaceSMPC
+from .opspace_smpc import CompiledStepState, OpSpaceSMPC
 from .predictor import ChainPredictor
+from .smpc_kernel import SMPCKernel
 from .stack import TaskStack
 from .switching import SwitchingFunction
 from .tasks import ImpedanceTask3, JointVelocityTask, StepState
@@ -51,6 +53,9 @@ class OpSpaceSMPC3(OpSpaceSMPC):
     """
 
     name = "opspace_smpc3"
+    #: the 3rd-order impedance and the third pole, declared (:mod:`opspace.core.declared`):
+    #: the compiled core copies them
+    P, Q, R, T, l3 = (Structure() for _ in range(5))
 
     def __init__(self, model: RobotModel, Ts: float, task_idx, P, Q, R, T, x_d,
                  switching: SwitchingFunction, channel: FilteredTorqueChannel,
@@ -79,6 +84,7 @@ class OpSpaceSMPC3(OpSpaceSMPC):
         if len(self.hold_idx):
             constraints.append(OrientationHold(self.hold_idx, self.l1, self.l2, priority=1,
                                                l3=self.l3))
+        self._own_constraints = tuple(constraints)  # (the compiled step takes these)
         self.stack = TaskStack(
             n, [ImpedanceTask3(self.P, self.Q, self.R, self.T, priority=1, weight=self.Q1),
                 JointVelocityTask(n, Ts, priority=2, weight=self.Q2)],
@@ -88,6 +94,7 @@ class OpSpaceSMPC3(OpSpaceSMPC):
                            and self.Q1 >= 1e12 * self.Q2 * (Ts * Ts / 2) ** 2))
         self._share_events(self.stack)
         self._x3 = np.zeros(n)
+        self._kernel = SMPCKernel(OpSpaceSMPC3, order=3)  # the compiled 3rd-order step
 
     def signal_shapes(self):
         return {**super().signal_shapes(), "qdd_pred": (self.n,)}
@@ -126,6 +133,17 @@ class OpSpaceSMPC3(OpSpaceSMPC):
         for the 3rd-order impedance; :meth:`set_target` works."""
         raise ConfigError(f"{self.name}.set_impedance", "K/D", "not supported by the "
                           "3rd-order controller (use opspace_smpc for online gain changes)")
+
+    def _core_step(self, core, meas: Measurement, dt: float, state: CompiledStepState,
+                   out: tuple) -> tuple[int, int]:
+        """The compiled 3rd-order step (``SMPCCore.step3``): as the order-2 one, with the
+        predicted acceleration logged (``qdd_pred``)."""
+        h, qdd = meas.h, np.empty(self.n)
+        ok, na = core.step3(meas.q, meas.qd, dt, h is not None,
+                            self._no_h if h is None else h, self.x_d, *state, *out, qdd)
+        if ok:
+            self.signals["qdd_pred"] = qdd
+        return ok, na
 
     def _torque(self, meas: Measurement, s: StepState, kin, v: np.ndarray,
                 dt: float) -> np.ndarray:

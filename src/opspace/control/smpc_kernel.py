@@ -13,7 +13,8 @@ import numpy as np
 
 from ..core import declared, native
 from .constraints import LockedJoints, OrientationHold
-from .tasks import ImpedanceTask, JointVelocityTask
+from .jerk_kinematics import STEP_SCALE
+from .tasks import ImpedanceTask, ImpedanceTask3, JointVelocityTask
 from .tasks.posture import PostureTask
 
 if TYPE_CHECKING:
@@ -28,9 +29,11 @@ class SMPCKernel:
     first use (:meth:`core_for`), rebuilt after a declared change, None with a
     :attr:`reason` where the controller has a part the core does not take."""
 
-    def __init__(self, served: type):
+    def __init__(self, served: type, order: int = 2):
         #: the controller class whose law the core computes (a subclass has its own law)
         self.served = served
+        #: the law's order: 2 (``SMPCCore.step``) or 3 (``step3``, OpSpaceSMPC3's)
+        self.order = order
         self.core = None    # the _native.SMPCCore, or None
         self.key = None     # the declared revision it was built at
         self.builds = 0     # cores built (or found ineligible) since construction
@@ -40,14 +43,16 @@ class SMPCKernel:
 
     def __getstate__(self):
         # (the compiled core does not pickle: built again on first use)
-        return {"served": self.served, "core": None, "key": None, "builds": 0,
-                "reason": self.reason}
+        return {"served": self.served, "order": self.order, "core": None, "key": None,
+                "builds": 0, "reason": self.reason}
 
     def refuses_periods(self, ctrl: OpSpaceSMPC, Ts: float) -> bool:
         """Whether ``ctrl`` cannot run compiled periods with a plant of period ``Ts`` [s]
         (besides its step's own conditions, :meth:`core_for`); the reason recorded."""
         if type(ctrl) is not self.served:
             reason = f"{type(ctrl).__name__} has no compiled period of its own"
+        elif self.order != 2:
+            reason = "the 3rd-order law has no compiled period (its steps are compiled)"
         elif not ctrl.native_step:
             reason = "the compiled step is off (native_step)"
         elif ctrl._varying or not self.gains_compiled(ctrl) \
@@ -87,14 +92,14 @@ class SMPCKernel:
         st = ctrl.stack
         if not (st.closed_form and st.native and st.lexicographic):
             return self._python("the task stack's closed forms are off")
-        if ctrl.limits is not None and not ctrl.limits.native:
-            return self._python("the joint limits' compiled bounds are off")
         ch = ctrl.channel
         ch_core = None
         if ch is not None:
             ch_core = ch._native_core() if ch.native else None
             if ch_core is None:
                 return self._python("the filtered channel has no compiled step here")
+        elif self.order == 3:
+            return self._python("the 3rd-order law needs the filtered channel")
         twin = ctrl.model._native_twin()
         if twin is None:
             return self._python("the model's compiled kinematics are off or its joints are "
@@ -113,23 +118,10 @@ class SMPCKernel:
         n, st = ctrl.n, ctrl.stack
         if type(ctrl) is not self.served:
             return self._python(f"{type(ctrl).__name__} has no compiled step of its own")
-        if len(st.tasks) < 2:
-            return self._python("the task stack has no joint-velocity task")
+        reason = self._tasks_reason(ctrl) if self.order == 2 else self._tasks3_reason(ctrl)
+        if reason is not None:
+            return self._python(reason)
         imp, vel, *postures = st.tasks
-        for i, t in enumerate(st.tasks[1:], 1):
-            if not (type(t) is JointVelocityTask if i == 1 else (
-                    type(t) is PostureTask and t.priority > imp.priority
-                    and np.ndim(t.weight) == 0 and t.q_p is not None)):
-                return self._python(f"the task stack's {t.name} task at priority {t.priority} "
-                                    "(the compiled step takes the impedance, then the "
-                                    "joint-velocity task, then posture tasks below the "
-                                    "impedance)")
-        if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
-                and imp.priority < vel.priority and np.ndim(vel.weight) == 0
-                and np.ndim(imp.weight) == 0 and vel.Ts == ctrl.Ts
-                and imp.M is ctrl.M and imp.D is ctrl.D and imp.K is ctrl.K):
-            return self._python("the stack's tasks are not this controller's impedance and "
-                                "joint-velocity task")
         if tuple(st.constraints) != ctrl._own_constraints:  # the Python step composes them
             return self._python("the stack has constraints of its own")
         for c in st.constraints:  # (its own LockedJoints, OrientationHold: changed since?)
@@ -140,7 +132,8 @@ class SMPCKernel:
                 and np.all(ctrl.locked < n) and np.all(ctrl.hold_idx >= 0)
                 and np.all(ctrl.hold_idx < 3)):
             return self._python("a negative task, locked-joint or held-angle index")
-        if any((c.l1, c.l2) != (ctrl.l1, ctrl.l2) for c in st.constraints):
+        poles = (ctrl.l1, ctrl.l2) + ((ctrl.l3,) if self.order == 3 else ())
+        if any((c.l1, c.l2, c.l3)[:len(poles)] != poles for c in st.constraints):
             return self._python("a constraint's gains differ from the controller's")
         if any(c.priority != imp.priority for c in st.constraints if type(c) is OrientationHold):
             return self._python("the orientation hold is not at the impedance's priority")
@@ -184,7 +177,53 @@ class SMPCKernel:
             c.set_channel(ch_core)
         elif fc is not None:
             c.friction_comp, c.fc = True, native.friction(fc._model)
+        if self.order == 3:
+            c.P3, c.Q3, c.R3, c.T3 = (np.asarray(a, dtype=float) for a in (ctrl.P, ctrl.Q,
+                                                                           ctrl.R, ctrl.T))
+            c.l3, c.jerk_step_scale = float(ctrl.l3), STEP_SCALE
+            if ctrl.limits is not None:
+                c.qddd_max = ctrl.limits.qddd_max
         return c
+
+    @staticmethod
+    def _tasks_reason(ctrl: OpSpaceSMPC) -> str | None:
+        """Why the order-2 core cannot take the stack's tasks (None: it can): the impedance,
+        the joint-velocity task, then posture tasks below the impedance."""
+        st = ctrl.stack
+        if len(st.tasks) < 2:
+            return "the task stack has no joint-velocity task"
+        imp, vel = st.tasks[:2]
+        for i, t in enumerate(st.tasks[1:], 1):
+            if not (type(t) is JointVelocityTask if i == 1 else (
+                    type(t) is PostureTask and t.priority > imp.priority
+                    and np.ndim(t.weight) == 0 and t.q_p is not None)):
+                return (f"the task stack's {t.name} task at priority {t.priority} (the "
+                        "compiled step takes the impedance, then the joint-velocity task, "
+                        "then posture tasks below the impedance)")
+        if not (type(imp) is ImpedanceTask and type(vel) is JointVelocityTask
+                and imp.priority < vel.priority and np.ndim(vel.weight) == 0
+                and np.ndim(imp.weight) == 0 and vel.Ts == ctrl.Ts
+                and imp.M is ctrl.M and imp.D is ctrl.D and imp.K is ctrl.K):
+            return ("the stack's tasks are not this controller's impedance and "
+                    "joint-velocity task")
+        return None
+
+    @staticmethod
+    def _tasks3_reason(ctrl: OpSpaceSMPC) -> str | None:
+        """Why the order-3 core cannot take the stack's tasks (None: it can): the 3rd-order
+        impedance, then the joint-velocity task."""
+        st = ctrl.stack
+        if len(st.tasks) != 2:
+            return ("the task stack's tasks are not the 3rd-order impedance and the "
+                    "joint-velocity task alone (the compiled 3rd-order step takes those)")
+        imp, vel = st.tasks
+        if not (type(imp) is ImpedanceTask3 and type(vel) is JointVelocityTask
+                and imp.priority < vel.priority and np.ndim(vel.weight) == 0
+                and np.ndim(imp.weight) == 0 and vel.Ts == ctrl.Ts
+                and all(getattr(imp, k) is getattr(ctrl, k) for k in "PQRT")):
+            return ("the stack's tasks are not this controller's 3rd-order impedance and "
+                    "joint-velocity task")
+        return None
 
     @staticmethod
     def gains_compiled(ctrl: OpSpaceSMPC) -> bool:

@@ -629,7 +629,8 @@ def c14() -> Claim:
             "this mismatch its impedance gives way under the acceleration bounds in many "
             "periods, and step 2 holds the orientation exactly there (the weighted optimum, "
             "certified; daqp reports many of these problems infeasible, and its last resort "
-            "drops the hold)")
+            "drops the hold); in this mismatch the figure moves with round-off, even across "
+            "the 2 cm (docs/performance.md)")
     return Claim("C14", "fig. 5.9: a design on F1 stays stable on a plant with F2", f,
                  checks, text, "test_claims.py::test_c14")
 
