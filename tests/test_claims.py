@@ -57,7 +57,12 @@ def test_claim_required_checks_hold_and_status_is_as_stated(cid):
     marginal = {ch.name for ch in c.checks if ch.marginal and not ch.required}
     assert short - marginal == PARTLY.get(cid, set()) - marginal, (cid, [str(ch) for ch in
                                                                        c.checks])
-    assert c.status == ("partly reproduced" if cid in PARTLY else "reproduced")
+    if short - marginal:  # a pinned check falls short: the claim is partly reproduced
+        assert c.status == "partly reproduced"
+    elif marginal:  # only unpinned checks can fall short: either status, as they fall
+        assert c.status in ("reproduced", "partly reproduced")
+    else:
+        assert c.status == "reproduced"
 
 
 def test_c1():

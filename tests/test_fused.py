@@ -236,7 +236,8 @@ def test_a_task_the_compiled_step_does_not_take_is_named():
 
     b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05"]).build()
     st = b.controller.stack
-    st.tasks.insert(1, PostureTask(b.controller.n, b.plant.q.copy(), priority=1, weight=1e-4))
+    st.tasks = (st.tasks[0], PostureTask(b.controller.n, b.plant.q.copy(), priority=1,
+                                         weight=1e-4), *st.tasks[1:])
     res = simulate(b.plant, b.controller, 0.05)
     assert res.meta["fused_periods"] == 0 and res.meta["success"]
     assert res.meta["python_part"].startswith("the task stack's posture task at priority 1")

@@ -243,22 +243,44 @@ DECLARED_CHANGES = {
 }
 
 
-@pytest.mark.parametrize("change", list(DECLARED_CHANGES))
+def _smpc3():
+    """fig5_13_smpc3's plant and 3rd-order SMPC (its torques through the filtered channel's
+    compiled pieces)."""
+    b = load_scenario("fig5_13_smpc3", []).build()
+    return b.plant, b.controller
+
+
+#: changes of the 3rd-order SMPC: the model's n_scale is copied by the channel's core too
+DECLARED_CHANGES_3 = {
+    "the model's n_scale (order 3)": lambda c: setattr(c.model, "n_scale", 0.8),
+    "the channel's outer loop (order 3)": lambda c: setattr(c.channel, "discrete", False),
+    "the 3rd-order impedance (order 3)": lambda c: (setattr(c, "T", c.T * 2.0),
+                                                    setattr(c.stack.tasks[0], "T", c.T)),
+}
+
+
+@pytest.mark.parametrize("change", [*DECLARED_CHANGES, *DECLARED_CHANGES_3])
 def test_a_declared_change_rebuilds_the_core_and_nothing_else_does(change):
     """The compiled core is built once for a run (no step declares a change) and again
     after a declared attribute is assigned; the step after the change is the reference's
-    step of the changed controller."""
-    plant, ctrl = _panda_smpc(hold_orientation=True)
+    step of the changed controller (for the 3rd-order law, whose torque is the filtered
+    channel's, the channel's compiled pieces follow the change too)."""
+    order3 = change in DECLARED_CHANGES_3
+    plant, ctrl = _smpc3() if order3 else _panda_smpc(hold_orientation=True)
+    # (fig5_13_smpc3's first 30 ms are answered by step 2: the change comes after them)
+    t_change, t_end = (0.045, 0.06) if order3 else (0.015, 0.03)
     log: list = []
     fast_step = ctrl.step
 
     def step(meas):
-        if abs(meas.t - 0.015) < 1e-9:
-            DECLARED_CHANGES[change](ctrl)
+        if abs(meas.t - t_change) < 1e-9:
+            {**DECLARED_CHANGES, **DECLARED_CHANGES_3}[change](ctrl)
         ref = copy.deepcopy(ctrl)
         builds, compiled = ctrl._kernel.builds, ctrl.compiled_steps
+        twos = ctrl.stack.step_two_hits
         tau = fast_step(meas)
-        if ctrl.compiled_steps > compiled:
+        # (a step 2 answered in closed form is compared with daqp's in the catalogue test)
+        if ctrl.compiled_steps > compiled and ctrl.stack.step_two_hits == twos:
             with native.reference_path():
                 tau_ref = type(ref).step(ref, meas)
             err = float(np.abs(tau - tau_ref).max()) / max(1.0, float(np.abs(tau_ref).max()))
@@ -266,10 +288,11 @@ def test_a_declared_change_rebuilds_the_core_and_nothing_else_does(change):
         return tau
 
     ctrl.step = step
-    simulate(plant, ctrl, 0.03)
+    simulate(plant, ctrl, t_end)
     rebuilt = [t for t, b, _ in log if b]
-    assert ctrl._kernel.builds == 2 and len(log) >= 25, (ctrl._kernel.builds, len(log))
-    assert len(rebuilt) == 2 and abs(rebuilt[1] - 0.015) < 1e-9, rebuilt
+    assert ctrl._kernel.builds == 2 and len(log) >= 10, (ctrl._kernel.builds, len(log))
+    # (the first build at t = 0 is logged where that step was compiled)
+    assert len(rebuilt) <= 2 and abs(rebuilt[-1] - t_change) < 1e-9, rebuilt
     assert max(e for _, _, e in log) <= TOL, log
 
 

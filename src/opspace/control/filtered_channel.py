@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core import native
+from ..core import declared, native
 from ..core.declared import Structure
 from ..core.model import RobotModel
 from .feedback_linearization import FeedbackLinearization
@@ -64,6 +64,11 @@ class FilteredTorqueChannel:
     disturbance the outer loop, closed on the measured acceleration, rejects; gains : (k0, k1, k2)
     of the outer loop [1/s^3, 1/s^2, 1/s]; reference : one of FL_REFERENCES; discrete : the
     held command realises the mean rate over the period (see :meth:`torque_for_jerk`)."""
+
+    #: what the compiled step copies, declared (:mod:`opspace.core.declared`): replace the
+    #: parts (a new estimate, linearisation or loop), do not change them in place
+    (model, Ts, estimate, alpha, beta, discrete, acceleration_source, reference, friction, fl,
+     loop) = (Structure() for _ in range(11))
 
     def __init__(self, model: RobotModel, Ts: float, filter_model, delay: int = 0,
                  method: str = "analytic", acceleration: str = "difference",
@@ -93,7 +98,7 @@ class FilteredTorqueChannel:
                                         friction=self.friction,
                                         friction_rate=friction_rate)
         self.loop = LinearOuterLoop(*gains)
-        self._core = self._core_twin = None
+        self._core = self._core_twin = self._core_rev = None
         self._no_ext = np.zeros(0)
         self.reset(np.zeros(n), np.zeros(n))
 
@@ -220,14 +225,16 @@ class FilteredTorqueChannel:
 
     def _native_core(self):
         """The compiled step for this channel, or None where it does not apply; rebuilt
-        when the belief's twin is (``RobotModel.model_changed``)."""
+        after a declared change (:mod:`opspace.core.declared`: the model's ``n_scale``, the
+        channel's own parameters, ``RobotModel.model_changed``)."""
         if self.reference != "acceleration" or self.fl.method != "analytic":
             return None
         twin_of = getattr(self.model, "_native_twin", None)
         twin = twin_of() if twin_of is not None else None
         if twin is None:
             return None
-        if self._core is not None and self._core_twin is twin:
+        rev = declared.revision()
+        if self._core is not None and self._core_twin is twin and self._core_rev == rev:
             return self._core
         c = native._native.ChannelCore(twin)
         m, fl, est = self.model, self.fl, self.estimate
@@ -243,12 +250,13 @@ class FilteredTorqueChannel:
         f = est.filter
         c.Ad, c.Bd = np.asarray(f._Ad, dtype=float), np.asarray(f._Bd, dtype=float)
         c.C, c.D = np.asarray(f.C, dtype=float), float(f.D)
-        self._core, self._core_twin = c, twin
+        self._core, self._core_twin, self._core_rev = c, twin, rev
         return c
 
     def __getstate__(self):
         state = self.__dict__.copy()
-        state["_core"] = state["_core_twin"] = None  # compiled objects do not pickle
+        # compiled objects do not pickle
+        state["_core"] = state["_core_twin"] = state["_core_rev"] = None
         return state
 
     def push(self, tau_cmd: np.ndarray) -> None:

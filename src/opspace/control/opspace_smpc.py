@@ -158,9 +158,9 @@ class OpSpaceSMPC(Controller):
     name = "opspace_smpc"
     #: the parts and choices the compiled core copies, declared
     #: (:mod:`opspace.core.declared`: assigning one rebuilds the core before the next step)
-    (channel, idx, m, switching, null_space, hold_idx, l1, l2, locked, limits, d, predictor,
-     stack, friction_compensation, use_wrench, ismc, _position_only,
-     _own_constraints) = (Structure() for _ in range(18))
+    (model, Ts, channel, idx, m, switching, null_space, hold_idx, l1, l2, locked, limits, d,
+     predictor, stack, friction_compensation, use_wrench, ismc, _position_only,
+     _own_constraints) = (Structure() for _ in range(20))
 
     def __init__(self, model: RobotModel, Ts: float, task_idx, M, D, K, x_d,
                  switching: SwitchingFunction, null_space: str = "velocity", Q1: float = 1e10,
@@ -433,7 +433,8 @@ class OpSpaceSMPC(Controller):
             st.closed_form_answered(meas.t, v_eq, na)
         else:  # step 1 proved infeasible, step 2 answered
             st.step_two_answered(meas.t, v_eq, na, gave_way=ok == 2)
-        self._compiled_done(v_eq + v_smc if self.channel is not None else None,
+        self._compiled_done(v_eq + v_smc if self.channel is not None and
+                            self._kernel.order == 2 else None,
                             (self.predictor.index + 1) % self.d if self.d else self.predictor.index,
                             E, v_eq)
         s = self.signals
@@ -457,7 +458,8 @@ class OpSpaceSMPC(Controller):
         sw, ch = self.switching, self.channel
         sw.stepped()
         if ch is not None:
-            ch._a_prev = a
+            if a is not None:  # (the order-2 law's acceleration; order 3 hands the jerk over)
+                ch._a_prev = a
             ch._first = False
         self.predictor.index = pred_i
         self._E = E

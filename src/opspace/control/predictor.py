@@ -13,6 +13,8 @@ from math import factorial
 
 import numpy as np
 
+from ..core.declared import Structure
+
 
 class ChainPredictor:
     """d-step prediction of the chain state, for n independent channels.
@@ -21,6 +23,9 @@ class ChainPredictor:
     ``L = r (+1 with the integral)``. ``method``: "euler" (forward Euler, as the thesis) or
     "zoh" (exact for a zero-order-held input).
     """
+
+    #: the chain's step, declared (:mod:`opspace.core.declared`): a compiled step copies it
+    A, Bv = Structure(), Structure()
 
     def __init__(self, n: int, r: int, d: int, Ts: float, integral: bool = False,
                  method: str = "euler"):

@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core import declared, native
+from . import jerk_kinematics
 from .constraints import LockedJoints, OrientationHold
-from .jerk_kinematics import STEP_SCALE
 from .tasks import ImpedanceTask, ImpedanceTask3, JointVelocityTask
 from .tasks.posture import PostureTask
 
@@ -79,10 +79,11 @@ class SMPCKernel:
         integer compared per step tells whether the core is up to date)."""
         if not native.enabled():
             return self._python("the reference path is on")
-        if self.key != declared.revision():  # first use, or a declared part changed
+        rev = declared.revision()
+        if self.key != rev:  # first use, or a declared part changed
             self.reason = None
             self.core = self._eligible_build(ctrl)
-            self.key = declared.revision()
+            self.key = rev  # (the revision the build read: a change during it rebuilds)
             self.builds += 1
         return self.core
 
@@ -180,7 +181,7 @@ class SMPCKernel:
         if self.order == 3:
             c.P3, c.Q3, c.R3, c.T3 = (np.asarray(a, dtype=float) for a in (ctrl.P, ctrl.Q,
                                                                            ctrl.R, ctrl.T))
-            c.l3, c.jerk_step_scale = float(ctrl.l3), STEP_SCALE
+            c.l3, c.jerk_step_scale = float(ctrl.l3), float(jerk_kinematics.STEP_SCALE)
             if ctrl.limits is not None:
                 c.qddd_max = ctrl.limits.qddd_max
         return c

@@ -79,9 +79,10 @@ class TaskStack:
         if formulation not in ("factored", "normal"):
             raise ValueError(f"formulation {formulation!r}: one of factored, normal")
         self.n = n
-        self.tasks = sorted(tasks, key=lambda t: t.priority)
-        self.constraints = sorted(constraints, key=lambda c: c.priority)
-        self.bounds = list(bounds)
+        # tuples: a change is an assignment (declared), never an edit in place
+        self.tasks = tuple(sorted(tasks, key=lambda t: t.priority))
+        self.constraints = tuple(sorted(constraints, key=lambda c: c.priority))
+        self.bounds = tuple(bounds)
         self.lexicographic = lexicographic
         self.events: list[dict] = []
         # step 1: identity-like Hessian, strict residual check; step 2: the weighted problem

@@ -12,7 +12,10 @@ array by assigning a new one, not in place.
 
 from __future__ import annotations
 
-_revision = 0
+import itertools
+
+_counter = itertools.count(1)  # (next() on it is atomic under the GIL: no two changes share
+_revision = 0                  # a number, so a revision read before a change differs after)
 
 
 def revision() -> int:
@@ -24,7 +27,7 @@ def changed() -> None:
     """Declare a change that is no assignment (e.g. a Pinocchio model edited in place,
     :meth:`opspace.core.model.RobotModel.model_changed`)."""
     global _revision
-    _revision += 1
+    _revision = next(_counter)
 
 
 _MISSING = object()

@@ -36,14 +36,18 @@ class Check:
     bound: float
     why: str
     required: bool = True
+    #: which side of the bound it falls on moves with round-off (measured: the compiled and
+    #: the Python step of the same law end on either side), so the status tests do not pin it
+    sensitive: bool = False
 
     @property
     def marginal(self) -> bool:
-        """Within 2% of the bound: which side it falls on may depend on the last bits of a
-        chattering simulation (another CPU's BLAS kernels), so the status tests do not pin
-        it."""
+        """Within 2% of the bound, or :attr:`sensitive`: which side it falls on may depend on
+        the last bits of a chattering simulation (another CPU's BLAS kernels), so the status
+        tests do not pin it."""
         v = float(self.value)
-        return bool(np.isfinite(v) and abs(v - self.bound) <= 0.02 * abs(self.bound))
+        return self.sensitive or bool(np.isfinite(v)
+                                      and abs(v - self.bound) <= 0.02 * abs(self.bound))
 
     @property
     def holds(self) -> bool:
@@ -619,7 +623,7 @@ def c14() -> Claim:
         Check("2nd order through FL on F2: max error", f["max2"], "<", 0.01,
               "stays stable and tracks: 1 cm"),
         Check("3rd order on F2: max error", f["max3"], "<", 0.02,
-              "stays stable and tracks: 2 cm", required=False),
+              "stays stable and tracks: 2 cm", required=False, sensitive=True),
         Check("runs completed", f["ok2"] * f["ok3"], ">", 0.5, "no divergence"),
     ]
     text = (f"FL designed on F1, plant filter F2: the 2nd-order SMPC tracks with max error "

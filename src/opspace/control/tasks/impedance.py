@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...core.declared import Structure
 from .base import StepState, Task, check_order, require_fields
 
 
@@ -32,6 +33,7 @@ class ImpedanceTask(Task):
     (:class:`~opspace.control.impedance_schedule.ImpedanceSchedule`) updates it in place."""
 
     name = "impedance"
+    M, D, K = (Structure() for _ in range(3))  # declared (opspace.core.declared)
 
     def __init__(self, M, D, K, priority: int = 1, weight: float = 1e10):
         super().__init__(priority, weight)
@@ -54,6 +56,7 @@ class ImpedanceTask3(Task):
 
     name = "impedance"
     orders = (3,)
+    P, Q, R, T = (Structure() for _ in range(4))  # declared (opspace.core.declared)
 
     def __init__(self, P, Q, R, T, priority: int = 1, weight: float = 1e10):
         super().__init__(priority, weight)
