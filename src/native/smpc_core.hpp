@@ -187,6 +187,58 @@ struct SMPCCore {
     return true;
   }
 
+  /// S with its integral-SMC offset and the sliding variable: at the first step the offset
+  /// that makes S zero (with ismc) and w_eq, the previous w at w, the previous v_eq zero; c
+  /// the offset. False where sigma_of is (J J^T singular).
+  bool sliding(Vec &S, const Vec &w, const Mat &J, double dt, bool first, int answered,
+               const Vec &c_in, const Vec &w_prev_in, const Vec &v_eq_prev, Vec &w_eq, Vec &c,
+               Vec &sigma) const {
+    Vec w_prev = w_prev_in, v_eq_prev_now = v_eq_prev;
+    c = c_in;
+    if (first) {
+      w_eq = w;
+      w_prev = w;
+      v_eq_prev_now.setZero();
+      if (ismc) c = -S;
+    }
+    S += c;
+    return sigma_of(J, S, w, w_prev, v_eq_prev_now, w_eq, dt, answered, sigma);
+  }
+
+  /// The selected task coordinates' Jacobian rows (m, n): J's linear rows, J_A's Euler rows.
+  Mat task_jacobian(const RowMat &J6, const RowMat &JA) const {
+    Mat J(m, n);
+    for (int j = 0; j < m; ++j) {
+      const int i = idx[j];
+      J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
+    }
+    return J;
+  }
+
+  /// The measured wrench h6 (force, moment; world frame) in the task coordinates (m,): the
+  /// moment through the Euler-rate map (E^T R_ref^T); zero without a wrench or use_wrench.
+  Vec task_wrench(bool has_h, const Vec &h6, const RowMat3 &E) const {
+    Vec h = Vec::Zero(m);
+    if (use_wrench && has_h) {
+      Vec hf(6);
+      hf.head<3>() = h6.head<3>();
+      hf.tail<3>() = Eigen::Matrix3d(E).transpose() * Rref.transpose() * h6.tail<3>();
+      for (int j = 0; j < m; ++j) h[j] = hf[idx[j]];
+    }
+    return h;
+  }
+
+  /// The integrals at the predicted time: the measured part Ix, Ih plus the predicted
+  /// intermediate states' errors (traj[0]'s from the measured x_meas) and d Ts h.
+  void predicted_integrals(const Vec &Ix, const Vec &Ih, const Vec &h,
+                           const std::vector<Mat> &traj, const Vec &x_meas, const Vec &x_d,
+                           Vec &Ixp, Vec &Ihp) {
+    Ixp = Ix;
+    Ihp = Ih + (d * Ts) * h;
+    for (int j = 0; j < d; ++j)
+      Ixp += Ts * dx_of(j ? x_of(Vec(traj[j].row(0).transpose())) : x_meas, x_d);
+  }
+
   /// The chain's states k .. k + d (ChainPredictor.predict, trajectory) from z at k, (L, n)
   /// each, L the predictor's chain length.
   std::vector<Mat> predict(const Mat &z0, const Eigen::Ref<RowMat> &pbuf, int p_i) const {
@@ -242,24 +294,15 @@ struct SMPCCore {
     pose << p, theta;
     const Vec x = select(pose);
     Vec Jd_qd(m);
-    Mat J(m, n);
     for (int j = 0; j < m; ++j) {
       const int i = idx[j];
       Jd_qd[j] = i < 3 ? Jd6[i] : JdA_qd[i - 3];
-      J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
     }
+    const Mat J = task_jacobian(J6, JA);
     const Vec xd = J * qd;
-    Vec h = Vec::Zero(m);
-    if (use_wrench && has_h) {
-      Vec hf(6);
-      hf.head<3>() = h6.head<3>();
-      hf.tail<3>() = Eigen::Matrix3d(E).transpose() * Rref.transpose() * h6.tail<3>();
-      for (int j = 0; j < m; ++j) h[j] = hf[idx[j]];
-    }
-    // the integrals at the predicted time
-    Vec Ixp = Ix, Ihp = Ih + (d * Ts) * h;
-    for (int j = 0; j < d; ++j)
-      Ixp += Ts * dx_of(j ? x_of(Vec(traj[j].row(0).transpose())) : x_meas, x_d);
+    const Vec h = task_wrench(has_h, h6, E);
+    Vec Ixp, Ihp;
+    predicted_integrals(Ix, Ih, h, traj, x_meas, x_d, Ixp, Ihp);
     const Vec dx = dx_of(x, x_d);
     // the QP's rows: impedance (the top level), then the constraints by priority
     const int nl = static_cast<int>(locked.size()), nh = static_cast<int>(hold.size());
@@ -307,16 +350,9 @@ struct SMPCCore {
     // the sliding variable
     Vec S = M.cwiseProduct(xd) + D.cwiseProduct(dx) + K.cwiseProduct(Ixp) - Ihp;
     const Vec &w = qd;
-    Vec c = c_io, qd_prev = qd_prev_io, v_eq_prev_now = v_eq_prev;
-    if (first) {
-      qd_eq = w;
-      qd_prev = w;
-      v_eq_prev_now.setZero();
-      if (ismc) c = -S;
-    }
-    S += c;
-    Vec sigma;
-    if (!sigma_of(J, S, w, qd_prev, v_eq_prev_now, qd_eq, dt, answered, sigma)) return {0, 0};
+    Vec c, sigma;
+    if (!sliding(S, w, J, dt, first, answered, c_io, qd_prev_io, v_eq_prev, qd_eq, c, sigma))
+      return {0, 0};
     // -- committed: the switching function, the torque, the state
     Vec v_smc(n);
     switching_law(switching, sw_K, sw_delta, sw_k1, sw_k2, sta_delta, sta_Ts, sigma, dt, sw_w,
@@ -431,22 +467,11 @@ struct SMPCCore {
         pose_acceleration(q + (-hs * qd + 0.5 * hs * hs * qdd), qd - hs * qdd, qdd);
     const Eigen::Matrix<double, 6, 1> bias6 = (ap - am) / (2.0 * hs);
     const Vec x = select(pose), xdd = select(acc6), bias = select(bias6);
-    Mat J(m, n);
-    for (int j = 0; j < m; ++j) {
-      const int i = idx[j];
-      J.row(j) = i < 3 ? Eigen::RowVectorXd(J6.row(i)) : Eigen::RowVectorXd(JA.row(i - 3));
-    }
+    const Mat J = task_jacobian(J6, JA);
     const Vec xd = J * qd;
-    Vec h = Vec::Zero(m);
-    if (use_wrench && has_h) {
-      Vec hf(6);
-      hf.head<3>() = h6.head<3>();
-      hf.tail<3>() = Eigen::Matrix3d(E).transpose() * Rref.transpose() * h6.tail<3>();
-      for (int j = 0; j < m; ++j) h[j] = hf[idx[j]];
-    }
-    Vec Ixp = Ix, Ihp = Ih + (d * Ts) * h;
-    for (int j = 0; j < d; ++j)
-      Ixp += Ts * dx_of(j ? x_of(Vec(traj[j].row(0).transpose())) : x_meas, x_d);
+    const Vec h = task_wrench(has_h, h6, E);
+    Vec Ixp, Ihp;
+    predicted_integrals(Ix, Ih, h, traj, x_meas, x_d, Ixp, Ihp);
     const Vec dx = dx_of(x, x_d);
     // the QP's rows at jerk level
     const int nl = static_cast<int>(locked.size()), nh = static_cast<int>(hold.size());
@@ -494,16 +519,8 @@ struct SMPCCore {
     Vec S = P3.cwiseProduct(xdd) + Q3.cwiseProduct(xd) + R3.cwiseProduct(dx) +
             T3.cwiseProduct(Ixp) - Ihp;
     const Vec &w = qdd;
-    Vec c = c_io, qdd_prev = qdd_prev_io, v_eq_prev_now = v_eq_prev;
-    if (first) {
-      qdd_eq = w;
-      qdd_prev = w;
-      v_eq_prev_now.setZero();
-      if (ismc) c = -S;
-    }
-    S += c;
-    Vec sigma;
-    if (!sigma_of(J, S, w, qdd_prev, v_eq_prev_now, qdd_eq, dt, answered, sigma))
+    Vec c, sigma;
+    if (!sliding(S, w, J, dt, first, answered, c_io, qdd_prev_io, v_eq_prev, qdd_eq, c, sigma))
       return {0, 0};
     // -- committed: the switching function, the torque, the state
     Vec v_smc(n);
