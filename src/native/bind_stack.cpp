@@ -6,6 +6,8 @@
 
 #include "stack_core.hpp"
 
+#include <initializer_list>
+#include <stdexcept>
 #include <string>
 
 namespace nb = nanobind;
@@ -40,6 +42,13 @@ std::pair<int, int> answered(int status, const SVec &v, const std::vector<int> &
 }
 
 }  // namespace
+
+/// The joint-limit kernels' argument check: every array (n,), n the first's length.
+static void same_length(const char *name, std::initializer_list<Eigen::Index> sizes) {
+  for (const Eigen::Index k : sizes)
+    if (k != *sizes.begin())
+      throw std::invalid_argument(std::string(name) + ": every array (n,)");
+}
 
 void bind_stack(nb::module_ &m) {
   m.def("step_one",
@@ -108,11 +117,9 @@ void bind_stack(nb::module_ &m) {
         [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
            double Ts, const SVec &q, const SVec &qd, Eigen::Ref<SVec> lb_out,
            Eigen::Ref<SVec> ub_out) {
-          const auto n = q.size();
-          if (qd.size() != n || q_min.size() != n || q_max.size() != n ||
-              qd_max.size() != n || qdd_max.size() != n || lb_out.size() != n ||
-              ub_out.size() != n)
-            throw std::invalid_argument("joint_limit_bounds: every array (n,)");
+          same_length("joint_limit_bounds", {q.size(), qd.size(), q_min.size(), q_max.size(),
+                                             qd_max.size(), qdd_max.size(), lb_out.size(),
+                                             ub_out.size()});
           SVec lb, ub;
           joint_limit_bounds(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb, ub);
           lb_out = lb;
@@ -125,11 +132,10 @@ void bind_stack(nb::module_ &m) {
         [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
            const SVec &qddd_max, double Ts, const SVec &q, const SVec &qd, const SVec &qdd,
            Eigen::Ref<SVec> lb_out, Eigen::Ref<SVec> ub_out) {
-          const auto n = q.size();
-          if (qd.size() != n || qdd.size() != n || q_min.size() != n || q_max.size() != n ||
-              qd_max.size() != n || qdd_max.size() != n || qddd_max.size() != n ||
-              lb_out.size() != n || ub_out.size() != n)
-            throw std::invalid_argument("joint_limit_jerk_bounds: every array (n,)");
+          same_length("joint_limit_jerk_bounds",
+                      {q.size(), qd.size(), qdd.size(), q_min.size(), q_max.size(),
+                       qd_max.size(), qdd_max.size(), qddd_max.size(), lb_out.size(),
+                       ub_out.size()});
           SVec lb, ub;
           joint_limit_jerk_bounds(q_min, q_max, qd_max, qdd_max, qddd_max, Ts, q, qd, qdd, lb,
                                   ub);
@@ -144,11 +150,9 @@ void bind_stack(nb::module_ &m) {
         [](const SVec &q_min, const SVec &q_max, const SVec &qd_max, const SVec &qdd_max,
            double Ts, const SVec &q, const SVec &qd, Eigen::Ref<SVec> lb_out,
            Eigen::Ref<SVec> ub_out) {
-          const auto n = q.size();
-          if (qd.size() != n || q_min.size() != n || q_max.size() != n ||
-              qd_max.size() != n || qdd_max.size() != n || lb_out.size() != n ||
-              ub_out.size() != n)
-            throw std::invalid_argument("joint_limit_acceleration_targets: every array (n,)");
+          same_length("joint_limit_acceleration_targets",
+                      {q.size(), qd.size(), q_min.size(), q_max.size(), qd_max.size(),
+                       qdd_max.size(), lb_out.size(), ub_out.size()});
           SVec lb, ub;
           joint_limit_acceleration_targets(q_min, q_max, qd_max, qdd_max, Ts, q, qd, lb, ub);
           lb_out = lb;
