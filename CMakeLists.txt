@@ -2,7 +2,7 @@
 # as header-only C++ templates (its headers, Eigen's and Boost's come from the cmeel wheels of
 # the build environment); nothing is linked but Python's module interface. Only
 # src/native/dynamics.cpp includes Pinocchio; the other translation units see Eigen alone, so
-# the eight compile side by side in a few minutes on two cores.
+# the nine compile side by side in a few minutes on two cores.
 cmake_minimum_required(VERSION 3.18)
 project(opspace_native LANGUAGES CXX)
 
@@ -32,7 +32,7 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/module.cpp src/native
                     src/native/bind_stack.cpp
                     src/native/bind_channel.cpp src/native/bind_smpc.cpp
                     src/native/bind_loop.cpp src/native/bind_joint_smc.cpp
-                    src/native/bind_switching.cpp)
+                    src/native/bind_switching.cpp src/native/bind_friction.cpp)
 # no fused multiply-add contraction: the compiled paths keep the Python references' rounding
 target_compile_options(_native PRIVATE -ffp-contract=off)
 target_include_directories(_native SYSTEM PRIVATE ${OPSPACE_NATIVE_INCLUDES})

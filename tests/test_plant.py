@@ -1,5 +1,6 @@
 """Plant pieces against analytic solutions; the integrator's convergence and energy."""
 
+import friction_reference
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -71,30 +72,71 @@ def test_friction_matches_formula_outside_band_and_opposes_motion():
     np.testing.assert_allclose(f.dtorque_dqd(q, qd), fd, rtol=1e-5)
 
 
-def test_friction_scalar_path_is_bit_for_bit_the_array_expressions():
-    """torque / dtorque_dqd on one state (the per-joint float path) equal the array
-    expressions (torque_array / dtorque_dqd_array) exactly: random states over four decades
-    of speed, the band edges to 1e-10, zero, -0, nan and +-inf; other shapes take the array
-    path."""
-    f = FrictionModel(YUMI_FRICTION)
-    th = YUMI_FRICTION.qd_th
+def test_friction_kernel_equals_the_readable_reference():
+    """The compiled kernel FrictionModel calls against the array expressions of
+    tests/friction_reference.py: random states over four decades of speed, the band edges to
+    1e-10, zero, -0, nan and +-inf, one state and stacks of states. Equal to the last bit but
+    for the exponential (libm's against numpy's: a few ulp at most)."""
+    p = YUMI_FRICTION
+    f = FrictionModel(p)
+    th = p.qd_th
     rng = np.random.default_rng(7)
     edges = [-1.0, 1.0, 0.0, -0.0, 1 - 1e-10, -(1 + 1e-10)]
+    np.testing.assert_allclose(f.band_slope, friction_reference.band_slope(p), rtol=1e-15)
     for k in range(3000):
         q = rng.uniform(-2, 2, 7)
         qd = rng.uniform(-1, 1, 7) * rng.choice([1e-4, 1e-2, 1.0, 10.0])
         if k % 5 == 0:
             qd = th * rng.choice(edges, 7)
-        np.testing.assert_array_equal(f.torque(q, qd), f.torque_array(q, qd))
-        np.testing.assert_array_equal(f.dtorque_dqd(q, qd), f.dtorque_dqd_array(q, qd))
+        np.testing.assert_allclose(f.torque(q, qd), friction_reference.torque(p, q, qd),
+                                   rtol=1e-14, atol=1e-300)
+        np.testing.assert_allclose(f.dtorque_dqd(q, qd), friction_reference.dtorque_dqd(p, qd),
+                                   rtol=1e-14, atol=1e-300)
     for v in (np.nan, np.inf, -np.inf):
         qd = np.array([v, 0.1, -0.1, 0.0, v, 1.0, -1.0])
         np.testing.assert_array_equal(f.torque(np.zeros(7), qd),
-                                      f.torque_array(np.zeros(7), qd))
+                                      friction_reference.torque(p, np.zeros(7), qd))
         np.testing.assert_array_equal(f.dtorque_dqd(np.zeros(7), qd),
-                                      f.dtorque_dqd_array(np.zeros(7), qd))
-    Q, QD = rng.uniform(-1, 1, (4, 7)), rng.uniform(-1, 1, (4, 7))
-    np.testing.assert_array_equal(f.torque(Q, QD), f.torque_array(Q, QD))
+                                      friction_reference.dtorque_dqd(p, qd))
+    Q, QD = rng.uniform(-1, 1, (2, 4, 7)), rng.uniform(-1, 1, (2, 4, 7))
+    np.testing.assert_allclose(f.torque(Q, QD), friction_reference.torque(p, Q, QD),
+                               rtol=1e-14)
+    np.testing.assert_allclose(f.dtorque_dqd(Q, QD), friction_reference.dtorque_dqd(p, QD),
+                               rtol=1e-14)
+    np.testing.assert_allclose(f.torque(np.zeros(7), QD), friction_reference.torque(p, 0.0, QD),
+                               rtol=1e-14)
+
+
+def test_friction_rate_is_the_time_derivative_along_a_motion():
+    """rate(qd, qdd) against the central difference of tau_f along q(t) = q + qd t +
+    qdd t^2 / 2, away from the band's edges."""
+    f = FrictionModel(YUMI_FRICTION)
+    q = np.linspace(-1, 1, 7)
+    qd = np.array([0.5, -0.3, 1.0, -2.0, 1e-4, -1e-4, 3.0])
+    qdd = np.linspace(-2, 2, 7)
+    dt = 1e-7
+
+    def at(t):
+        return f.torque(q + qd * t + 0.5 * qdd * t * t, qd + qdd * t)
+
+    np.testing.assert_allclose(f.rate(qd, qdd), (at(dt) - at(-dt)) / (2 * dt), rtol=1e-6,
+                               atol=1e-6)
+
+
+def test_friction_rejects_states_of_another_size():
+    f = FrictionModel(YUMI_FRICTION)
+    with pytest.raises(ValueError, match="qd has 6 joints, the model 7"):
+        f.torque(np.zeros(7), np.zeros(6))
+    with pytest.raises(ValueError, match=r"expected \(\.\.\., 7\)"):
+        f.torque(np.zeros((3, 6)), np.zeros((3, 6)))
+
+
+def test_friction_model_pickles():
+    import pickle
+    f = FrictionModel(YUMI_FRICTION)
+    g = pickle.loads(pickle.dumps(f))
+    qd = np.linspace(-1, 1, 7)
+    np.testing.assert_array_equal(g.torque(np.zeros(7), qd), f.torque(np.zeros(7), qd))
 
 
 # -- delay ----------------------------------------------------------------------------------

@@ -67,7 +67,7 @@ struct ChannelCore {
       rate -= (1.0 - n_scale) * (dq_ * qd + dv_ * qdd);
     }
     if (friction && friction_rate)
-      rate += fr.eta.cwiseProduct(qd) + fr.dtorque_dqd(qd).cwiseProduct(qdd);
+      rate += fr.rate(qd, qdd);
     return rate;
   }
 

@@ -17,6 +17,7 @@ void bind_smpc(nb::module_ &m);     // bind_smpc.cpp
 void bind_loop(nb::module_ &m);     // bind_loop.cpp
 void bind_joint_smc(nb::module_ &m);  // bind_joint_smc.cpp
 void bind_switching(nb::module_ &m);  // bind_switching.cpp
+void bind_friction(nb::module_ &m);   // bind_friction.cpp
 
 NB_MODULE(_native, m) {
   m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
@@ -28,6 +29,7 @@ NB_MODULE(_native, m) {
   bind_loop(m);
   bind_joint_smc(m);
   bind_switching(m);
+  bind_friction(m);
 
   nb::class_<Dynamics>(m, "Dynamics")
       .def(nb::init<const std::vector<int> &, const std::vector<std::string> &,
@@ -75,20 +77,6 @@ NB_MODULE(_native, m) {
       .def_rw("c", &Tableau::c)
       .def_rw("m", &Tableau::m)
       .def_rw("alpha", &Tableau::alpha);
-
-  nb::class_<Friction>(m, "Friction")
-      .def(nb::init<>())
-      .def_rw("qd_th", &Friction::qd_th)
-      .def_rw("band_slope", &Friction::band_slope)
-      .def_rw("tc", &Friction::tc)
-      .def_rw("dts", &Friction::dts)
-      .def_rw("kv", &Friction::kv)
-      .def_rw("eta", &Friction::eta)
-      .def_rw("q0", &Friction::q0)
-      .def_rw("neg_a", &Friction::neg_a)
-      .def_rw("dslope", &Friction::dslope)
-      .def("torque", &Friction::torque)
-      .def("dtorque_dqd", &Friction::dtorque_dqd);
 
   nb::class_<FilterChannel>(m, "FilterChannel")
       .def(nb::init<>())

@@ -5,6 +5,7 @@
 #pragma once
 
 #include "dynamics.hpp"
+#include "friction_core.hpp"
 
 #include <cmath>
 #include <tuple>
@@ -19,46 +20,6 @@ struct Tableau {
   double gamma = 0.0;
   Mat a, c;      // (stages, stages), strictly lower
   Vec m, alpha;  // (stages,)
-};
-
-/// np.sign of a float: -1, 0 (of its sign) or 1; NaN stays NaN.
-inline double np_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : v); }
-
-/// Joint friction, eq. (4.20), per joint (opspace.core.friction.FrictionModel).
-struct Friction {
-  Vec qd_th, band_slope, tc, dts, kv, eta, q0, neg_a, dslope;  // dslope = -(ts - tc) a
-
-  Vec torque(const Vec &q, const Vec &qd) const {
-    Vec out(qd.size());
-    torque_into(q, qd, out);
-    return out;
-  }
-
-  void torque_into(const Vec &q, const Vec &qd, Vec &out) const {
-    const Eigen::Index n = qd.size();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double v = qd[i];
-      double t;
-      if (std::abs(v) < qd_th[i]) {
-        t = band_slope[i] * v;
-      } else {
-        const double e = std::exp(neg_a[i] * std::abs(v));
-        t = (tc[i] + dts[i] * e) * np_sign(v) + kv[i] * v;
-      }
-      out[i] = t + eta[i] * (q[i] + q0[i]);
-    }
-  }
-
-  Vec dtorque_dqd(const Vec &qd) const {
-    const Eigen::Index n = qd.size();
-    Vec out(n);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const double v = qd[i];
-      out[i] = std::abs(v) < qd_th[i] ? band_slope[i]
-                                      : dslope[i] * std::exp(neg_a[i] * std::abs(v)) + kv[i];
-    }
-    return out;
-  }
 };
 
 /// The torque filter's exact zero-order-hold step and its output at fractions of a sub-step

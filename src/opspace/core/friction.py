@@ -5,6 +5,7 @@ For ``|qd| >= qd_th``::
     tau_f = [tc + (ts - tc) exp(-a |qd|)] sgn(qd) + kv qd + eta (q + q0)
 
 and for ``|qd| < qd_th`` the straight line through the values at ``-qd_th`` and ``+qd_th``.
+The parameters live here; the formula is the compiled kernel's (:class:`FrictionModel`).
 Equations: docs/equations.md §3.3.
 """
 
@@ -13,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from . import native
 
 
 @dataclass(frozen=True)
@@ -58,81 +61,65 @@ class FrictionParams:
 class FrictionModel:
     """Evaluates eq. (4.20) and its velocity derivative; no state.
 
-    :meth:`torque` and :meth:`dtorque_dqd` take one state (shape (n,)) on a scalar path: the
-    exponentials as one numpy call, the rest per joint on Python floats, in the same order
-    of the same IEEE operations as the array expressions of :meth:`torque_array` and
-    :meth:`dtorque_dqd_array` (the reference, used for any other shape), so the two agree
-    bit for bit (``tests/test_plant.py``) at a third of the cost for a 7-joint arm (numpy's
-    per-call overhead, ~1 us a call here, is most of an array expression on 7 numbers).
+    The formula is the compiled kernel's (``opspace._native.Friction``,
+    src/native/friction_core.hpp), written there once: the plant's truth, the controllers'
+    compensation and the compiled steps all evaluate it. One state is two (n,) arrays; any
+    broadcastable stack of states (..., n) is evaluated row by row.
     """
 
     def __init__(self, params: FrictionParams):
         self.p = params
-        p = params
-        # values of the velocity-dependent part at +qd_th (the band's end points)
-        self._tau_th = (p.tc + (p.ts - p.tc) * np.exp(-p.a * p.qd_th)) + p.kv * p.qd_th
-        self._band_slope = self._tau_th / p.qd_th
-        self._neg_a = -p.a  # as the array path computes it: -p.a, then times |qd|
-        # per joint, as Python floats: (qd_th, band slope, tc, ts - tc, kv, eta, q0)
-        self._rows = list(zip(p.qd_th.tolist(), self._band_slope.tolist(), p.tc.tolist(),
-                              (p.ts - p.tc).tolist(), p.kv.tolist(), p.eta.tolist(),
-                              p.q0.tolist(), strict=True))
-        # for the derivative: (qd_th, band slope, -(ts - tc) * a, kv)
-        self._drows = list(zip(p.qd_th.tolist(), self._band_slope.tolist(),
-                               (-(p.ts - p.tc) * p.a).tolist(), p.kv.tolist(), strict=True))
+        self.kernel = self._kernel_of(params)
+
+    @staticmethod
+    def _kernel_of(p: FrictionParams):
+        return native._native.Friction(p.tc, p.ts, p.a, p.kv, p.eta, p.q0, p.qd_th)
+
+    def __getstate__(self):
+        return {"p": self.p}  # a compiled object does not pickle: rebuilt from the parameters
+
+    def __setstate__(self, state):
+        self.p = state["p"]
+        self.kernel = self._kernel_of(self.p)
+
+    def params_changed(self) -> None:
+        """Call after changing :attr:`p`'s arrays in place: the kernel holds a copy of them
+        (:meth:`opspace.core.model.RobotModel.model_changed` calls it for its friction)."""
+        self.kernel = self._kernel_of(self.p)
 
     @property
     def band_slope(self) -> np.ndarray:
         """Slope of the linear band ``|qd| < qd_th`` [N m s/rad] (n,)."""
-        return self._band_slope
+        return self.kernel.band_slope
 
-    def _outer(self, qd: np.ndarray) -> np.ndarray:
-        p = self.p
-        aqd = np.abs(qd)
-        return (p.tc + (p.ts - p.tc) * np.exp(-p.a * aqd)) * np.sign(qd) + p.kv * qd
-
-    def _one_state(self, q, qd) -> bool:
+    def _rows(self, *arrays: np.ndarray) -> tuple[tuple[int, ...], list[np.ndarray]]:
+        """The common shape of ``arrays`` (..., n) and each as (m, n) rows."""
         n = self.p.n
-        return (type(qd) is np.ndarray and type(q) is np.ndarray and qd.shape == (n,)
-                and q.shape == (n,) and qd.dtype == np.float64 and q.dtype == np.float64)
+        full = np.broadcast_arrays(*arrays)
+        shape = full[0].shape
+        if not shape or shape[-1] != n:
+            raise ValueError(f"friction: states of shape {shape}: expected (..., {n})")
+        return shape, [np.ascontiguousarray(a.reshape(-1, n)) for a in full]
 
     def torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Friction torque [N m], shape (n,), opposing motion (enters the plant with + sign
-        on the left-hand side of ``B qdd + n + tau_f = tau``)."""
-        if not self._one_state(q, qd):
-            return self.torque_array(q, qd)
-        ex = np.exp(self._neg_a * np.abs(qd)).tolist()
-        out = []
-        for (th, slope, tc, dts, kv, eta, q0), v, x, e in zip(self._rows, qd.tolist(),
-                                                               q.tolist(), ex, strict=True):
-            if abs(v) < th:
-                t = slope * v
-            else:
-                sgn = 1.0 if v > 0.0 else -1.0 if v < 0.0 else v  # np.sign (0 -> 0, nan -> nan)
-                t = (tc + dts * e) * sgn + kv * v
-            out.append(t + eta * (x + q0))
-        return np.array(out)
-
-    def torque_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """:meth:`torque` as array expressions, for any broadcastable shapes (the reference
-        of the scalar path)."""
-        p = self.p
-        inside = np.abs(qd) < p.qd_th
-        tau = np.where(inside, self._band_slope * qd, self._outer(qd))
-        return tau + p.eta * (q + p.q0)
+        """Friction torque [N m], shape of the states (n,) or (..., n), opposing motion
+        (enters the plant with + sign on the left-hand side of ``B qdd + n + tau_f = tau``)."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        if q.ndim == 1 and qd.ndim == 1:
+            return self.kernel.torque(q, qd)
+        shape, (Q, QD) = self._rows(q, qd)
+        return self.kernel.torque_rows(Q, QD).reshape(shape)
 
     def dtorque_dqd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Diagonal of d tau_f / d qd [N m s/rad], shape (n,)."""
-        if not self._one_state(q, qd):
-            return self.dtorque_dqd_array(q, qd)
-        ex = np.exp(self._neg_a * np.abs(qd)).tolist()
-        return np.array([slope if abs(v) < th else c * e + kv
-                         for (th, slope, c, kv), v, e in zip(self._drows, qd.tolist(), ex,
-                                                             strict=True)])
+        """Diagonal of d tau_f / d qd [N m s/rad], the shape of the states (n,) or (..., n)."""
+        qd = np.asarray(qd, dtype=float)
+        if qd.ndim == 1 and np.ndim(q) <= 1:
+            return self.kernel.dtorque_dqd(qd)
+        shape, (_, QD) = self._rows(np.asarray(q, dtype=float), qd)
+        return self.kernel.dtorque_rows(QD).reshape(shape)
 
-    def dtorque_dqd_array(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """:meth:`dtorque_dqd` as array expressions (the reference of the scalar path)."""
-        p = self.p
-        aqd = np.abs(qd)
-        outer = -(p.ts - p.tc) * p.a * np.exp(-p.a * aqd) + p.kv
-        return np.where(aqd < p.qd_th, self._band_slope, outer)
+    def rate(self, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """``d tau_f / dt = eta qd + (d tau_f / d qd) qdd`` along the motion ``q' = qd``,
+        ``qd' = qdd`` [N m/s] (n,): at the band's edges, the derivative of the side ``qd`` is
+        on."""
+        return self.kernel.rate(np.asarray(qd, dtype=float), np.asarray(qdd, dtype=float))

@@ -356,8 +356,11 @@ class RobotModel:
     def model_changed(self) -> None:
         """Call after changing :attr:`model` (the Pinocchio model) in place: the compiled
         twin, a copy made on first use, is rebuilt from it on the next call (and every
-        compiled kernel built on it: a declared change)."""
+        compiled kernel built on it: a declared change); likewise after changing the
+        friction parameters' arrays in place (the friction kernel holds a copy)."""
         self._twin = None
+        if self.friction is not None:
+            self.friction.params_changed()
         declared.changed()
 
     def __getstate__(self):
@@ -531,7 +534,7 @@ class RobotModel:
         state is on."""
         if self.friction is None:
             return self._zero.copy()
-        return self.friction.p.eta * qd + self.friction.dtorque_dqd(q, qd) * qdd
+        return self.friction.rate(qd, qdd)
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """This model's acceleration ``B^-1 (tau - n_scale N)`` [rad/s^2 or m/s^2] (n,) under

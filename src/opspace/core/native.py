@@ -85,13 +85,9 @@ def dynamics(model: pin.Model):
 
 
 def friction(model: FrictionModel):
-    """The compiled twin of a friction model (``_native.Friction``: ``torque``,
-    ``dtorque_dqd`` of one state, as :meth:`FrictionModel.torque` computes them)."""
-    p, fr = model.p, _native.Friction()
-    fr.qd_th, fr.band_slope, fr.tc = p.qd_th, model.band_slope, p.tc
-    fr.dts, fr.kv, fr.eta, fr.q0 = p.ts - p.tc, p.kv, p.eta, p.q0
-    fr.neg_a, fr.dslope = -p.a, -(p.ts - p.tc) * p.a
-    return fr
+    """The compiled friction kernel of a friction model (``_native.Friction``, the one its
+    :meth:`FrictionModel.torque` calls), for a compiled part to hold a copy of."""
+    return model.kernel
 
 
 #: True inside a :func:`reference_path` block, in that block's context only
