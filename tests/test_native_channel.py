@@ -1,7 +1,10 @@
-"""The filtered channel's compiled step (``opspace._native.ChannelCore``) against
-``FilteredTorqueChannel.step`` on its Python methods (``native = False``, the reference):
-the same commands and the same channel state over runs of steps, for every option the
-compiled step takes, and the options it leaves to Python."""
+"""The filtered channel's whole compiled step (``ChannelCore.step``) against the same step
+composed of its pieces (``state``, ``jerk_for_acceleration``, ``torque_for_jerk``, ``push``,
+each a kernel call): the same commands and the same channel state over runs of steps, for
+every option the whole step takes, and the options it leaves to the composition. (The law
+itself is checked against the plant it linearises in tests/test_feedback_linearization.py
+and tests/test_controllers3.py, the prediction against the filter's exact steps in
+tests/test_filter_estimate.py.)"""
 
 import copy
 import pickle
@@ -24,10 +27,16 @@ def _belief(friction=True, n_scale=0.9):
 
 
 def _pair(model, **kw):
-    fast = FilteredTorqueChannel(model, Ts, F1, **kw)
-    ref = FilteredTorqueChannel(model, Ts, F1, **kw)
-    ref.native = False
-    return fast, ref
+    return FilteredTorqueChannel(model, Ts, F1, **kw), FilteredTorqueChannel(model, Ts, F1, **kw)
+
+
+def _composed(ch, q, qd, meas_q, meas_qd, dt, a, ext=None):
+    """FilteredTorqueChannel.step as its pieces."""
+    qdd, x3 = ch.state(q, qd, meas_q, meas_qd, dt, ext=ext)
+    v = ch.jerk_for_acceleration(q, qd, qdd, a, dt)
+    tau = ch.torque_for_jerk(q, qd, qdd, x3, v)
+    ch.push(tau)
+    return tau
 
 
 def _state(ch):
@@ -51,7 +60,7 @@ def _run(fast, ref, rng, steps=60, ext=False):
         a = rng.normal(size=7) * 3.0
         e = rng.normal(size=7) if ext else None
         tf = fast.step(qp, qdp, meas_q, meas_qd, dt, a, ext=e)
-        tr = ref.step(qp, qdp, meas_q, meas_qd, dt, a, ext=e)
+        tr = _composed(ref, qp, qdp, meas_q, meas_qd, dt, a, ext=e)
         scale = max(1.0, float(np.abs(tr).max()))
         worst = max(worst, float(np.abs(tf - tr).max()) / scale)
         for x, y in zip(_state(fast), _state(ref), strict=True):
@@ -69,10 +78,10 @@ def _run(fast, ref, rng, steps=60, ext=False):
     {"acceleration": "model", "friction": True},
     {"discrete": False},
 ])
-def test_the_compiled_step_matches_the_python_step(delay, options, rng):
+def test_the_whole_step_is_its_pieces(delay, options, rng):
     model = _belief(friction=True)
     fast, ref = _pair(model, delay=delay, **options)
-    assert fast._native_core() is not None and ref._native_core() is not None
+    assert fast.step_core() is not None
     worst = _run(fast, ref, rng, ext=delay == 1)
     assert worst <= 1e-10, worst
 
@@ -82,25 +91,50 @@ def test_exact_nominal_model_and_frictionless_belief(rng):
     assert _run(fast, ref, rng) <= 1e-10
 
 
-def test_options_it_does_not_take_stay_in_python(rng):
+def test_options_it_does_not_take_are_composed(rng):
+    """The numerical rate terms and the integrated reference have no whole compiled step:
+    the step is composed of the pieces (the numerical rates handed to the kernel's law)."""
     model = _belief()
     for kw in ({"method": "numerical"}, {"reference": "integrated"}):
         ch = FilteredTorqueChannel(model, Ts, F1, delay=2, **kw)
-        assert ch._native_core() is None
-    ref = load_robot("yumi_left")
-    ref.native_kinematics = False  # no compiled twin: the Python path
-    assert FilteredTorqueChannel(ref, Ts, F1)._native_core() is None
+        assert ch.step_core() is None
+        ch.reset(np.zeros(7), np.zeros(7))
+        assert np.all(np.isfinite(ch.step(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7),
+                                          Ts, np.ones(7))))
+
+
+def test_numerical_rate_terms_approach_the_analytic_ones(rng):
+    """The numerical method's central differences against the kernel's analytic rate terms
+    (Pinocchio's RNEA derivatives): two algorithms, one answer, to the difference's
+    truncation and rounding (a few 1e-9 of the terms with eps = 1e-6)."""
+    model = _belief(friction=False)
+    an = FilteredTorqueChannel(model, Ts, F1).fl
+    nu = FilteredTorqueChannel(model, Ts, F1, method="numerical").fl
+    for _ in range(5):
+        q, qd, qdd = rng.uniform(-1, 1, 7), rng.normal(size=7), rng.normal(size=7) * 3
+        ra, rn = an.rate_terms(q, qd, qdd), nu.rate_terms(q, qd, qdd)
+        np.testing.assert_allclose(rn, ra, rtol=0, atol=1e-6 * max(1.0, np.abs(ra).max()))
+
+
+def test_a_model_the_kernels_do_not_rebuild_is_refused():
+    import pinocchio as pin
+
+    from opspace.core.model import RobotModel
+    m = pin.Model()
+    j = m.addJoint(0, pin.JointModelHZ(0.1), pin.SE3.Identity(), "helical")  # 1-DOF, not rebuilt
+    m.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+    m.addFrame(pin.Frame("ee", j, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    with pytest.raises(ValueError, match="feedback linearisation needs a model of the joint "
+                                         "types"):
+        FilteredTorqueChannel(RobotModel(m, "ee"), Ts, F1)
 
 
 def test_the_core_follows_a_changed_model_and_pickles(rng):
     model = _belief()
     ch = FilteredTorqueChannel(model, Ts, F1, delay=2)
-    core = ch._native_core()
-    assert ch._native_core() is core
+    core = ch.step_core()
+    assert ch.step_core() is core
     model.model_changed()
-    assert ch._native_core() is not core
-    ch2 = pickle.loads(pickle.dumps(ch))
-    ch3 = copy.deepcopy(ch)
-    fast, ref = ch2, ch3
-    ref.native = False
+    assert ch.step_core() is not core
+    fast, ref = pickle.loads(pickle.dumps(ch)), copy.deepcopy(ch)
     assert _run(fast, ref, rng, steps=10) <= 1e-10

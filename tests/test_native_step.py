@@ -1,7 +1,8 @@
 """The fast control step against the reference step on the states of every scenario: the fast
 step is the default (every compiled path on: the op-space SMPC's whole step, the kinematics
 pass, the task stack's step 1 and step 2, the joint-limit bounds, the filtered channel's
-step), the reference the same controller with every compiled path off
+whole step), the reference the same controller with every compiled path that has a Python
+reference off
 (:func:`opspace.core.native.reference_path`: the Python code, with step 1's closed form by
 its readable reference, tests/stack_reference.py, which tests/test_native_stack.py compares
 with the compiled one and tests/test_step_reference.py's independent references check, and
@@ -89,10 +90,10 @@ def _compare(ctrl, log, log_failed):
             st_ref._step_one = StepOneReference(st_ref).step_one
         with native.reference_path():
             tau_ref = type(ref).step(ref, meas)
-        # the reference really is the Python step: no compiled step, no core built
+        # the reference really is the Python step: no compiled step, no core built (its
+        # filtered channel, compiled only, is the channel's kernels either way)
         assert getattr(ref, "compiled_steps", 0) == compiled_before
         assert getattr(getattr(ref, "_kernel", None), "core", None) is None
-        assert getattr(getattr(ref, "channel", None), "_core", None) is None
         scale = max(1.0, float(np.abs(tau_ref).max()))
         err = float(np.abs(np.asarray(tau) - tau_ref).max()) / scale
         rel_ref, rel_fast = _relaxed(ref), _relaxed(ctrl)

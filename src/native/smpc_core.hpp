@@ -435,11 +435,11 @@ struct SMPCCore {
     // the acceleration now, then the chain's states k .. k + d
     Vec qdd_now;
     if (ch.difference) {
-      qdd_now = ch_first ? Vec(Vec::Zero(n)) : Vec((meas_qd - Vec(ch_qd_prev)) / dt);
+      qdd_now = ChannelCore::backward_difference(meas_qd, dt, ch_first, ch_qd_prev);
     } else {
-      qdd_now = ch.acceleration(meas_q, meas_qd, ch.x3_now(ch_x, ch_line, ch_u_last));
+      qdd_now = ch.fl.acceleration(meas_q, meas_qd, ch.fm.x3_now(ch_x, ch_line, ch_u_last));
     }
-    const Vec x3 = ch.predict_x3(ch_x, ch_line, ch_u_last);
+    const Vec x3 = ch.fm.predict_x3(ch_x, ch_line, ch_u_last);
     Mat z(3, n);
     z.row(0) = meas_q.transpose();
     z.row(1) = meas_qd.transpose();
@@ -529,7 +529,7 @@ struct SMPCCore {
     const Vec v = v_eq + v_smc;
     const Vec tau = ch.torque_for_jerk(q, qd, qdd, x3, v);
     if (ch.difference) ch_qd_prev = meas_qd;
-    ch.push(tau, ch_x, ch_line, ch_u_last);
+    ch.fm.push(tau, ch_x, ch_line, ch_u_last);
     if (d) pbuf.row(p_i) = v.transpose();
     Ix_io = Ix;
     Ih_io = Ih;

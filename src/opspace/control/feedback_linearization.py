@@ -41,6 +41,10 @@ Exact vs approximated:
   robustness covers the rest). ``qdd`` and ``x3`` are inputs: the controller gets ``x3`` by
   running its filter model on its own past commands and ``qdd`` from the model
   (:meth:`FeedbackLinearization.acceleration`) or by differentiating measured velocities.
+
+The law, the acceleration and the analytic rate terms are the compiled kernel's
+(``opspace._native.Linearization``, src/native/channel_core.hpp), on the belief's compiled
+twin; the numerical method's differences are computed here and handed to it.
 Equations: docs/equations.md §11.2.
 """
 
@@ -48,6 +52,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core import declared, native
+from ..core.declared import Structure
 from ..core.model import RobotModel
 
 METHODS = ("analytic", "numerical")
@@ -95,24 +101,50 @@ class FeedbackLinearization:
             raise ValueError(f"friction=True: model {model.name!r} has no friction model")
         if not (np.isfinite(eps) and eps > 0.0):
             raise ValueError(f"eps = {eps!r}: must be a finite step > 0 [s]")
+        if model._compiled_dynamics() is None:
+            raise ValueError(f"model {model.name!r}: feedback linearisation needs a model of "
+                             f"the joint types {', '.join(native.JOINT_KINDS)}")
         self.method = method
         self.friction = bool(friction)
         self._friction_rate = self.friction and bool(friction_rate)
         self.eps = float(eps)
-        self._inv_alpha = 1.0 / self.alpha
+        self._kernel_built = self._kernel_rev = None
+
+    #: what the kernel copies, declared (:mod:`opspace.core.declared`): assign, do not
+    #: change in place
+    (model, alpha, beta, friction, _friction_rate) = (Structure() for _ in range(5))
+
+    @property
+    def kernel(self):
+        """The compiled law (``_native.Linearization``) on the belief's twin as it is now:
+        rebuilt after a declared change (the model's ``n_scale``, its twin, the filter's
+        ``alpha``, ``beta``, the friction's use)."""
+        rev = declared.revision()
+        if self._kernel_built is None or self._kernel_rev != rev:
+            m = self.model
+            k = native._native.Linearization(m._compiled_dynamics())
+            k.n_scale = float(m.n_scale)
+            k.friction, k.friction_rate = self.friction, self._friction_rate
+            if self.friction:
+                k.fr = native.friction(m.friction)
+            k.inv_alpha_v, k.beta_v = 1.0 / self.alpha, self.beta
+            self._kernel_built, self._kernel_rev = k, rev
+        return self._kernel_built
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_kernel_built"] = state["_kernel_rev"] = None  # compiled: rebuilt on use
+        return state
 
     def rate_terms(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """``Bd qdd + Nd (+ tau_fd)`` [N m/s] (n,) at the state (q, qd) moving with
         acceleration qdd (n,) each, by this law's method."""
-        m = self.model
+        q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
         if self.method == "analytic":
-            rate = m.dynamics_rate(q, qd, qdd)
-            if self._friction_rate:
-                rate = rate + m.friction_rate(q, qd, qdd)
-            return rate
+            return self.kernel.rate_terms(q, qd, qdd)
         # numerical: B(q+-) qdd + n_scale N(q+-, qd+-) is the belief's inverse dynamics at
         # the shifted states with the same qdd, so two RNEA calls give the difference
-        h = self.eps
+        m, h = self.model, self.eps
         qp, qm = q + h * qd, q - h * qd
         vp, vm = qd + h * qdd, qd - h * qdd
         diff = m.inverse_dynamics(qp, vp, qdd) - m.inverse_dynamics(qm, vm, qdd)
@@ -126,13 +158,11 @@ class FeedbackLinearization:
 
         q [rad], qd [rad/s], qdd [rad/s^2], x3: the filter output (filtered torque) [N m],
         v: the desired joint jerk ``qddd`` [rad/s^3]; all (n,)."""
-        B = self.model.mass_matrix(q)
-        return self._inv_alpha * (B @ v + self.rate_terms(q, qd, qdd) + self.beta * x3)
+        q, x3, v = (np.asarray(a, dtype=float) for a in (q, x3, v))
+        return self.kernel.torque_for_rate(q, v, self.rate_terms(q, qd, qdd), x3)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, x3: np.ndarray) -> np.ndarray:
         """The belief's acceleration under the filtered torque x3 [N m] (n,):
         ``B^-1 (x3 - n_scale N - tau_f_hat)`` [rad/s^2] (n,), ``tau_f_hat`` only with
         ``friction``. With it, a consistent ``qdd`` for :meth:`torque`."""
-        m = self.model
-        tau = x3 - m.friction_torque(q, qd) if self.friction else x3
-        return m.forward_dynamics(q, qd, tau)
+        return self.kernel.acceleration(*(np.asarray(a, dtype=float) for a in (q, qd, x3)))

@@ -17,6 +17,10 @@ Ts, held constant; the filter is advanced exactly (zero-order hold, matrix expon
 At the start the channel is taken to be in steady state holding ``tau_hold`` (the robot's
 own controller held the arm before the run, as the plant assumes): the filter's output is
 ``tau_hold`` and every command in the delay line is ``tau_hold / dc_gain``.
+
+The prediction, the present output and the push are the compiled kernel's
+(``opspace._native.FilterModel``, src/native/channel_core.hpp), on this object's state
+arrays; the filtered channel's compiled step holds a copy of the same kernel.
 Equations: docs/equations.md §11.4.
 """
 
@@ -24,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core import native
 from ..core.torque_filter import TorqueFilter
 
 
@@ -40,8 +45,25 @@ class FilterEstimate:
         self.filter = TorqueFilter(num, den, n)
         self.n, self.Ts, self.d = n, float(Ts), int(delay)
         self.line = np.zeros((max(self.d, 1), n))  # commands in the delay line, oldest first
-        self._u_now = np.zeros(n)  # the input the filter holds during the present period
+        self.u_last = np.zeros(n)  # the last command (the input it holds, without a delay)
         self.filter._discretise(self.Ts)
+        self.kernel = self._kernel()
+
+    def _kernel(self):
+        """The compiled filter model on this estimate's filter and delay."""
+        f, k = self.filter, native._native.FilterModel()
+        k.d, k.Ad, k.Bd = self.d, np.asarray(f._Ad, dtype=float), np.asarray(f._Bd, dtype=float)
+        k.C, k.D = np.asarray(f.C, dtype=float), float(f.D)
+        return k
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["kernel"] = None  # a compiled object does not pickle: rebuilt
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.kernel = self._kernel()
 
     # -- the first-order form the feedback linearisation needs ------------------------------
     @property
@@ -65,38 +87,27 @@ class FilterEstimate:
         self.line[:] = u
         self.u_last = u.copy()
 
+    def _state(self):
+        """The state arrays as the kernel takes them (float, C order), in place."""
+        f = self.filter
+        if f.x.dtype != np.float64 or not f.x.flags.c_contiguous:
+            f.x = np.ascontiguousarray(f.x, dtype=float)
+        return f.x, self.line, self.u_last
+
     @property
     def x3_now(self) -> np.ndarray:
         """The filtered torque at the present step [N m] (n,) (for a filter with a direct
         feed-through, with the input of the last period)."""
-        u = self.line[0] if self.d else self.u_last
-        return self.filter.output(u)
-
-    def _advance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        f = self.filter
-        return x @ f._Ad.T + np.outer(u, f._Bd)
+        return self.kernel.x3_now(*self._state())
 
     def predict(self) -> np.ndarray:
         """The filtered torque ``d`` steps ahead [N m] (n,): the present state advanced over
         the ``d`` periods whose inputs (``tau(k-d) ... tau(k-1)``) are in the delay line.
         At ``k + d`` the input is this step's command, not known yet: for a filter with a
         direct feed-through the last known input stands in for it."""
-        f = self.filter
-        x = f.x
-        for j in range(self.d):
-            x = self._advance(x, self.line[j])
-        u = self.line[self.d - 1] if self.d else self.u_last
-        return x @ f.C + f.D * u
+        return self.kernel.predict_x3(*self._state())
 
     def push(self, tau_cmd: np.ndarray) -> None:
         """Record this step's command ``tau(k)`` and advance the model over ``[k, k+1)``,
         whose input is ``tau(k - d)``."""
-        f = self.filter
-        tau_cmd = np.asarray(tau_cmd, dtype=float)
-        if self.d == 0:
-            f.x = self._advance(f.x, tau_cmd)
-            self.u_last = tau_cmd.copy()
-            return
-        f.x = self._advance(f.x, self.line[0])
-        self.line[:-1] = self.line[1:]
-        self.line[-1] = tau_cmd
+        self.kernel.push(np.asarray(tau_cmd, dtype=float), *self._state())

@@ -98,7 +98,7 @@ class FilteredTorqueChannel:
                                         friction=self.friction,
                                         friction_rate=friction_rate)
         self.loop = LinearOuterLoop(*gains)
-        self._core = self._core_twin = self._core_rev = None
+        self._core = self._core_rev = None
         self._no_ext = np.zeros(0)
         self.reset(np.zeros(n), np.zeros(n))
 
@@ -127,33 +127,52 @@ class FilteredTorqueChannel:
         self._a_prev = np.zeros(self.n)
         self._z_ref = np.stack([q, qd, np.zeros(self.n)])
 
+    @property
+    def core(self):
+        """The compiled channel (``_native.ChannelCore``) on the linearisation's and the
+        estimate's kernels as they are now: rebuilt after a declared change (the model's
+        ``n_scale``, its twin, the channel's own parameters)."""
+        rev = declared.revision()
+        if self._core is not None and self._core_rev == rev:
+            return self._core
+        c = native._native.ChannelCore(self.fl.kernel, self.estimate.kernel)
+        c.alpha, c.beta, c.Ts = self.alpha, self.beta, self.Ts
+        c.one_minus_a, c.b, c.discrete = self._one_minus_a, self._b, self.discrete
+        c.difference = self.acceleration_source == "difference"
+        c.k2 = float(self.loop.k2)
+        self._core, self._core_rev = c, rev
+        return c
+
+    def step_core(self):
+        """:attr:`core` where its whole :meth:`step` applies (the analytic rate terms, the
+        "acceleration" reference), else None (the step is then composed of its pieces)."""
+        if self.reference != "acceleration" or self.fl.method != "analytic":
+            return None
+        return self.core
+
     def state(self, q, qd, meas_q, meas_qd, dt: float, ext: np.ndarray | None = None):
         """``(qdd, x3)`` at the state ``(q, qd)`` the command acts on (the predicted one):
         x3 from the channel model; qdd by the chosen source: "model", the model's
         acceleration under x3; "difference", the measured acceleration now (backward
         difference of the measured velocity ``meas_qd``) plus the change the model predicts
         from now (``meas_q, meas_qd`` under x3 now) to the predicted state, so the model
-        error cancels out of the level. ``ext``: known ``J^T h`` (n,) or None."""
-        x3 = self.estimate.predict()
-        tau = x3 if ext is None else x3 + ext
-        qdd = self.fl.acceleration(q, qd, tau)
-        if self.acceleration_source == "difference":
-            meas_qd = np.asarray(meas_qd, dtype=float)
-            qdd_now = self.measured_acceleration(meas_qd, dt)
-            if self.estimate.d:
-                x3_now = self.estimate.x3_now
-                qdd = qdd_now + qdd - self.fl.acceleration(
-                    meas_q, meas_qd, x3_now if ext is None else x3_now + ext)
-            else:
-                qdd = qdd_now
+        error cancels out of the level. ``ext``: known ``J^T h`` (n,) or None. Remembers
+        ``meas_qd`` for the next difference."""
+        qdd, x3 = np.empty(self.n), np.empty(self.n)
+        self.core.state(*self._floats(q, qd, meas_q, meas_qd), dt,
+                        self._no_ext if ext is None else np.asarray(ext, dtype=float),
+                        self._first, *self.estimate._state(), self._qd_prev, qdd, x3)
         return qdd, x3
+
+    @staticmethod
+    def _floats(*arrays):
+        return (np.asarray(a, dtype=float) for a in arrays)
 
     def measured_acceleration(self, meas_qd: np.ndarray, dt: float) -> np.ndarray:
         """Backward difference of the measured velocity [rad/s^2] (n,) (zero at the first
         step); remembers ``meas_qd`` for the next step."""
-        qdd = np.zeros(self.n) if self._first else (meas_qd - self._qd_prev) / dt
-        self._qd_prev = np.array(meas_qd, dtype=float)
-        return qdd
+        return self.core.measured_acceleration(np.asarray(meas_qd, dtype=float), dt,
+                                               self._first, self._qd_prev)
 
     def torque_for_jerk(self, q, qd, qdd, x3, v) -> np.ndarray:
         """``tau`` (n,) [N m] that makes ``qddd = v`` (5.14), held over the period.
@@ -166,11 +185,10 @@ class FilteredTorqueChannel:
         filter's exact zero-order-hold step ``x3(k+1) = a x3 + b tau``
         (``a = exp(-beta Ts)``, ``b = alpha (1 - a) / beta``), is
         ``tau = (Ts r + (1 - a) x3) / b``; it tends to the continuous law as ``Ts -> 0``."""
-        tau = self.fl.torque(q, qd, qdd, x3, v)
-        if not self.discrete:
-            return tau
-        r = self.alpha * tau - self.beta * x3
-        return (self.Ts * r + self._one_minus_a * x3) / self._b
+        q, qd, qdd, x3, v = self._floats(q, qd, qdd, x3, v)
+        if self.fl.method == "analytic":
+            return self.core.torque_for_jerk(q, qd, qdd, x3, v)
+        return self.core.torque_for_rate(q, v, self.fl.rate_terms(q, qd, qdd), x3)
 
     def jerk_for_acceleration(self, q, qd, qdd, a, dt: float) -> np.ndarray:
         """The outer loop's jerk (n,) [rad/s^3] that makes ``qdd`` follow ``a``."""
@@ -192,71 +210,31 @@ class FilteredTorqueChannel:
         self._first = False
         return v
 
-    #: :meth:`step` compiled (``opspace._native.ChannelCore``) where it applies: the
-    #: extension there, the belief's compiled twin (``RobotModel._native_twin``), the
-    #: analytic rate terms and the "acceleration" reference. False: its Python methods
-    #: (the reference, ``tests/test_native_channel.py``); declared (opspace.core.declared)
-    native = Structure(True)
-
     def step(self, q, qd, meas_q, meas_qd, dt: float, a,
              ext: np.ndarray | None = None) -> np.ndarray:
         """The command [N m] (n,) that makes ``qdd`` follow the desired acceleration ``a``
         (n,) at the (predicted) state ``(q, qd)``: :meth:`state`, then
         :meth:`jerk_for_acceleration`, :meth:`torque_for_jerk` and :meth:`push`, in one
-        call (compiled where :attr:`native` applies)."""
-        core = self._native_core() if self.native and native.enabled() else None
+        compiled call where :meth:`step_core` applies."""
+        core = self.step_core()
         if core is None:
             qdd, x3 = self.state(q, qd, meas_q, meas_qd, dt, ext=ext)
             v = self.jerk_for_acceleration(q, qd, qdd, a, dt)
             tau = self.torque_for_jerk(q, qd, qdd, x3, v)
             self.push(tau)
             return tau
-        est, n = self.estimate, self.n
+        n = self.n
         a = np.asarray(a, dtype=float)
         tau, qdd, x3 = np.empty(n), np.empty(n), np.empty(n)
-        if est.filter.x.dtype != np.float64 or not est.filter.x.flags.c_contiguous:
-            est.filter.x = np.ascontiguousarray(est.filter.x, dtype=float)
         core.step(q, qd, meas_q, meas_qd, dt, self._no_ext if ext is None else ext, a,
-                  self._first, est.filter.x, est.line, est.u_last, self._qd_prev, tau,
-                  qdd, x3)
+                  self._first, *self.estimate._state(), self._qd_prev, tau, qdd, x3)
         self._a_prev = a
         self._first = False
         return tau
 
-    def _native_core(self):
-        """The compiled step for this channel, or None where it does not apply; rebuilt
-        after a declared change (:mod:`opspace.core.declared`: the model's ``n_scale``, the
-        channel's own parameters, ``RobotModel.model_changed``)."""
-        if self.reference != "acceleration" or self.fl.method != "analytic":
-            return None
-        twin_of = getattr(self.model, "_native_twin", None)
-        twin = twin_of() if twin_of is not None else None
-        if twin is None:
-            return None
-        rev = declared.revision()
-        if self._core is not None and self._core_twin is twin and self._core_rev == rev:
-            return self._core
-        c = native._native.ChannelCore(twin)
-        m, fl, est = self.model, self.fl, self.estimate
-        c.n_scale = float(m.n_scale)
-        c.friction, c.friction_rate = fl.friction, fl._friction_rate
-        if fl.friction:
-            c.fr = native.friction(m.friction)
-        c.inv_alpha_v, c.beta_v = fl._inv_alpha, fl.beta
-        c.alpha, c.beta, c.Ts = self.alpha, self.beta, self.Ts
-        c.one_minus_a, c.b, c.discrete = self._one_minus_a, self._b, self.discrete
-        c.difference = self.acceleration_source == "difference"
-        c.k2, c.d = float(self.loop.k2), est.d
-        f = est.filter
-        c.Ad, c.Bd = np.asarray(f._Ad, dtype=float), np.asarray(f._Bd, dtype=float)
-        c.C, c.D = np.asarray(f.C, dtype=float), float(f.D)
-        self._core, self._core_twin, self._core_rev = c, twin, rev
-        return c
-
     def __getstate__(self):
         state = self.__dict__.copy()
-        # compiled objects do not pickle
-        state["_core"] = state["_core_twin"] = state["_core_rev"] = None
+        state["_core"] = state["_core_rev"] = None  # compiled objects do not pickle
         return state
 
     def push(self, tau_cmd: np.ndarray) -> None:

@@ -96,9 +96,10 @@ class SMPCKernel:
         ch = ctrl.channel
         ch_core = None
         if ch is not None:
-            ch_core = ch._native_core() if ch.native else None
+            ch_core = ch.step_core()
             if ch_core is None:
-                return self._python("the filtered channel has no compiled step here")
+                return self._python("the filtered channel's options have no compiled step "
+                                    "(the numerical rate terms or the integrated reference)")
         elif self.order == 3:
             return self._python("the 3rd-order law needs the filtered channel")
         twin = ctrl.model._native_twin()

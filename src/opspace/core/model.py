@@ -341,6 +341,11 @@ class RobotModel:
         the Pinocchio model as it is then (see :meth:`model_changed`)."""
         if not (self.native_kinematics and native.enabled()):
             return None
+        return self._compiled_dynamics()
+
+    def _compiled_dynamics(self):
+        """The compiled twin with the end-effector frame whatever the switches (the kernels
+        with no Python twin run on it), or None for a joint type it does not rebuild."""
         twin = self._twin
         if twin is None:
             if not native.supports(self.model):
