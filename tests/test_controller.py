@@ -22,6 +22,7 @@ def test_controller_never_touches_the_plant_model():
     for i in range(1, truth.model.njoints):
         I = truth.model.inertias[i]
         truth.model.inertias[i] = pin.Inertia(np.nan, I.lever * np.nan, I.inertia)
+    truth.model_changed()  # the compiled twin is a copy: rebuilt from the poisoned model
     ctrl.reset(Measurement(t=0.0, q=np.zeros(7), qd=np.zeros(7)))
     after = ctrl.step(meas)
     assert not np.all(np.isfinite(truth.nonlinear_effects(meas.q, meas.qd)))  # poisoned

@@ -4,8 +4,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import random_state
+from kinematics_reference import euler_rate_matrix
 
-from opspace.core.rotations import euler_rate_matrix, euler_zyx, rot_zyx
+from opspace.core.rotations import euler_zyx, rot_zyx
 from opspace.robots import planar2
 
 
@@ -72,6 +73,8 @@ def test_task_selection(yumi, rng):
 
 
 def test_euler_roundtrip_and_rate_matrix(rng):
+    """The compiled angles of rot_zyx's rotation, and the rate map (the reference the
+    compiled kinematics are compared with in tests/test_native.py) against R' R^T."""
     for _ in range(20):
         th = rng.uniform([-3, -1.4, -3], [3, 1.4, 3])
         np.testing.assert_allclose(euler_zyx(rot_zyx(th)), th, atol=1e-12)

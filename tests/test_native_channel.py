@@ -116,19 +116,6 @@ def test_numerical_rate_terms_approach_the_analytic_ones(rng):
         np.testing.assert_allclose(rn, ra, rtol=0, atol=1e-6 * max(1.0, np.abs(ra).max()))
 
 
-def test_a_model_the_kernels_do_not_rebuild_is_refused():
-    import pinocchio as pin
-
-    from opspace.core.model import RobotModel
-    m = pin.Model()
-    j = m.addJoint(0, pin.JointModelHZ(0.1), pin.SE3.Identity(), "helical")  # 1-DOF, not rebuilt
-    m.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
-    m.addFrame(pin.Frame("ee", j, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    with pytest.raises(ValueError, match="feedback linearisation needs a model of the joint "
-                                         "types"):
-        FilteredTorqueChannel(RobotModel(m, "ee"), Ts, F1)
-
-
 def test_the_core_follows_a_changed_model_and_pickles(rng):
     model = _belief()
     ch = FilteredTorqueChannel(model, Ts, F1, delay=2)

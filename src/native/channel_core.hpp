@@ -62,50 +62,27 @@ struct FilterModel {
 /// The simplified feedback linearisation (5.14) on a belief: per joint a filter
 /// alpha / (s + beta), the belief's B, N = n_scale (C qd + g) and friction.
 struct Linearization {
-  Dynamics *dyn = nullptr;  // the belief's twin (RobotModel._compiled_dynamics), shared
+  Dynamics *dyn = nullptr;  // the belief's twin (RobotModel.twin), shared
   double n_scale = 1.0;
   bool friction = false, friction_rate = false;
   Friction fr;
   Vec inv_alpha_v, beta_v;  // per joint 1/alpha, beta
 
-  // workspaces
-  Mat B_, dq_, dv_, da_;
-  Vec zero_;
+  Mat B_;  // workspace
 
-  explicit Linearization(Dynamics &dynamics) : dyn(&dynamics) {
-    const int n = dyn->n;
-    B_.setZero(n, n);
-    dq_.setZero(n, n);
-    dv_.setZero(n, n);
-    da_.setZero(n, n);
-    zero_.setZero(n);
-  }
+  explicit Linearization(Dynamics &dynamics) : dyn(&dynamics) { B_.setZero(dyn->n, dyn->n); }
 
   /// The belief's acceleration under the filtered torque x3: B^-1 (x3 - tau_f_hat -
   /// n_scale N) [rad/s^2] (n,).
   Vec acceleration(const Vec &q, const Vec &qd, const Vec &x3) {
-    Vec tau = x3;
-    if (friction) tau -= fr.torque(q, qd);
-    if (n_scale != 1.0)
-      tau += (1.0 - n_scale) * dyn->nonlinear_effects(q, qd);
-    return dyn->aba(q, qd, tau);
+    if (!friction) return dyn->forward_dynamics(q, qd, x3, n_scale);
+    return dyn->forward_dynamics(q, qd, Vec(x3 - fr.torque(q, qd)), n_scale);
   }
 
-  /// d/dt [B qdd + n_scale N] at constant qdd (RobotModel.dynamics_rate), plus the
+  /// d/dt [B qdd + n_scale N] at constant qdd (Dynamics::dynamics_rate), plus the
   /// friction's rate with friction_rate [N m/s] (n,).
   Vec rate_terms(const Vec &q, const Vec &qd, const Vec &qdd) {
-    dq_.setZero();
-    dv_.setZero();
-    da_.setZero();
-    dyn->rnea_derivatives(q, qd, qdd, dq_, dv_, da_);
-    Vec rate = dq_ * qd + dv_ * qdd;
-    if (n_scale != 1.0) {
-      dq_.setZero();
-      dv_.setZero();
-      da_.setZero();
-      dyn->rnea_derivatives(q, qd, zero_, dq_, dv_, da_);
-      rate -= (1.0 - n_scale) * (dq_ * qd + dv_ * qdd);
-    }
+    Vec rate = dyn->dynamics_rate(q, qd, qdd, n_scale);
     if (friction && friction_rate) rate += fr.rate(qd, qdd);
     return rate;
   }

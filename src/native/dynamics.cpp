@@ -162,6 +162,31 @@ const Vec &Dynamics::nonlinear_effects(const VecRef &q, const VecRef &v) {
   return pinocchio::nonLinearEffects(m_->model, m_->data, q, v);
 }
 
+const Vec &Dynamics::gravity(const VecRef &q) {
+  return pinocchio::computeGeneralizedGravity(m_->model, m_->data, q);
+}
+
+Vec Dynamics::forward_dynamics(const VecRef &q, const VecRef &v, const VecRef &tau,
+                               double n_scale) {
+  if (n_scale == 1.0) return aba(q, v, tau);
+  const Vec t = tau + (1.0 - n_scale) * nonlinear_effects(q, v);
+  return aba(q, v, t);
+}
+
+Vec Dynamics::dynamics_rate(const VecRef &q, const VecRef &v, const VecRef &a, double n_scale) {
+  Mat dq = Mat::Zero(n, n), dv = Mat::Zero(n, n), da = Mat::Zero(n, n);
+  rnea_derivatives(q, v, a, dq, dv, da);
+  Vec rate = dq * v + dv * a;
+  if (n_scale != 1.0) {
+    dq.setZero();
+    dv.setZero();
+    da.setZero();
+    rnea_derivatives(q, v, Vec::Zero(n), dq, dv, da);
+    rate -= (1.0 - n_scale) * (dq * v + dv * a);
+  }
+  return rate;
+}
+
 void Dynamics::rnea_derivatives(const VecRef &q, const VecRef &v, const VecRef &a, Mat &dq,
                                 Mat &dv, Mat &da) {
   pinocchio::computeRNEADerivatives(m_->model, m_->data, q, v, a, dq, dv, da);

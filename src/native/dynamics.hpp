@@ -21,7 +21,8 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 using VecRef = Eigen::Ref<const Vec>;
 
-/// The Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation (opspace.core.rotations.euler_zyx).
+/// The Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation, R = Rz(yaw) Ry(pitch)
+/// Rx(roll) (opspace.core.rotations.euler_zyx calls it).
 inline Eigen::Vector3d euler_zyx(const Eigen::Matrix3d &Rr) {
   const double pitch = std::atan2(-Rr(2, 0), std::hypot(Rr(0, 0), Rr(1, 0)));
   return Eigen::Vector3d(std::atan2(Rr(2, 1), Rr(2, 2)), pitch, std::atan2(Rr(1, 0), Rr(0, 0)));
@@ -69,6 +70,18 @@ class Dynamics {
 
   /// The nonlinear effects N = C qd + g [N m], (n,) (a reference, as rnea's).
   const Vec &nonlinear_effects(const VecRef &q, const VecRef &v);
+
+  /// The gravity torque g(q) [N m], (n,) (a reference, as rnea's).
+  const Vec &gravity(const VecRef &q);
+
+  /// The belief's forward dynamics B^-1 (tau - n_scale N) [rad/s^2], (n,): aba with
+  /// (1 - n_scale) N added to the torque.
+  Vec forward_dynamics(const VecRef &q, const VecRef &v, const VecRef &tau, double n_scale);
+
+  /// d/dt [B(q) a + n_scale N(q, v)] at constant a along q' = v, v' = a [N m/s], (n,), from
+  /// the analytic RNEA derivatives: dRNEA/dq v + dRNEA/dv a - (1 - n_scale) [the same at
+  /// a = 0] (that bracket is Nd).
+  Vec dynamics_rate(const VecRef &q, const VecRef &v, const VecRef &a, double n_scale);
 
   /// The partial derivatives of rnea(q, v, a) by q, v and a, (n, n) each, added into the
   /// caller's (zeroed) matrices (Pinocchio's computeRNEADerivatives).

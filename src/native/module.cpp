@@ -54,6 +54,27 @@ NB_MODULE(_native, m) {
              return d.inverse_dynamics(q, v, a, n_scale);
            }, nb::arg("q"), nb::arg("v"), nb::arg("a"), nb::arg("n_scale"),
            "The belief's inverse dynamics B a + n_scale N [N m] (n,).")
+      .def("nonlinear_effects", [](Dynamics &d, const Vec &q, const Vec &v) -> Vec {
+             return d.nonlinear_effects(q, v);
+           }, nb::arg("q"), nb::arg("v"), "N = C qd + g [N m] (n,).")
+      .def("gravity", [](Dynamics &d, const Vec &q) -> Vec { return d.gravity(q); },
+           nb::arg("q"), "g(q) [N m] (n,).")
+      .def("forward_dynamics", &Dynamics::forward_dynamics, nb::arg("q"), nb::arg("v"),
+           nb::arg("tau"), nb::arg("n_scale"),
+           "The belief's forward dynamics B^-1 (tau - n_scale N) [rad/s^2] (n,).")
+      .def("dynamics_rate", &Dynamics::dynamics_rate, nb::arg("q"), nb::arg("v"),
+           nb::arg("a"), nb::arg("n_scale"),
+           "d/dt [B a + n_scale N] at constant a [N m/s] (n,).")
+      .def("rnea_derivatives",
+           [](Dynamics &d, const Vec &q, const Vec &v, const Vec &a) {
+             Mat dq = Mat::Zero(d.n, d.n), dv = Mat::Zero(d.n, d.n), da = Mat::Zero(d.n, d.n);
+             d.rnea_derivatives(q, v, a, dq, dv, da);
+             da.triangularView<Eigen::StrictlyLower>() =
+                 da.transpose().triangularView<Eigen::StrictlyLower>();
+             return std::make_tuple(dq, dv, da);
+           }, nb::arg("q"), nb::arg("v"), nb::arg("a"),
+           "d tau/d q, d tau/d qd, d tau/d qdd of RNEA (n, n) each (the last: B, both "
+           "triangles).")
       .def("set_frame", &Dynamics::set_frame, nb::arg("parent_joint"), nb::arg("rotation"),
            nb::arg("translation"), "Add the end-effector frame; returns its index.")
       .def_ro("frame", &Dynamics::frame)
@@ -68,6 +89,9 @@ NB_MODULE(_native, m) {
            "The frame's p and R into the arrays.")
       .def("pose", &Dynamics::pose, nb::arg("q"), nb::arg("R_ref"), nb::arg("x"),
            "RobotModel.pose (position, Z-Y-X Euler angles of R_ref^T R) into x (6,).");
+
+  m.def("euler_zyx", [](const Eigen::Matrix3d &R) -> Eigen::Vector3d { return euler_zyx(R); },
+        nb::arg("R"), "The Z-Y-X Euler angles (roll, pitch, yaw) [rad] (3,) of a rotation (3, 3).");
 
   nb::class_<Tableau>(m, "Tableau")
       .def(nb::init<>())

@@ -101,9 +101,6 @@ class FeedbackLinearization:
             raise ValueError(f"friction=True: model {model.name!r} has no friction model")
         if not (np.isfinite(eps) and eps > 0.0):
             raise ValueError(f"eps = {eps!r}: must be a finite step > 0 [s]")
-        if model._compiled_dynamics() is None:
-            raise ValueError(f"model {model.name!r}: feedback linearisation needs a model of "
-                             f"the joint types {', '.join(native.JOINT_KINDS)}")
         self.method = method
         self.friction = bool(friction)
         self._friction_rate = self.friction and bool(friction_rate)
@@ -122,7 +119,7 @@ class FeedbackLinearization:
         rev = declared.revision()
         if self._kernel_built is None or self._kernel_rev != rev:
             m = self.model
-            k = native._native.Linearization(m._compiled_dynamics())
+            k = native._native.Linearization(m.twin)
             k.n_scale = float(m.n_scale)
             k.friction, k.friction_rate = self.friction, self._friction_rate
             if self.friction:

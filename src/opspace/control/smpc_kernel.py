@@ -102,11 +102,7 @@ class SMPCKernel:
                                     "(the numerical rate terms or the integrated reference)")
         elif self.order == 3:
             return self._python("the 3rd-order law needs the filtered channel")
-        twin = ctrl.model._native_twin()
-        if twin is None:
-            return self._python("the model's compiled kinematics are off or its joints are "
-                                "not 1-DOF")
-        return self.build(ctrl, twin, ch_core)
+        return self.build(ctrl, ctrl.model.twin, ch_core)
 
     def _python(self, reason: str | None):
         """Record why the controller's step is the Python one (:attr:`reason`); returns

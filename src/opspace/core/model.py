@@ -11,6 +11,11 @@ variant is a new model (:meth:`RobotModel.replace`, :meth:`RobotModel.perturbed`
 Task coordinates: the end-effector position ``p`` [m] (world frame) and Z-Y-X Euler angles
 ``Theta`` [rad] of ``R_ref^T R`` (``R_ref`` the reference orientation, identity by default),
 in the order ``x, y, z, roll, pitch, yaw``. A task selects some of them.
+
+The kinematics and the dynamics are the compiled twin's (``opspace._native.Dynamics``,
+src/native/dynamics.cpp: Pinocchio's C++ templates on a copy of this model rebuilt joint by
+joint, with the Euler angles' maps and the belief's ``n_scale``); the tests compare it with
+Pinocchio's Python algorithms on the same model (tests/kinematics_reference.py).
 Equations: docs/equations.md §2.1, §2.2.
 """
 
@@ -30,12 +35,6 @@ import pinocchio as pin
 from . import declared, native
 from .errors import ModelError
 from .friction import FrictionModel, FrictionParams
-from .rotations import (
-    euler_rate_matrix,
-    euler_rate_matrix_dot,
-    euler_rate_matrix_inv,
-    euler_zyx,
-)
 
 TASK_COORDINATES = ("x", "y", "z", "roll", "pitch", "yaw")
 
@@ -148,6 +147,11 @@ class RobotModel:
         if self.model.nq != self.model.nv:
             raise ModelError(f"robot {name!r}: nq = {self.model.nq} != nv = {self.model.nv}; "
                              "only 1-DOF joints are supported")
+        if not native.supports(self.model):
+            kinds = sorted({self.model.joints[i].shortname()
+                            for i in range(1, self.model.njoints)} - set(native.JOINT_KINDS))
+            raise ModelError(f"robot {name!r}: joints of type {', '.join(kinds)}; opspace "
+                             f"takes {', '.join(native.JOINT_KINDS)}")
         if not self.model.existFrame(ee_frame):
             frames = [f.name for f in self.model.frames]
             raise ModelError(f"ee_frame {ee_frame!r} not in robot {name!r}; frames: {frames}")
@@ -163,11 +167,7 @@ class RobotModel:
         if self.R_ref.shape != (3, 3):
             raise ModelError(f"R_ref: expected a (3, 3) rotation, got shape {self.R_ref.shape}")
         self._zero = np.zeros(self.n)
-        self._twin = None  # the compiled kinematics (opspace.core.native), built on first use
-        # Pinocchio >= 3.? fills the whole CRBA matrix; older ones only its upper triangle
-        M = pin.crba(self.model, self.data, pin.neutral(self.model) + 0.1)
-        self._crba_upper_only = self.n > 1 and not np.any(np.tril(M, -1))
-        self._lower = np.tril_indices(self.n, -1)
+        self._twin = None  # the compiled twin (opspace.core.native), built on first use
 
     # -- construction -------------------------------------------------------------------
     #: joints locked by :meth:`with_frozen_joints`: name -> position [rad or m] (each model
@@ -328,35 +328,18 @@ class RobotModel:
         return list(self.model.names)[1:]
 
     # -- kinematics -----------------------------------------------------------------------
-    #: compute the library pass of :meth:`kinematics`, :meth:`pose` and :meth:`position`
-    #: compiled (:mod:`opspace.core.native`: Pinocchio's C++ templates on a twin of this model)
-    #: where the extension supports the model; False: through Pinocchio's Python bindings
-    #: (the reference, ``tests/test_native.py``); declared (opspace.core.declared)
-    native_kinematics = declared.Structure(True)
-
-    def _native_twin(self):
-        """The compiled twin with the end-effector frame, or None (a joint
-        type it does not rebuild, :attr:`native_kinematics` off or a
-        :func:`opspace.core.native.reference_path` block open). Built on first use from
-        the Pinocchio model as it is then (see :meth:`model_changed`)."""
-        if not (self.native_kinematics and native.enabled()):
-            return None
-        return self._compiled_dynamics()
-
-    def _compiled_dynamics(self):
-        """The compiled twin with the end-effector frame whatever the switches (the kernels
-        with no Python twin run on it), or None for a joint type it does not rebuild."""
+    @property
+    def twin(self):
+        """The compiled twin with the end-effector frame (``_native.Dynamics``), built on
+        first use from the Pinocchio model as it is then (see :meth:`model_changed`)."""
         twin = self._twin
         if twin is None:
-            if not native.supports(self.model):
-                self._twin = False
-                return None
             twin = native.dynamics(self.model)
             fr = self.model.frames[self.frame_id]
             twin.set_frame(int(fr.parentJoint), np.array(fr.placement.rotation),
                            np.array(fr.placement.translation))
             self._twin = twin
-        return twin or None
+        return twin
 
     def model_changed(self) -> None:
         """Call after changing :attr:`model` (the Pinocchio model) in place: the compiled
@@ -378,65 +361,33 @@ class RobotModel:
         (3, 3), Jacobian (6, n) and classical acceleration ``Jd qd`` (6,), both
         LOCAL_WORLD_ALIGNED [linear; angular]."""
         qd = self._zero if qd is None else qd
-        twin = self._native_twin()
-        if twin is not None:
-            p, R, J, Jd_qd = np.empty(3), np.empty((3, 3)), np.empty((6, self.n)), np.empty(6)
-            twin.kinematics(q, qd, p, R, J, Jd_qd)
-            return p, R, J, Jd_qd
-        m, d, f = self.model, self.data, self.frame_id
-        pin.forwardKinematics(m, d, q, qd, self._zero)
-        pin.computeJointJacobians(m, d)  # on the placements just computed
-        pin.updateFramePlacement(m, d, f)
-        J = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
-        acc = pin.getFrameClassicalAcceleration(m, d, f, pin.LOCAL_WORLD_ALIGNED)
-        Jd_qd = np.concatenate([acc.linear, acc.angular])
-        M = d.oMf[f]
-        return M.translation.copy(), M.rotation.copy(), J, Jd_qd
+        p, R, J, Jd_qd = np.empty(3), np.empty((3, 3)), np.empty((6, self.n)), np.empty(6)
+        self.twin.kinematics(q, qd, p, R, J, Jd_qd)
+        return p, R, J, Jd_qd
 
     def _placement(self, q: np.ndarray):
         """The end-effector's position [m] (3,) and rotation (3, 3)."""
-        twin = self._native_twin()
-        if twin is not None:
-            p, R = np.empty(3), np.empty((3, 3))
-            twin.placement(q, p, R)
-            return p, R
-        pin.framesForwardKinematics(self.model, self.data, q)
-        M = self.data.oMf[self.frame_id]
-        return M.translation.copy(), M.rotation.copy()
+        p, R = np.empty(3), np.empty((3, 3))
+        self.twin.placement(q, p, R)
+        return p, R
 
     def kinematics(self, q: np.ndarray, qd: np.ndarray | None = None) -> Kinematics:
-        """Everything about the end-effector at (q, qd) in one pass of the library."""
+        """Everything about the end-effector at (q, qd) in one pass of the library, with the
+        Euler angles' maps: ``E`` with ``omega = E theta'``, ``J_A = E^-1 R_ref^T J_omega``,
+        ``Jd_A qd = E^-1 R_ref^T (Jd qd)_omega - E^-1 Ed theta'``."""
         qd = self._zero if qd is None else qd
-        twin = self._native_twin()
-        if twin is not None:  # the same formulas, compiled (tests/test_native.py)
-            n = self.n
-            p, R, theta, J, Jd_qd = (np.empty(3), np.empty((3, 3)), np.empty(3),
-                                     np.empty((6, n)), np.empty(6))
-            JA, JdA_qd, E = np.empty((3, n)), np.empty(3), np.empty((3, 3))
-            twin.task_kinematics(q, qd, self.R_ref, p, R, theta, J, Jd_qd, JA, JdA_qd, E)
-            return Kinematics(p=p, R=R, theta=theta, J=J, Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd,
-                              E=E)
-        p, R, J, Jd_qd = self.frame_pass(q, qd)
-        Rref_T = self.R_ref.T
-        theta = euler_zyx(Rref_T @ R)
-        E = euler_rate_matrix(theta)
-        Einv = euler_rate_matrix_inv(theta)
-        Einv_R = Einv @ Rref_T
-        JA = Einv_R @ J[3:]
-        theta_dot = JA @ qd
-        Ed = euler_rate_matrix_dot(theta, theta_dot)
-        JdA_qd = Einv_R @ Jd_qd[3:] - Einv @ (Ed @ theta_dot)
+        n = self.n
+        p, R, theta, J, Jd_qd = (np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((6, n)),
+                                 np.empty(6))
+        JA, JdA_qd, E = np.empty((3, n)), np.empty(3), np.empty((3, 3))
+        self.twin.task_kinematics(q, qd, self.R_ref, p, R, theta, J, Jd_qd, JA, JdA_qd, E)
         return Kinematics(p=p, R=R, theta=theta, J=J, Jd_qd=Jd_qd, JA=JA, JdA_qd=JdA_qd, E=E)
 
     def pose(self, q: np.ndarray) -> np.ndarray:
         """End-effector ``(x, y, z, roll, pitch, yaw)`` [m, rad] (6,)."""
-        twin = self._native_twin()
-        if twin is not None:
-            x = np.empty(6)
-            twin.pose(q, self.R_ref, x)
-            return x
-        p, R = self._placement(q)
-        return np.concatenate([p, euler_zyx(self.R_ref.T @ R)])
+        x = np.empty(6)
+        self.twin.pose(q, self.R_ref, x)
+        return x
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """End-effector position [m] (3,)."""
@@ -477,35 +428,29 @@ class RobotModel:
         return best_q, best_r
 
     # -- dynamics -------------------------------------------------------------------------
+    @staticmethod
+    def _floats(*arrays):
+        return (np.asarray(a, dtype=float) for a in arrays)
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia B(q) (n, n), symmetric [kg m^2]."""
-        M = pin.crba(self.model, self.data, q).copy()
-        if self._crba_upper_only:
-            M[self._lower] = M.T[self._lower]
-        return M
+        return self.twin.mass_matrix(np.asarray(q, dtype=float))
 
     def nonlinear_effects(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """``N = C(q, qd) qd + g(q)`` times this model's n_scale [N m] (n,)."""
-        return self.n_scale * pin.nonLinearEffects(self.model, self.data, q, qd)
+        return self.n_scale * self.twin.nonlinear_effects(*self._floats(q, qd))
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """``g(q)`` times this model's n_scale [N m] (n,)."""
-        return self.n_scale * pin.computeGeneralizedGravity(self.model, self.data, q)
+        return self.n_scale * self.twin.gravity(np.asarray(q, dtype=float))
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """``B qdd + n_scale N`` [N m] (n,), without friction."""
-        tau = pin.rnea(self.model, self.data, q, qd, qdd)
-        if self.n_scale != 1.0:
-            tau = tau - (1.0 - self.n_scale) * pin.nonLinearEffects(self.model, self.data, q, qd)
-        return tau
+        return self.twin.inverse_dynamics(*self._floats(q, qd, qdd), self.n_scale)
 
     def rnea_derivatives(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Partial derivatives of RNEA (n, n) each: d tau/d q, d tau/d qd, d tau/d qdd."""
-        dq, dv, da = pin.computeRNEADerivatives(self.model, self.data, q, qd, qdd)
-        da = np.array(da)
-        if self._crba_upper_only:
-            da[self._lower] = da.T[self._lower]
-        return np.array(dq), np.array(dv), da
+        return self.twin.rnea_derivatives(*self._floats(q, qd, qdd))
 
     def friction_torque(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """This model's friction torque [N m] (n,); zeros if it has none."""
@@ -524,13 +469,7 @@ class RobotModel:
         (:meth:`perturbed`) is in the Pinocchio model, so it is honoured too. Friction is
         not included (see :meth:`friction_rate`). q [rad or m], qd [/s], qdd [/s^2], (n,).
         """
-        m, d = self.model, self.data
-        dq, dv, _ = pin.computeRNEADerivatives(m, d, q, qd, qdd)
-        rate = dq @ qd + dv @ qdd  # product now: the arrays are views of Pinocchio's data
-        if self.n_scale != 1.0:
-            dq0, dv0, _ = pin.computeRNEADerivatives(m, d, q, qd, self._zero)
-            rate = rate - (1.0 - self.n_scale) * (dq0 @ qd + dv0 @ qdd)
-        return rate
+        return self.twin.dynamics_rate(*self._floats(q, qd, qdd), self.n_scale)
 
     def friction_rate(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """``d/dt tau_f(q, qd) = eta qd + (d tau_f/d qd) qdd`` of this model's friction
@@ -544,12 +483,9 @@ class RobotModel:
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """This model's acceleration ``B^-1 (tau - n_scale N)`` [rad/s^2 or m/s^2] (n,) under
         the joint torque ``tau`` [N m] (n,), without friction (subtract it from ``tau``
-        first), the inverse of :meth:`inverse_dynamics`. Pinocchio's ABA, with
-        ``(1 - n_scale) N`` added to the torque when ``n_scale != 1``."""
-        m, d = self.model, self.data
-        if self.n_scale != 1.0:
-            tau = tau + (1.0 - self.n_scale) * pin.nonLinearEffects(m, d, q, qd)
-        return np.array(pin.aba(m, d, q, qd, tau))
+        first), the inverse of :meth:`inverse_dynamics`: ABA with ``(1 - n_scale) N`` added
+        to the torque when ``n_scale != 1``."""
+        return self.twin.forward_dynamics(*self._floats(q, qd, tau), self.n_scale)
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """``0.5 qd^T B qd`` [J]."""

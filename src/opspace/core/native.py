@@ -98,14 +98,14 @@ _REFERENCE_PATH = contextvars.ContextVar("opspace_native_reference_path", defaul
 def reference_path():
     """Inside the block every compiled path of the control step that has a Python reference
     is off: the op-space SMPC's whole step at orders 2 and 3 (``OpSpaceSMPC._step_core``)
-    and the kinematics pass (``RobotModel._native_twin``) run their Python references, and
-    the task stack's closed forms (``TaskStack._step_one``, ``_step_two``) give way to
-    daqp's QP chain. (The switching laws, the friction law, the filtered channel's kernels,
-    the stack's lower-level cost and the joint-limit bounds are compiled only.) Scoped to the
-    block and to its context (the thread or asyncio task that opens it; another thread keeps
-    the compiled paths); each class's own switch (``OpSpaceSMPC.native_step``,
-    ``RobotModel.native_kinematics``, ``TaskStack.native``) turns its path off on its own.
-    The plant's period has its own switch, ``Plant(native=False)``."""
+    runs its Python reference, and the task stack's closed forms (``TaskStack._step_one``,
+    ``_step_two``) give way to daqp's QP chain. (The model's kinematics and dynamics, the
+    switching laws, the friction law, the filtered channel's kernels, the stack's
+    lower-level cost and the joint-limit bounds are compiled only.) Scoped to the block and
+    to its context (the thread or asyncio task that opens it; another thread keeps the
+    compiled paths); each class's own switch (``OpSpaceSMPC.native_step``,
+    ``TaskStack.native``) turns its path off on its own. The plant's period has its own
+    switch, ``Plant(native=False)``."""
     token = _REFERENCE_PATH.set(True)
     try:
         yield

@@ -440,9 +440,9 @@ class Plant(PlantOutputs):
         if stops is not None and stops.in_contact.any():
             return None
         core = self._native_core()
-        twin = self.model._native_twin()
-        if core is None or twin is None:
+        if core is None:
             return None
+        twin = self.model.twin
         filt = self.filter
         x = filt.x.copy() if filt is not None else self._no_filter_state
         state = (self.q.copy(), self.qd.copy(), x, self.delay.buffer, self.delay.d,

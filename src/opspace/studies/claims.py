@@ -683,8 +683,9 @@ WRIST = (5, 6, 7)
 
 
 def reference_path_run(name: str):
-    """``(result, metrics)`` of a catalogue scenario with every compiled part of the control
-    step off (:func:`opspace.core.native.reference_path`: the Python reference), cached."""
+    """``(result, metrics)`` of a catalogue scenario with every compiled path of the control
+    step that has a Python reference off (:func:`opspace.core.native.reference_path`: the
+    op-space SMPC's Python step, the task stack's QP chain), cached."""
     key = ("python-reference", name)
     if key not in _RUNS:
         with native.reference_path():
@@ -737,8 +738,8 @@ def showcase() -> Claim:
             + " / ".join(_g(v) for v in held) + " rad (target 0.02), wrist torque power "
             "above 10 Hz " + " / ".join(_g(f[f"hf_{j}"]) for j in WRIST) + " (target 0.10), "
             + ("verdict ok" if f["ok"] else "verdict " + m["verdict"]["verdict"])
-            + "; the wrist's share moves with round-off: the Python reference path (every "
-            "compiled part off, the task stack answered by daqp's QP chain, equal to the "
+            + "; the wrist's share moves with round-off: the Python reference path (the "
+            "op-space SMPC's Python step, the task stack answered by daqp's QP chain, equal to the "
             "compiled closed forms to 1e-8 on the same state) parts from this run at t = "
             f"{_g(f['parting_s'])} s and gives held angles "
             + " / ".join(_g(f[f"held_{k}_python"]) for k in range(len(held)))
