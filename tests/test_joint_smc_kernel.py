@@ -1,9 +1,9 @@
-"""The joint-space SMC's compiled kernel (src/native/joint_smc_core.hpp) against independent
-references: its reference trajectory against the quintic's closed form and finite
-differences, its step against the step written out in Python (tests/joint_smc_reference.py:
-the thesis's formulas, the joint-limit QP solved by the task stack, the torque by the
-Python model's inverse dynamics), on the measurements of every catalogue scenario of the
-joint-space SMC."""
+"""The joint-space SMC's compiled kernel (src/native/joint_smc_core.hpp), at orders 2 and 3,
+against independent references: its reference trajectory against the quintic's closed form
+and finite differences, its step against the step written out in Python
+(tests/joint_smc_reference.py: the thesis's formulas, the joint-limit QP solved by the task
+stack, the torque by the model's inverse dynamics or the filtered channel's methods), on the
+measurements of every catalogue scenario of the joint-space SMCs."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ import copy
 
 import numpy as np
 import pytest
-from joint_smc_reference import ReferenceJointSMC
+from joint_smc_reference import ReferenceJointSMC, ReferenceJointSMC3
 
 from opspace.control.joint_smc import JointSMC
+from opspace.control.joint_smc3 import JointSMC3
 from opspace.control.reference import JointReference
 from opspace.control.switching import SWITCHING_NAMES, Sign, SwitchingFunction
 from opspace.core.measurement import Measurement
@@ -27,6 +28,10 @@ TOL = 1e-10
 
 SCENARIOS = sorted(name for name in catalogue()
                    if load_scenario(name).data["controller"]["type"] == "joint_smc")
+SCENARIOS3 = sorted(name for name in catalogue()
+                    if load_scenario(name).data["controller"]["type"] == "joint_smc3")
+#: each kernel's Python reference
+REFERENCE = {JointSMC: ReferenceJointSMC, JointSMC3: ReferenceJointSMC3}
 
 
 def test_the_catalogue_has_joint_smc_scenarios_of_every_kind():
@@ -68,15 +73,15 @@ def test_a_step_reference_is_its_target_at_once():
     assert not qd.any() and not qdd.any()
 
 
-def _pair(name):
+def _pair(name, *overrides):
     """The scenario's controller twice: the kernel's and the Python reference (the same
     parts, its own copies)."""
-    sc = load_scenario(name)
+    sc = load_scenario(name, list(overrides))
     built = sc.build()
     ctrl = built.controller
-    assert type(ctrl) is JointSMC
+    assert type(ctrl) in REFERENCE
     ref = copy.copy(sc.build().controller)
-    ref.__class__ = ReferenceJointSMC
+    ref.__class__ = REFERENCE[type(ctrl)]
     ref.reset_state()
     return built, ctrl, ref
 
@@ -92,7 +97,7 @@ def _compare(ctrl, ref, t, q, qd):
         err = float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
         worst = max(worst, err)
         assert err <= TOL, f"step {k}: {err:.2e}"
-        for key in ("sigma", "v_eq", "v_smc", "q_pred", "q_d"):
+        for key in ref.signal_shapes():
             np.testing.assert_allclose(ctrl.signals[key], ref.signals[key], rtol=0,
                                        atol=TOL * max(1.0, float(np.max(np.abs(
                                            ref.signals[key])))), err_msg=f"{key} at {k}")
@@ -108,6 +113,65 @@ def test_the_kernel_steps_as_the_reference_on_every_scenario(name):
     # the same joint-limit clips are booked as the stack's events
     assert [e["kind"] for e in ctrl.stack.events] == [e["kind"] for e in ref.stack.events]
     assert ctrl.stack.relaxed == ref.stack.relaxed
+
+
+def test_the_catalogue_has_joint_smc3_scenarios():
+    assert SCENARIOS3
+
+
+@pytest.mark.parametrize("name", SCENARIOS3)
+def test_the_order_3_kernel_steps_as_the_reference_on_every_scenario(name):
+    built, ctrl, ref = _pair(name)
+    res = simulate(built.plant, ctrl, STEPS * ctrl.Ts)
+    assert len(res.t) >= STEPS - 1
+    _compare(ctrl, ref, res.t, res.q, res.qd)
+    assert [e["kind"] for e in ctrl.stack.events] == [e["kind"] for e in ref.stack.events]
+
+
+@pytest.mark.parametrize("overrides", [
+    ("controller.prediction=\"euler\"", "plant.delay=2"),
+    ("controller.fl_acceleration=\"model\"",),
+    ("controller.fl_method=\"numerical\"",),
+    ("controller.switching=\"saturation\"",),
+    ("controller.ismc=false", "controller.qdd_max=0.5"),
+])
+def test_the_order_3_kernel_steps_as_the_reference_with_each_option(overrides):
+    """The delay's prediction, the model's acceleration, the numerical rate terms (the
+    channel's law from Python between the kernel's halves), the saturation, the jerk
+    bounds' clip cutting often (a low acceleration limit) without the integral SMC."""
+    built, ctrl, ref = _pair(SCENARIOS3[0], *overrides)
+    res = simulate(built.plant, ctrl, 200 * ctrl.Ts)
+    _compare(ctrl, ref, res.t, res.q, res.qd)
+    assert [e["kind"] for e in ctrl.stack.events] == [e["kind"] for e in ref.stack.events]
+    if "controller.qdd_max=0.5" in overrides:  # the clip did cut
+        assert ctrl.stack.events and ctrl._state.clipped
+
+
+def test_a_copied_order_3_controller_goes_on_as_the_original():
+    """A deep copy (and a pickle) mid-run carries the kernel's state and the channel's."""
+    import pickle
+    built, ctrl, _ = _pair(SCENARIOS3[0], "controller.prediction=\"euler\"", "plant.delay=2")
+    res = simulate(built.plant, ctrl, 50 * ctrl.Ts)
+    m = Measurement(float(res.t[-1] + ctrl.Ts), res.q[-1], res.qd[-1])
+    for twin in (copy.deepcopy(ctrl), pickle.loads(pickle.dumps(ctrl))):
+        np.testing.assert_array_equal(twin.Iq, ctrl.Iq)
+        np.testing.assert_array_equal(twin.step(m), copy.deepcopy(ctrl).step(m))
+
+
+def test_the_quintics_jerk_is_the_derivative_of_its_acceleration():
+    T = 1.5
+    q0, qf = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.4, -0.1])
+    ref = JointReference(qf, kind="quintic", duration=T)
+    ref.reset(q0)
+    h = 1e-6
+    for t in np.linspace(0.05 * T, 0.95 * T, 9):
+        np.testing.assert_allclose(ref.jerk(t), (ref(t + h)[2] - ref(t - h)[2]) / (2 * h),
+                                   atol=1e-5)
+    for t in (-0.1, 0.0, T, T + 0.1):
+        assert not ref.jerk(t).any()
+    step = JointReference(qf)
+    step.reset(q0)
+    assert not step.jerk(0.5).any()
 
 
 class HalfSign(SwitchingFunction):

@@ -17,6 +17,9 @@ void bind_joint_smc(nb::module_ &m) {
         nb::arg("kind"), nb::arg("q_start"), nb::arg("q_final"), nb::arg("duration"),
         nb::arg("t"),
         "JointReference at t: (q_d, qd_d, qdd_d) (n,) each; kind 0 a step, 1 a quintic.");
+  m.def("joint_reference_jerk", &joint_reference_jerk, nb::arg("kind"), nb::arg("q_start"),
+        nb::arg("q_final"), nb::arg("duration"), nb::arg("t"),
+        "JointReference.jerk at t: qddd_d (n,).");
 
   nb::class_<JointSMCParams>(m, "JointSMCParams")
       .def(nb::init<>())
@@ -48,7 +51,11 @@ void bind_joint_smc(nb::module_ &m) {
       .def_rw("inverse_dynamics", &JointSMCParams::inverse_dynamics)
       .def_rw("friction_comp", &JointSMCParams::friction_comp)
       .def_rw("fc", &JointSMCParams::fc)
-      .def_rw("n_scale", &JointSMCParams::n_scale);
+      .def_rw("n_scale", &JointSMCParams::n_scale)
+      .def_rw("order", &JointSMCParams::order)
+      .def_rw("T3", &JointSMCParams::T3)
+      .def_rw("qddd_max", &JointSMCParams::qddd_max)
+      .def_rw("channel_torque", &JointSMCParams::channel_torque);
 
   nb::class_<JointSMCState>(m, "JointSMCState")
       .def(nb::init<>())
@@ -76,7 +83,9 @@ void bind_joint_smc(nb::module_ &m) {
       .def_rw("q_d", &JointSMCState::q_d)
       .def_rw("tau", &JointSMCState::tau)
       .def_rw("clipped", &JointSMCState::clipped)
-      .def_rw("v_eq_free", &JointSMCState::v_eq_free);
+      .def_rw("v_eq_free", &JointSMCState::v_eq_free)
+      .def_rw("qdd_pred", &JointSMCState::qdd_pred)
+      .def_rw("x3", &JointSMCState::x3);
 
   nb::class_<JointSMCKernel>(m, "JointSMCKernel")
       .def(nb::init<Dynamics &>(), nb::arg("dynamics"), nb::keep_alive<1, 2>(),
@@ -107,5 +116,54 @@ void bind_joint_smc(nb::module_ &m) {
            nb::arg("state"), nb::arg("t"), nb::arg("q"), nb::arg("qd"), nb::arg("dt"),
            nb::arg("signals").noconvert(), nb::arg("tau").noconvert(),
            "step, its signals (rows sigma, v_eq, v_smc, q_pred, q_d) and torque (by inverse "
-           "dynamics) written into the arrays given; returns whether a joint limit cut v_eq.");
+           "dynamics) written into the arrays given; returns whether a joint limit cut v_eq.")
+      .def("surface3",
+           [](const JointSMCKernel &k, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> x,
+              Eigen::Ref<RowMat> line, Eigen::Ref<Vec> u_last, Eigen::Ref<Vec> qd_prev,
+              bool first, double t, const VecRef &q, const VecRef &qd, double dt) {
+             k.surface3(s, ch, {x, line, u_last, qd_prev, first}, t, q, qd, dt);
+           },
+           nb::arg("state"), nb::arg("channel"), nb::arg("x").noconvert(),
+           nb::arg("line").noconvert(), nb::arg("u_last").noconvert(),
+           nb::arg("qd_prev").noconvert(), nb::arg("first"), nb::arg("t"), nb::arg("q"),
+           nb::arg("qd"), nb::arg("dt"),
+           "Order 3's step up to the switching law (into state; the channel's measured "
+           "difference remembered in qd_prev).")
+      .def("finish3",
+           [](const JointSMCKernel &k, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> x,
+              Eigen::Ref<RowMat> line, Eigen::Ref<Vec> u_last, Eigen::Ref<Vec> qd_prev,
+              const VecRef &q, const Vec &v_smc) {
+             k.finish3(s, ch, {x, line, u_last, qd_prev, false}, q, v_smc);
+           },
+           nb::arg("state"), nb::arg("channel"), nb::arg("x").noconvert(),
+           nb::arg("line").noconvert(), nb::arg("u_last").noconvert(),
+           nb::arg("qd_prev").noconvert(), nb::arg("q"), nb::arg("v_smc"),
+           "Order 3's step from v_smc on (into state; with channel_torque the torque and its "
+           "push into the channel's arrays).")
+      .def("step3_into",
+           [](const JointSMCKernel &k, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> x,
+              Eigen::Ref<RowMat> line, Eigen::Ref<Vec> u_last, Eigen::Ref<Vec> qd_prev,
+              bool first, double t, const VecRef &q, const VecRef &qd, double dt,
+              Eigen::Ref<RowMat> signals, Eigen::Ref<Vec> tau) {
+             const int n = k.p.n;
+             if (signals.rows() != 6 || signals.cols() != n || tau.size() != n)
+               throw std::invalid_argument("JointSMCKernel.step3_into: signals (6, n), tau (n,)");
+             k.step3(s, ch, {x, line, u_last, qd_prev, first}, t, q, qd, dt);
+             signals.row(0) = s.sigma.transpose();
+             signals.row(1) = s.v_eq.transpose();
+             signals.row(2) = s.v_smc.transpose();
+             signals.row(3) = s.q_pred.transpose();
+             signals.row(4) = s.q_d.transpose();
+             signals.row(5) = s.qdd_pred.transpose();
+             tau = s.tau;
+             return s.clipped;
+           },
+           nb::arg("state"), nb::arg("channel"), nb::arg("x").noconvert(),
+           nb::arg("line").noconvert(), nb::arg("u_last").noconvert(),
+           nb::arg("qd_prev").noconvert(), nb::arg("first"), nb::arg("t"), nb::arg("q"),
+           nb::arg("qd"), nb::arg("dt"), nb::arg("signals").noconvert(),
+           nb::arg("tau").noconvert(),
+           "step3 (the torque by the channel's law), its signals (rows sigma, v_eq, v_smc, "
+           "q_pred, q_d, qdd_pred) and torque into the arrays given; returns whether a joint "
+           "limit cut v_eq.");
 }

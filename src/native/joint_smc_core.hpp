@@ -6,9 +6,14 @@
 // offset, the equivalent control cut by the joint limits' acceleration bounds (a clip: the
 // closed-form minimiser of the limits' QP, whose cut the offset absorbs), the switching law,
 // and the torque by the belief's inverse dynamics (with its friction) or, with a filtered
-// channel, the desired acceleration the caller hands to the channel.
+// channel, the desired acceleration the caller hands to the channel. The 3rd-order law
+// (opspace.control.joint_smc3.JointSMC3; docs/equations.md §12.1) is the same kernel at
+// order 3: the chain (int q, q, qd, qdd) from the channel's acceleration now, the reference's
+// jerk, sigma = P e'' + Q e' + R e + T int(e) and v_eq = qddd_ref - (Q e'' + R e' + T e) / P,
+// the jerk bounds' clip, and the torque by the channel's feedback linearisation.
 #pragma once
 
+#include "channel_core.hpp"
 #include "stack_core.hpp"
 #include "switching_core.hpp"
 
@@ -46,6 +51,16 @@ inline void joint_reference(int kind, const Vec &q_start, const Vec &q_final, do
   qdd = pdd * dq;
 }
 
+/// The reference's jerk qddd_d [rad/s^3] (n,) at t: zero for a step and outside (0, T).
+inline Vec joint_reference_jerk(int kind, const Vec &q_start, const Vec &q_final,
+                                double duration, double t) {
+  const Eigen::Index n = q_final.size();
+  if (q_start.size() != n) throw std::invalid_argument("joint_reference: q_start (n,)");
+  const double T = duration, s = t / T;
+  if (kind == REF_STEP || !(0 < s && s < 1)) return Vec::Zero(n);
+  return ((60 - 360 * s + 360 * std::pow(s, 2)) / std::pow(T, 3)) * (q_final - q_start);
+}
+
 struct JointSMCParams {
   int n = 0, d = 0;  // joints; the known delay the prediction covers [steps]
   double Ts = 0.0;   // nominal period [s]
@@ -66,6 +81,12 @@ struct JointSMCParams {
   bool friction_comp = false;    // the belief's friction at the predicted state
   Friction fc;
   double n_scale = 1.0;  // N_hat = n_scale N
+  // order 3 (JointSMC3): Bb, Cb, Gb are P, Q, R and T3 is T; pA (4, 4), pBv (4,); the jerk
+  // bounds' qddd_max; the torque by the channel's law (analytic rate terms) or, without
+  // channel_torque, the caller's
+  int order = 2;
+  Vec T3, qddd_max;
+  bool channel_torque = true;
 };
 
 struct JointSMCState {
@@ -78,8 +99,8 @@ struct JointSMCState {
   int p_i = 0;
   Vec sw_w, sw_fprev;       // the super-twisting integral and last f
   bool has_fprev = false;
-  // this step's outputs
-  Vec sigma, v_eq, v_smc, v, q_pred, qd_pred, q_d, tau;
+  // this step's outputs (qdd_pred, x3: order 3's predicted acceleration and filtered torque)
+  Vec sigma, v_eq, v_smc, v, q_pred, qd_pred, q_d, tau, qdd_pred, x3;
   bool clipped = false;     // a joint limit cut v_eq
   Vec v_eq_free;            // v_eq before the cut
   // a step's workspace (no allocation per step once sized; not part of the run's state)
@@ -102,7 +123,8 @@ struct JointSMCState {
     sw_w.setZero(n);
     sw_fprev.setZero(n);
     has_fprev = false;
-    for (Vec *a : {&sigma, &v_eq, &v_smc, &v, &q_pred, &qd_pred, &q_d, &tau, &v_eq_free})
+    for (Vec *a : {&sigma, &v_eq, &v_smc, &v, &q_pred, &qd_pred, &q_d, &tau, &v_eq_free,
+                   &qdd_pred, &x3})
       a->setZero(n);
     clipped = false;
   }
@@ -192,6 +214,113 @@ struct JointSMCKernel {
       s.p_i = (s.p_i + 1) % p.d;
     }
     s.q_prev = meas_q;
+  }
+
+  /// The channel's state arrays, the caller's (FilterEstimate's and the channel's).
+  struct ChannelState {
+    Eigen::Ref<RowMat> x, line;
+    Eigen::Ref<Vec> u_last, qd_prev;
+    bool first;
+  };
+
+  /// Order 3's step up to the switching law (JointSMC3._sliding and the limits' cut).
+  void surface3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, double t,
+                const VecRef &meas_q, const VecRef &meas_qd, double dt) const {
+    const int n = p.n, d = p.d;
+    if (meas_q.size() != n || meas_qd.size() != n || s.Iq.size() != n)
+      throw std::invalid_argument("JointSMCKernel: q, qd (n,) and a reset state");
+    if (!s.first) {
+      s.Iq += dt * s.q_prev;
+      s.Iref += dt * s.qr_prev;
+      if (s.has_cut_prev) s.c += dt * p.Bb.cwiseProduct(s.cut_prev);
+    }
+    // the acceleration now: the measured difference (remembered) or the model's under x3 now
+    const Vec qdd_now =
+        ch.difference ? ch.measured_acceleration(meas_qd, dt, cs.first, cs.qd_prev)
+                      : ch.fl.acceleration(meas_q, meas_qd, ch.fm.x3_now(cs.x, cs.line,
+                                                                         cs.u_last));
+    // the chain (int q, q, qd, qdd) d steps ahead (ChainPredictor.predict)
+    Mat &z = s.z;
+    z.resize(4, n);
+    z.row(0) = s.Iq.transpose();
+    z.row(1) = meas_q.transpose();
+    z.row(2) = meas_qd.transpose();
+    z.row(3) = qdd_now.transpose();
+    for (int j = 0; j < d; ++j)
+      z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % d));
+    Vec &Iq = s.Iq_pred, &q = s.q_pred, &qd = s.qd_pred, &qdd = s.qdd_pred, &Iref = s.Iref_pred;
+    Iq = z.row(0).transpose();
+    q = z.row(1).transpose();
+    qd = z.row(2).transpose();
+    qdd = z.row(3).transpose();
+    s.x3 = ch.fm.predict_x3(cs.x, cs.line, cs.u_last);
+    Iref = s.Iref;
+    Vec &qr = s.q_d, &qdr = s.qd_d, &qddr = s.qdd_d, &qr_now = s.qr_prev;
+    for (int j = 0; j < d; ++j) {
+      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + j * p.Ts, qr, qdr,
+                      qddr);
+      Iref += p.Ts * qr;
+    }
+    if (d) {
+      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t, qr_now, qdr, qddr);
+    }
+    const double td = t + d * p.Ts;
+    joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, td, qr, qdr, qddr);
+    if (!d) qr_now = qr;
+    Vec &e = s.e, &ed = s.ed, &sigma = s.sigma, &v_eq = s.v_eq;
+    e = q - qr;
+    ed = qd - qdr;
+    const Vec edd = qdd - qddr;
+    sigma = p.Bb.cwiseProduct(edd) + p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e) +
+            p.T3.cwiseProduct(Iq - Iref);
+    v_eq = joint_reference_jerk(p.ref_kind, s.q_start, p.q_final, p.ref_duration, td) -
+           (p.Cb.cwiseProduct(edd) + p.Gb.cwiseProduct(ed) + p.T3.cwiseProduct(e))
+               .cwiseQuotient(p.Bb);
+    if (s.first) {
+      s.first = false;
+      if (p.ismc) s.c = -sigma;
+    }
+    sigma += s.c;
+    s.v_eq_free = v_eq;
+    s.clipped = false;
+    if (p.has_limits) {
+      joint_limit_jerk_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.qddd_max, p.lim_Ts, q,
+                              qd, qdd, s.lb, s.ub);
+      s.cut = v_eq.cwiseMax(s.lb).cwiseMin(s.ub);
+      s.clipped = (s.cut.array() != v_eq.array()).any();
+      s.cut_prev = v_eq - s.cut;
+      s.has_cut_prev = true;
+      v_eq = s.cut;
+    }
+  }
+
+  /// Order 3's step from v_smc on: v, the torque by the channel's law and its push (with
+  /// channel_torque), the command into the predictor's ring, this step's integrands.
+  void finish3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, const VecRef &meas_q,
+               const Vec &v_smc) const {
+    const int n = p.n;
+    if (v_smc.size() != n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
+    s.v_smc = v_smc;
+    s.v = s.v_eq + v_smc;
+    if (p.channel_torque) {
+      s.tau = ch.torque_for_jerk(s.q_pred, s.qd_pred, s.qdd_pred, s.x3, s.v);
+      ch.fm.push(s.tau, cs.x, cs.line, cs.u_last);
+    }
+    if (p.d) {
+      s.pbuf.row(s.p_i) = s.v.transpose();
+      s.p_i = (s.p_i + 1) % p.d;
+    }
+    s.q_prev = meas_q;
+  }
+
+  /// One whole order-3 step with the compiled switching law.
+  void step3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, double t,
+             const VecRef &meas_q, const VecRef &meas_qd, double dt) const {
+    surface3(s, ch, cs, t, meas_q, meas_qd, dt);
+    switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
+                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, s.v_smc);
+    if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
+    finish3(s, ch, cs, meas_q, s.v_smc);
   }
 
   /// One whole step with the compiled switching law.

@@ -237,6 +237,21 @@ class FilteredTorqueChannel:
         state["_core"] = state["_core_rev"] = None  # compiled objects do not pickle
         return state
 
+    def kernel_arrays(self):
+        """The state arrays a compiled step advances in place: the filter model's ``x``,
+        delay ``line``, ``u_last`` (:meth:`FilterEstimate._state`) and the last measured
+        velocity (the backward difference's)."""
+        return (*self.estimate._state(), self._qd_prev)
+
+    @property
+    def first(self) -> bool:
+        """No command pushed since :meth:`reset` (the backward difference is zero then)."""
+        return self._first
+
+    def pushed(self) -> None:
+        """A compiled step pushed its command into :meth:`kernel_arrays`."""
+        self._first = False
+
     def push(self, tau_cmd: np.ndarray) -> None:
         """Record the command sent this step."""
         self.estimate.push(tau_cmd)

@@ -33,11 +33,5 @@ class JointReference:
 
     def jerk(self, t: float) -> np.ndarray:
         """``qddd_d`` [rad/s^3] (n,) at time t (zero for a step)."""
-        dq = self.q_final - self.q_start
-        if self.kind == "step":
-            return np.zeros_like(dq)
-        T = self.duration
-        s = t / T
-        if not 0 < s < 1:
-            return np.zeros_like(dq)
-        return (60 - 360 * s + 360 * s**2) / T**3 * dq
+        return native._native.joint_reference_jerk(self.KINDS.index(self.kind), self.q_start,
+                                                   self.q_final, self.duration, float(t))
