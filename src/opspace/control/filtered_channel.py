@@ -248,9 +248,18 @@ class FilteredTorqueChannel:
         """No command pushed since :meth:`reset` (the backward difference is zero then)."""
         return self._first
 
-    def pushed(self) -> None:
-        """A compiled step pushed its command into :meth:`kernel_arrays`."""
+    def pushed(self, a: np.ndarray | None = None) -> None:
+        """A compiled step pushed its command into :meth:`kernel_arrays` (having tracked
+        the desired acceleration ``a`` (n,), for the order-2 laws; None: a jerk)."""
+        if a is not None:
+            self._a_prev = a
         self._first = False
+
+    @property
+    def last_acceleration(self) -> np.ndarray:
+        """The desired acceleration of the last step [rad/s^2] (n,) (zeros after
+        :meth:`reset`)."""
+        return self._a_prev
 
     def push(self, tau_cmd: np.ndarray) -> None:
         """Record the command sent this step."""

@@ -400,8 +400,7 @@ class OpSpaceSMPC(Controller):
         sw, ch, pred, st = self.switching, self.channel, self.predictor, self.stack
         sw_w, fprev, has_fprev = sw.state(n)
         if ch is not None:
-            est = ch.estimate
-            ch_state = (est.filter.x, est.line, est.u_last, ch._qd_prev, ch._first)
+            ch_state = (*ch.kernel_arrays(), ch.first)
         else:
             ch_state = self._scratch_channel
         hold = st.constraints[-1] if len(self.hold_idx) else None
@@ -457,10 +456,8 @@ class OpSpaceSMPC(Controller):
         self._fallback = False
         sw, ch = self.switching, self.channel
         sw.stepped()
-        if ch is not None:
-            if a is not None:  # (the order-2 law's acceleration; order 3 hands the jerk over)
-                ch._a_prev = a
-            ch._first = False
+        if ch is not None:  # (the order-2 law's acceleration a; order 3 hands the jerk over)
+            ch.pushed(a)
         self.predictor.index = pred_i
         self._E = E
         self._first = False
@@ -483,8 +480,8 @@ class OpSpaceSMPC(Controller):
             return None
         cs = self._compiled_state()
         ch = self.channel
-        a_prev = np.array(ch._a_prev, dtype=float) if ch is not None and \
-            getattr(ch, "_a_prev", None) is not None else np.zeros(self.n)
+        a_prev = np.array(ch.last_acceleration, dtype=float) if ch is not None \
+            else np.zeros(self.n)
         flags = np.array([cs.p_i, cs.has_f_prev, cs.ch_first, cs.first, 0], dtype=np.int32)
         inputs = (self.x_d, self.M, self.D, self.K, cs.theta0, cs.q_lock)
         state = FusedState(cs.Ix, cs.Ih, cs.c, cs.qd_eq, cs.qd_prev, cs.v_eq_prev.copy(),

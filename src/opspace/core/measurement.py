@@ -85,6 +85,11 @@ class Sensor:
         self.rng = np.random.default_rng(self.o.seed)
         self._q_prev = None
 
+    def read_elsewhere(self, q_read: np.ndarray) -> None:
+        """A reading of ``q`` taken for this sensor by a compiled period (the last one's):
+        the next :meth:`read` differences against it."""
+        self._q_prev = q_read
+
     def read(self, t: float, q: np.ndarray, qd: np.ndarray, h: np.ndarray) -> Measurement:
         o = self.o
         qm = q.copy()

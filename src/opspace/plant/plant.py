@@ -482,7 +482,7 @@ class Plant(PlantOutputs):
             self.native_periods += periods
             self._direct, self._no_wrench = None, True
         if q_read is not None:
-            self.sensor._q_prev = q_read
+            self.sensor.read_elsewhere(q_read)
 
     def _advance_native(self, core, u: np.ndarray) -> None:
         """:meth:`advance`'s quiet path, compiled (the same steps; see native_plant)."""
