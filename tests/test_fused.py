@@ -190,14 +190,33 @@ def test_the_joint_space_smc_runs_every_period_compiled():
         assert res.meta["fused_periods"] == res.meta["steps"], name
 
 
+@pytest.mark.parametrize("extra", [(), ("controller.prediction=\"euler\"", "plant.delay=2"),
+                                   ("controller.fl_acceleration=\"model\"",),
+                                   ("controller.qdd_max=0.5",)])
+def test_the_3rd_order_joint_space_smc_runs_every_period_compiled(extra):
+    """JointSMC3's kernel in the compiled loop, the channel's arrays advanced in place: every
+    period, bit for bit the Python loop's (with the delay's prediction, the model's
+    acceleration, a joint limit's clip that cuts)."""
+    res, b = _compare("fig5_5_smc3", extra=extra)
+    assert res.meta["fused_periods"] == res.meta["steps"]
+    if extra == ("controller.qdd_max=0.5",):
+        assert b.controller.stack.events
+
+
 def test_no_runner_without_the_compiled_period():
-    """A plant or controller without the compiled period (MuJoCo, the 3rd-order joint-space
-    SMC): the loop is the Python one, every period."""
-    b = load_scenario("fig5_5_smc3", ["duration=0.05"]).build()
+    """A plant without the compiled period (MuJoCo): no runner, the loop is the Python one,
+    every period; a controller whose step is not all compiled (the 3rd-order joint-space
+    SMC with the numerical rate terms) runs every period in Python and says why."""
+    b = load_scenario(REFERENCE_SCENARIO, ["duration=0.05", "plant.engine='mujoco'"]).build()
     logs = dict(t=np.zeros(50), signals={k: None for k in b.controller.signal_shapes()})
     assert fused.FusedPeriods.for_run(b.plant, b.controller, logs) is None
     res = simulate(b.plant, b.controller, 0.05)
     assert res.meta["fused_periods"] == 0 and res.meta["success"]
+    b = load_scenario("fig5_5_smc3", ["duration=0.05", "controller.fl_method=\"numerical\""]
+                      ).build()
+    res = simulate(b.plant, b.controller, 0.05)
+    assert res.meta["fused_periods"] == 0 and res.meta["success"]
+    assert res.meta["python_part"].startswith("the channel's numerical rate terms")
 
 
 POSTURE = ('controller.tasks=[{type="posture", priority=%d, weight=1e-4, kp=25.0, kd=10.0, '
@@ -208,7 +227,8 @@ POSTURE = ('controller.tasks=[{type="posture", priority=%d, weight=1e-4, kp=25.0
     ([], None),  # the default: compiled, but for the steps that need the QP (counted)
     ([POSTURE % 2], None),  # a posture task below the impedance: compiled too
     (["plant.engine='mujoco'"], "the plant (MujocoPlant) has no compiled period"),
-    ("fig5_13_smpc3", "the 3rd-order law has no compiled period"),
+    ("fig5_13_smpc3", None),  # the 3rd-order law: compiled periods too
+    ("impedance_wrench", "an external wrench acts on the plant"),
 ])
 def test_the_run_says_which_part_kept_it_in_python(overrides, says):
     """``meta["python_part"]`` names the part that kept a run's periods in Python, and the

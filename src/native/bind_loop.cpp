@@ -19,5 +19,8 @@ void bind_loop(nb::module_ &m) {
   m.def("run_joint_smc_periods", &run_joint_smc_periods,
         "simulate._loop's periods k0 .. k1 - 1 compiled with the joint-space SMC's kernel "
         "(loop_core.hpp): run_periods' tuple and the delay line's index after.");
+  m.def("run_joint_smc3_periods", &run_joint_smc3_periods,
+        "run_joint_smc_periods with the kernel at order 3 (JointSMC3), the torque by the "
+        "channel's kernels on the channel's state arrays in place.");
   m.attr("LOOP_FLAGS") = static_cast<int>(F_COUNT);
 }

@@ -129,8 +129,8 @@ std::tuple<long, int, long, long, double, double> run_loop(
   return out(k1, LOOP_DONE);
 }
 
-/// Periods k0 .. k1 - 1 of the loop with the op-space SMPC's compiled step and
-/// OpSpaceSMPC._step_compiled's bookkeeping of its state. ``code_out``/``na_out``: per
+/// Periods k0 .. k1 - 1 of the loop with the op-space SMPC's compiled step (at order 2 or
+/// 3) and OpSpaceSMPC._step_compiled's bookkeeping of its state. ``code_out``/``na_out``: per
 /// period, the step's answer code (1: step 1, 2/3: step 2) and its number of active bounds,
 /// for the task stack's bookkeeping.
 inline std::tuple<long, int, long, long, double, double> run_periods(
@@ -155,7 +155,10 @@ inline std::tuple<long, int, long, long, double, double> run_periods(
     Eigen::Ref<RowMat> log_tau_m, Eigen::Ref<Vec> log_ctrl_time, Eigen::Ref<RowMat> log_sigma,
     Eigen::Ref<RowMat> log_S, Eigen::Ref<RowMat> log_v_eq, Eigen::Ref<RowMat> log_v_smc,
     Eigen::Ref<RowMat> log_x, Eigen::Ref<RowMat> log_fallback, Eigen::Ref<IVec> code_out,
-    Eigen::Ref<IVec> na_out) {
+    Eigen::Ref<IVec> na_out,
+    // the 3rd-order law (SMPCCore.step3: the state's qd_eq / qd_prev are its qdd_eq /
+    // qdd_prev) and its log of the predicted acceleration (qdd_pred; unread at order 2)
+    bool order3, Eigen::Ref<RowMat> log_qdd) {
   const int n = ctrl.n, m = ctrl.m;
   auto rows_ok = [&](const Eigen::Ref<RowMat> &a, int cols) {
     return a.rows() >= k1 && a.cols() == cols;
@@ -164,23 +167,33 @@ inline std::tuple<long, int, long, long, double, double> run_periods(
       !rows_ok(log_S, m) || !rows_ok(log_v_eq, n) || !rows_ok(log_v_smc, n) ||
       !rows_ok(log_x, m) || !rows_ok(log_fallback, 1))
     throw std::invalid_argument("run_periods: every log needs k1 rows of its width");
+  if (order3 && (!rows_ok(log_qdd, n) || ctrl.channel == nullptr))
+    throw std::invalid_argument("run_periods: the 3rd-order law needs its channel and qdd log");
   if (v_eq_prev.size() != n || a_prev.size() != n || flags.size() != F_COUNT)
     throw std::invalid_argument("run_periods: a state array has the wrong size");
   const Vec h6 = Vec::Zero(6);
   const bool sta = ctrl.switching == SW_STA || ctrl.switching == SW_SMOOTH_STA;
-  Vec sigma(n), S(m), v_eq(n), v_smc(n), xp(m);
+  Vec sigma(n), S(m), v_eq(n), v_smc(n), xp(m), qdd(n);
   int code = 0, na = 0;
   auto step = [&](double, const Vec &meas_q, const Vec &meas_qd, double dt, Vec &tau) {
-    std::tie(code, na) = ctrl.step(
-        meas_q, meas_qd, dt, has_h, h6, x_d, M, D, K, theta0, q_lock, flags[F_FIRST] != 0,
-        Ix, Ih, c, qd_eq, qd_prev, Vec(v_eq_prev), dx_prev, h_prev, pbuf, flags[F_PRED_I],
-        sw_w, sw_fprev, flags[F_HAS_FPREV] != 0, ch_x, ch_line, ch_u_last, ch_qd_prev,
-        flags[F_CH_FIRST] != 0, sigma, S, v_eq, v_smc, xp, tau, E, active);
+    if (order3)
+      std::tie(code, na) = ctrl.step3(
+          meas_q, meas_qd, dt, has_h, h6, x_d, theta0, q_lock, flags[F_FIRST] != 0, Ix, Ih, c,
+          qd_eq, qd_prev, Vec(v_eq_prev), dx_prev, h_prev, pbuf, flags[F_PRED_I], sw_w,
+          sw_fprev, flags[F_HAS_FPREV] != 0, ch_x, ch_line, ch_u_last, ch_qd_prev,
+          flags[F_CH_FIRST] != 0, sigma, S, v_eq, v_smc, xp, tau, E, active, qdd);
+    else
+      std::tie(code, na) = ctrl.step(
+          meas_q, meas_qd, dt, has_h, h6, x_d, M, D, K, theta0, q_lock, flags[F_FIRST] != 0,
+          Ix, Ih, c, qd_eq, qd_prev, Vec(v_eq_prev), dx_prev, h_prev, pbuf, flags[F_PRED_I],
+          sw_w, sw_fprev, flags[F_HAS_FPREV] != 0, ch_x, ch_line, ch_u_last, ch_qd_prev,
+          flags[F_CH_FIRST] != 0, sigma, S, v_eq, v_smc, xp, tau, E, active);
     if (!code) return false;
-    // OpSpaceSMPC._step_compiled's bookkeeping
+    // OpSpaceSMPC._step_compiled's bookkeeping (the order-2 law's acceleration a_prev; the
+    // 3rd-order law hands the jerk over)
     if (sta) flags[F_HAS_FPREV] = 1;
     if (ctrl.channel != nullptr) {
-      a_prev = v_eq + v_smc;
+      if (!order3) a_prev = v_eq + v_smc;
       flags[F_CH_FIRST] = 0;
     }
     if (ctrl.d) flags[F_PRED_I] = (flags[F_PRED_I] + 1) % ctrl.d;
@@ -197,6 +210,7 @@ inline std::tuple<long, int, long, long, double, double> run_periods(
     log_v_smc.row(k) = v_smc.transpose();
     log_x.row(k) = xp.transpose();
     log_fallback(k, 0) = 0.0;
+    if (order3) log_qdd.row(k) = qdd.transpose();
   };
   LoopPlant pl{plant, truth, truth_Rref, q, qd, x, dbuf, delay_d, saturated, tau_m, hsub,
                substeps};
@@ -245,6 +259,63 @@ inline std::tuple<long, int, long, long, double, double, int> run_joint_smc_peri
     log_v_smc.row(k) = s.v_smc.transpose();
     log_q_pred.row(k) = s.q_pred.transpose();
     log_q_d.row(k) = s.q_d.transpose();
+    clipped_out[k] = s.clipped ? 1 : 0;
+    if (s.clipped) log_v_eq_free.row(k) = s.v_eq_free.transpose();
+  };
+  LoopPlant pl{plant, truth, truth_Rref, q, qd, x, dbuf, delay_d, saturated, tau_m, hsub,
+               substeps};
+  LoopLogs L{log_t, log_q, log_qd, log_tau, log_pose, log_wrench, log_tau_m, log_ctrl_time};
+  const auto r = run_loop(step, log, pl, L, n, k0, k1, plant_k, Ts, kernel.p.Ts, dt_snap,
+                          t_last, dt_last, delay_i);
+  return std::tuple_cat(r, std::make_tuple(delay_i));
+}
+
+/// Periods k0 .. k1 - 1 of the loop with the joint-space SMC's kernel at order 3 (JointSMC3:
+/// its compiled switching law, the torque by the channel's kernels, the channel's state
+/// arrays advanced in place; JointSMC3._step's signals logged). ch_first (1,): the channel's
+/// "nothing pushed yet", in and out. Returns run_loop's tuple and the delay line's index
+/// after.
+inline std::tuple<long, int, long, long, double, double, int> run_joint_smc3_periods(
+    const JointSMCKernel &kernel, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> ch_x,
+    Eigen::Ref<RowMat> ch_line, Eigen::Ref<Vec> ch_u_last, Eigen::Ref<Vec> ch_qd_prev,
+    Eigen::Ref<IVec> ch_first, PlantCore &plant, Dynamics &truth, const RowMat3 &truth_Rref,
+    long k0, long k1, long plant_k, double Ts, double dt_snap, double t_last, double dt_last,
+    // the plant's state, in place
+    Eigen::Ref<Vec> q, Eigen::Ref<Vec> qd, Eigen::Ref<RowMat> x, Eigen::Ref<RowMat> dbuf,
+    int delay_d, int delay_i, Eigen::Ref<BoolVec> saturated, Eigen::Ref<Vec> tau_m,
+    double hsub, int substeps,
+    // the run's logs, row k written by period k
+    Eigen::Ref<Vec> log_t, Eigen::Ref<RowMat> log_q, Eigen::Ref<RowMat> log_qd,
+    Eigen::Ref<RowMat> log_tau, Eigen::Ref<RowMat> log_pose, Eigen::Ref<RowMat> log_wrench,
+    Eigen::Ref<RowMat> log_tau_m, Eigen::Ref<Vec> log_ctrl_time, Eigen::Ref<RowMat> log_sigma,
+    Eigen::Ref<RowMat> log_v_eq, Eigen::Ref<RowMat> log_v_smc, Eigen::Ref<RowMat> log_q_pred,
+    Eigen::Ref<RowMat> log_q_d, Eigen::Ref<RowMat> log_qdd_pred,
+    // per period: whether a joint limit cut v_eq, and v_eq before the cut
+    Eigen::Ref<IVec> clipped_out, Eigen::Ref<RowMat> log_v_eq_free) {
+  const int n = kernel.p.n;
+  if (kernel.p.order != 3 || !kernel.p.channel_torque)
+    throw std::invalid_argument(
+        "run_joint_smc3_periods: the order-3 kernel with the torque by the channel's law");
+  for (const Eigen::Ref<RowMat> *a : {&log_sigma, &log_v_eq, &log_v_smc, &log_q_pred, &log_q_d,
+                                      &log_qdd_pred, &log_v_eq_free})
+    if (a->rows() < k1 || a->cols() != n)
+      throw std::invalid_argument("run_joint_smc3_periods: every log needs k1 rows of width n");
+  if (clipped_out.size() < k1 || ch_first.size() != 1)
+    throw std::invalid_argument("run_joint_smc3_periods: clipped_out (k1,), ch_first (1,)");
+  auto step = [&](double t, const Vec &meas_q, const Vec &meas_qd, double dt, Vec &tau) {
+    kernel.step3(s, ch, {ch_x, ch_line, ch_u_last, ch_qd_prev, ch_first[0] != 0}, t, meas_q,
+                 meas_qd, dt);
+    ch_first[0] = 0;
+    tau = s.tau;
+    return true;
+  };
+  auto log = [&](long k) {
+    log_sigma.row(k) = s.sigma.transpose();
+    log_v_eq.row(k) = s.v_eq.transpose();
+    log_v_smc.row(k) = s.v_smc.transpose();
+    log_q_pred.row(k) = s.q_pred.transpose();
+    log_q_d.row(k) = s.q_d.transpose();
+    log_qdd_pred.row(k) = s.qdd_pred.transpose();
     clipped_out[k] = s.clipped ? 1 : 0;
     if (s.clipped) log_v_eq_free.row(k) = s.v_eq_free.transpose();
   };

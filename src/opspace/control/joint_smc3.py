@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core import native
 from ..core.model import RobotModel
 from .filtered_channel import FilteredTorqueChannel
 from .joint_limits import JointLimits
@@ -59,10 +60,6 @@ class JointSMC3(JointSMC):
 
     def signal_shapes(self):
         return {**super().signal_shapes(), "qdd_pred": (self.n,)}
-
-    #: its steps are compiled, its periods run in the Python loop (opspace.sim.fused: the
-    #: compiled loop runs the order-2 kernel)
-    _fused_begin = None
 
     #: the signals the kernel writes, in the rows of :attr:`_out`
     KERNEL_SIGNALS = (*JointSMC.KERNEL_SIGNALS, "qdd_pred")
@@ -105,3 +102,47 @@ class JointSMC3(JointSMC):
             self.stack.answer_clip(meas.t, np.array(s.v_eq_free), v_eq)
         out[:] = s.sigma, v_eq, s.v_smc, s.q_pred, s.q_d, s.qdd_pred
         return tau
+
+    # -- the compiled period (opspace.sim.fused) ----------------------------------------------
+    def compiled_reason(self) -> str | None:
+        if type(self) is not JointSMC3:
+            return f"{type(self).__name__} has no compiled period of its own"
+        if self._python_switching:
+            return (f"the switching function {type(self.switching).__name__} is the user's "
+                    "(called from Python between the kernel's halves)")
+        if self.channel.fl.method != "analytic":
+            return "the channel's numerical rate terms are computed in Python"
+        return None
+
+    def _fused_begin(self, Ts: float, signals: dict):
+        """A run of compiled periods (``opspace.sim.fused``): ``(run, commit)``, or None where
+        a part of this controller's step is not in the compiled loop."""
+        if self._state is None or self.compiled_reason() is not None or self.Ts != Ts:
+            return None
+        k, st, s, ch = self._kernel, self._state, signals, self.channel
+        shape = s["v_eq"].shape
+        if getattr(self, "_free_log", None) is None or self._free_log.shape != shape:
+            self._free_log = np.zeros(shape)  # v_eq before a joint limit's cut, per period
+        free = self._free_log
+        x, line, u_last, qd_prev = ch.kernel_arrays()
+        first = np.array([int(ch.first)], dtype=np.int32)
+
+        def run(pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h, pstate,
+                delay_i, h, substeps, logs, codes, na):
+            q, qd, xp, dbuf, delay_d, saturated, tau_m = pstate
+            return native._native.run_joint_smc3_periods(
+                k, st, ch.core, x, line, u_last, qd_prev, first, pcore, twin, R_ref, k0, k1,
+                plant_k, Ts_, dt_snap, t_last, dt, q, qd, xp, dbuf, delay_d, delay_i,
+                saturated, tau_m, h, substeps, *logs, s["sigma"], s["v_eq"], s["v_smc"],
+                s["q_pred"], s["q_d"], s["qdd_pred"], codes, free)
+
+        def commit(periods, ts, codes, na, t_last, dt, last):
+            self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
+            if not first[0]:
+                ch.pushed()
+            if self.limits is not None:
+                self.stack.answer_clips(ts, codes, free[periods], s["v_eq"][periods])
+            for name, v in last.items():
+                self.signals[name][...] = v
+
+        return run, commit

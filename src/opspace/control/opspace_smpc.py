@@ -489,6 +489,8 @@ class OpSpaceSMPC(Controller):
                            cs.ch_line, cs.ch_u_last, cs.ch_qd_prev, np.empty((3, 3)),
                            self.stack._active_out, a_prev, flags)
         s = signals
+        order3 = self._kernel.order == 3
+        no_qdd = np.zeros((1, self.n))  # (unread at order 2)
 
         def run(pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h, pstate,
                 delay_i, h, substeps, logs, codes, na):
@@ -498,7 +500,7 @@ class OpSpaceSMPC(Controller):
                 core, pcore, twin, R_ref, k0, k1, plant_k, Ts_, dt_snap, t_last, dt, has_h,
                 *inputs, *state, q, qd, x, dbuf, delay_d, saturated, tau_m, h, substeps,
                 *logs, s["sigma"], s["S"], s["v_eq"], s["v_smc"], s["x_pred"],
-                s["qp_fallback"], codes, na)
+                s["qp_fallback"], codes, na, order3, s["qdd_pred"] if order3 else no_qdd)
             return (*out, int(flags[4]))
 
         def commit(periods, ts, codes, na, t_last, dt, last):
@@ -515,7 +517,8 @@ class OpSpaceSMPC(Controller):
         self._t_last, self._stepped, self.dt = float(t_last), True, float(dt)
         self.compiled_steps += len(ts)
         self.stack.answered_run(ts, codes, na)
-        self._compiled_done(state.a_prev, int(state.flags[0]), state.E, state.v_eq_prev)
+        self._compiled_done(state.a_prev if self._kernel.order == 2 else None,
+                            int(state.flags[0]), state.E, state.v_eq_prev)
         self.signals.update(last)
 
     def _step_python(self, meas: Measurement, dt: float) -> np.ndarray:

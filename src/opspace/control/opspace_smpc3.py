@@ -99,6 +99,9 @@ class OpSpaceSMPC3(OpSpaceSMPC):
     def signal_shapes(self):
         return {**super().signal_shapes(), "qdd_pred": (self.n,)}
 
+    #: the signals the compiled period logs: the order-2 law's and the predicted acceleration
+    FUSED_SIGNALS = (*OpSpaceSMPC.FUSED_SIGNALS, "qdd_pred")
+
     def _predict(self, meas: Measurement, dt: float) -> np.ndarray:
         ch = self.channel
         if ch.acceleration_source == "model":

@@ -51,8 +51,6 @@ class SMPCKernel:
         (besides its step's own conditions, :meth:`core_for`); the reason recorded."""
         if type(ctrl) is not self.served:
             reason = f"{type(ctrl).__name__} has no compiled period of its own"
-        elif self.order != 2:
-            reason = "the 3rd-order law has no compiled period (its steps are compiled)"
         elif not ctrl.native_step:
             reason = "the compiled step is off (native_step)"
         elif ctrl._varying or not self.gains_compiled(ctrl) \

@@ -430,24 +430,38 @@ class Plant(PlantOutputs):
         they draw from NumPy's generator): ``(core, truth twin, has_h, state)``, with
         ``state`` the arrays the run advances in place (copies of those :meth:`advance`
         replaces). Whether an end stop is within reach is checked in the run itself."""
-        o = self.sensor.o
-        if type(self) is not Plant or not self.native or self.robot_controller is not None \
-                or not self.wrench.never_acts or o.noise_q > 0 or o.noise_qd > 0 \
-                or o.quantization > 0 or o.velocity != "exact" \
-                or o.wrench not in ("exact", "robot", "none") or not self._own_parts():
+        if self.compiled_reason() is not None:
             return None
-        stops = self.end_stops
-        if stops is not None and stops.in_contact.any():
-            return None
-        core = self._native_core()
-        if core is None:
-            return None
-        twin = self.model.twin
+        o, core, twin = self.sensor.o, self._native_core(), self.model.twin
         filt = self.filter
         x = filt.x.copy() if filt is not None else self._no_filter_state
         state = (self.q.copy(), self.qd.copy(), x, self.delay.buffer, self.delay.d,
                  self.saturated, self.tau_m.copy())
         return core, twin, o.wrench in ("exact", "robot"), state
+
+    def compiled_reason(self) -> str | None:
+        """Why this plant's next period would not run compiled (``opspace.sim.fused``), in a
+        few words; None where it would (an end stop within reach is checked in the run)."""
+        o = self.sensor.o
+        if type(self) is not Plant:
+            return f"the plant is a {type(self).__name__}, not the Plant the compiled period is"
+        if not self.native:
+            return "the plant's compiled period is off (native=False)"
+        if self.robot_controller is not None:
+            return "the robot's own controller adds its torque"
+        if not self.wrench.never_acts:
+            return "an external wrench acts on the plant (its periods run in Python)"
+        if o.noise_q > 0 or o.noise_qd > 0 or o.quantization > 0 or o.velocity != "exact" \
+                or o.wrench not in ("exact", "robot", "none"):
+            return "the sensor is not exact (noise, quantisation, a differenced velocity or " \
+                   "a noisy wrench)"
+        if not self._own_parts():
+            return "a part of the plant is replaced (a subclass, or a method on the instance)"
+        if self.end_stops is not None and self.end_stops.in_contact.any():
+            return "a joint is at its end stop"
+        if self._native_core() is None:
+            return "the plant has fixed joints or a filter without dynamics"
+        return None
 
     #: the parts the compiled period stands in for, and their methods it does the work of:
     #: another class (a subclass) or a method replaced on the instance keeps the Python loop

@@ -1,6 +1,7 @@
 """The simulation loop's periods compiled: one call of the compiled loop (``src/native/
 loop_core.hpp``: ``_native.run_periods`` for the op-space SMPC's ``SMPCCore``,
-``_native.run_joint_smc_periods`` for the joint-space SMC's kernel) runs a run of periods of
+``_native.run_joint_smc_periods`` and ``run_joint_smc3_periods`` for the joint-space SMC's
+kernel at orders 2 and 3) runs a run of periods of
 :func:`opspace.sim.simulate.simulate` - the exact sensor's reading, the controller's measured
 interval and its compiled step, the log row, the torque channel's delay line and the plant's
 compiled quiet period (``Plant``'s ``PlantCore``) - in the order of the Python loop.
@@ -11,8 +12,10 @@ calls its compiled loop with the loop's common arguments (:meth:`FusedPeriods.ru
 steps would (``periods``: the slice of the logs' rows the run wrote).
 
 It applies where every part of a period has its compiled path: an :class:`~opspace.control.
-opspace_smpc.OpSpaceSMPC` whose step is the compiled one or a :class:`~opspace.control.
-joint_smc.JointSMC` with a compiled switching law and no filtered channel, a
+opspace_smpc.OpSpaceSMPC` or ``OpSpaceSMPC3`` whose step is the compiled one, a
+:class:`~opspace.control.joint_smc.JointSMC` with a compiled switching law and no filtered
+channel or a :class:`~opspace.control.joint_smc3.JointSMC3` with a compiled switching law and the
+channel's analytic rate terms, a
 :class:`~opspace.plant.Plant`
 on its compiled quiet path (no wrench, no robot controller, no end stop in contact), and an
 exact sensor. It hands the loop back where a part would: before a period whose plant has an
@@ -81,7 +84,9 @@ class FusedPeriods:
     def why_not(cls, plant, controller) -> str | None:
         """Why the periods of this pair ran in Python, in a few words (None: no part kept
         them there for the whole run)."""
-        return cls._excluded(plant, controller) or controller.compiled_reason()
+        plant_reason = getattr(plant, "compiled_reason", None)
+        return cls._excluded(plant, controller) or (plant_reason() if plant_reason else None) \
+            or controller.compiled_reason()
 
     @classmethod
     def for_run(cls, plant, controller, logs: dict) -> FusedPeriods | None:
