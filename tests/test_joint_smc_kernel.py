@@ -158,6 +158,21 @@ def test_a_copied_order_3_controller_goes_on_as_the_original():
         np.testing.assert_array_equal(twin.step(m), copy.deepcopy(ctrl).step(m))
 
 
+def test_order_3_gains_assigned_between_runs_reach_the_kernel():
+    """P, Q, R, T assigned after construction are the next run's (the kernel is built at
+    reset from them), as in the reference; a copy's signals are views of its kernel's rows."""
+    built, ctrl, ref = _pair(SCENARIOS3[0])
+    for c in (ctrl, ref):
+        c.P, c.Q, c.R, c.T = 2 * c.P, 2 * c.Q, 2 * c.R, 2 * c.T
+    res = simulate(built.plant, ctrl, 100 * ctrl.Ts)
+    _compare(ctrl, ref, res.t, res.q, res.qd)
+    assert not ctrl.stack.events  # (no clip: the anti-windup, which reads Bb, never acts)
+    twin = copy.deepcopy(ctrl)
+    m = Measurement(float(res.t[-1] + ctrl.Ts), res.q[-1], res.qd[-1])
+    twin.step(m)
+    np.testing.assert_array_equal(twin.signals["sigma"], twin._out[0])
+
+
 def test_the_quintics_jerk_is_the_derivative_of_its_acceleration():
     T = 1.5
     q0, qf = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.4, -0.1])

@@ -125,3 +125,25 @@ def test_the_core_follows_a_changed_model_and_pickles(rng):
     assert ch.step_core() is not core
     fast, ref = pickle.loads(pickle.dumps(ch)), copy.deepcopy(ch)
     assert _run(fast, ref, rng, steps=10) <= 1e-10
+
+
+def test_arrays_of_another_size_are_refused_not_read_past():
+    """The kernels index their arrays unchecked; the bindings check every size first."""
+    ch = FilteredTorqueChannel(_belief(), Ts, F1, delay=2)
+    ch.reset(np.zeros(7), np.zeros(7))
+    with pytest.raises(ValueError, match="filtered channel"):
+        ch.estimate.push(np.zeros(6))
+    with pytest.raises(ValueError, match="one value per joint"):
+        ch.fl.torque(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(9))
+    with pytest.raises(ValueError, match="ext needs n values"):
+        ch.state(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7), Ts, ext=np.zeros(3))
+    with pytest.raises(ValueError, match="one value per joint"):
+        ch.torque_for_jerk(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(5))
+
+
+def test_a_changed_channel_period_reaches_the_held_command(rng):
+    """Ts is declared: the core's discrete coefficients follow an assignment of it."""
+    ch = FilteredTorqueChannel(_belief(), Ts, F1)
+    b1 = ch.core.b
+    ch.Ts = 2 * Ts
+    assert ch.core.b != b1 and ch.core.Ts == 2 * Ts

@@ -392,3 +392,19 @@ def test_friction_position_term_and_continuity_with_eta():
     qd = np.full(7, 0.5)
     base = FrictionModel(YUMI_FRICTION).torque(q, qd)
     np.testing.assert_allclose(f.torque(q, qd) - base, 0.3 * (q + 0.1))
+
+
+def test_a_friction_change_in_place_reaches_every_compiled_copy():
+    """FrictionModel's kernel copies the parameters: after an in-place change,
+    model_changed refreshes it, and the plant's compiled period is rebuilt on the new model
+    and friction (RobotModel.version in its key)."""
+    truth = load_robot("yumi_left")
+    plant = Plant(truth, 1e-3)
+    core = plant._native_core()
+    q, qd = np.zeros(7), np.full(7, 0.5)
+    before = truth.friction.torque(q, qd)
+    truth.friction_params.tc[...] *= 2.0
+    np.testing.assert_array_equal(truth.friction.torque(q, qd), before)  # a copy ...
+    truth.model_changed()
+    assert np.all(np.abs(truth.friction.torque(q, qd)) > np.abs(before))  # ... until told
+    assert plant._native_core() is not core

@@ -4,8 +4,30 @@
 
 #include "joint_smc_core.hpp"
 
+#include <algorithm>
+#include <stdexcept>
+
 namespace nb = nanobind;
 using namespace opspace_native;
+
+namespace {
+
+/// The order-3 kernel's channel and its state arrays for the kernel's n joints (checked here:
+/// the kernels index them unchecked).
+void channel_ok(const JointSMCKernel &k, const ChannelCore &ch, const Eigen::Ref<RowMat> &x,
+                const Eigen::Ref<RowMat> &line, const Eigen::Ref<Vec> &u_last,
+                const Eigen::Ref<Vec> &qd_prev) {
+  const int n = k.p.n;
+  const FilterModel &f = ch.fm;
+  if (k.p.order != 3 || ch.fl.dyn->n != n || x.rows() != n || x.cols() != f.Ad.rows() ||
+      line.cols() != n || line.rows() < std::max(f.d, 1) || u_last.size() != n ||
+      qd_prev.size() != n || ch.fl.inv_alpha_v.size() != n)
+    throw std::invalid_argument(
+        "JointSMCKernel: the order-3 kernel, a channel of its n joints and the channel's "
+        "arrays x (n, order), line (max(d, 1), n), u_last (n,), qd_prev (n,)");
+}
+
+}  // namespace
 
 void bind_joint_smc(nb::module_ &m) {
   m.def("joint_reference",
@@ -121,6 +143,7 @@ void bind_joint_smc(nb::module_ &m) {
            [](const JointSMCKernel &k, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> x,
               Eigen::Ref<RowMat> line, Eigen::Ref<Vec> u_last, Eigen::Ref<Vec> qd_prev,
               bool first, double t, const VecRef &q, const VecRef &qd, double dt) {
+             channel_ok(k, ch, x, line, u_last, qd_prev);
              k.surface3(s, ch, {x, line, u_last, qd_prev, first}, t, q, qd, dt);
            },
            nb::arg("state"), nb::arg("channel"), nb::arg("x").noconvert(),
@@ -133,6 +156,7 @@ void bind_joint_smc(nb::module_ &m) {
            [](const JointSMCKernel &k, JointSMCState &s, ChannelCore &ch, Eigen::Ref<RowMat> x,
               Eigen::Ref<RowMat> line, Eigen::Ref<Vec> u_last, Eigen::Ref<Vec> qd_prev,
               const VecRef &q, const Vec &v_smc) {
+             channel_ok(k, ch, x, line, u_last, qd_prev);
              k.finish3(s, ch, {x, line, u_last, qd_prev, false}, q, v_smc);
            },
            nb::arg("state"), nb::arg("channel"), nb::arg("x").noconvert(),
@@ -148,6 +172,7 @@ void bind_joint_smc(nb::module_ &m) {
              const int n = k.p.n;
              if (signals.rows() != 6 || signals.cols() != n || tau.size() != n)
                throw std::invalid_argument("JointSMCKernel.step3_into: signals (6, n), tau (n,)");
+             channel_ok(k, ch, x, line, u_last, qd_prev);
              k.step3(s, ch, {x, line, u_last, qd_prev, first}, t, q, qd, dt);
              signals.row(0) = s.sigma.transpose();
              signals.row(1) = s.v_eq.transpose();

@@ -128,6 +128,10 @@ struct ChannelCore {
     return held(fl.torque_for_rate(q, v, rate, x3), x3);
   }
 
+  /// The outer loop's jerk with the "acceleration" reference: qdd follows a with the lag
+  /// k2 / (s + k2) (FilteredTorqueChannel.jerk_for_acceleration).
+  Vec outer_jerk(const Vec &a, const Vec &qdd) const { return k2 * (a - qdd); }
+
   /// The measured acceleration (FilteredTorqueChannel.measured_acceleration): the backward
   /// difference of the measured velocity, zero at the first step; remembers meas_qd.
   Vec measured_acceleration(const Vec &meas_qd, double dt, bool first,
@@ -177,7 +181,7 @@ struct ChannelCore {
     state(q, qd, meas_q, meas_qd, dt, ext, first, x, line, u_last, qd_prev, qdd_out, x3_out);
     const Vec qdd = qdd_out, x3 = x3_out;
     // the outer loop's jerk, then the linearisation (5.14) and its discrete form
-    const Vec v = k2 * (a - qdd);
+    const Vec v = outer_jerk(a, qdd);
     const Vec tau = torque_for_jerk(q, qd, qdd, x3, v);
     fm.push(tau, x, line, u_last);
     tau_out = tau;

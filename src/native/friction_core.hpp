@@ -31,14 +31,10 @@ struct Friction {
   /// tc, ts [N m], a [s/rad], kv [N m s/rad], eta [N m/rad], q0 [rad], qd_th [rad/s] > 0.
   Friction(const Vec &tc_, const Vec &ts, const Vec &a, const Vec &kv_, const Vec &eta_,
            const Vec &q0_, const Vec &qd_th_)
-      : qd_th(qd_th_), tc(tc_), dts(ts - tc_), kv(kv_), eta(eta_), q0(q0_), neg_a(-a) {
+      : qd_th(same_size(qd_th_, tc_)), tc(tc_), dts(same_size(ts, tc_) - tc_),
+        kv(same_size(kv_, tc_)), eta(same_size(eta_, tc_)), q0(same_size(q0_, tc_)),
+        neg_a(-same_size(a, tc_)) {
     const Eigen::Index n = tc_.size();
-    const Vec *all[] = {&ts, &a, &kv_, &eta_, &q0_, &qd_th_};
-    for (const Vec *v : all)
-      if (v->size() != n)
-        throw std::invalid_argument("friction: every parameter needs " + std::to_string(n) +
-                                    " values (one per joint), got " +
-                                    std::to_string(v->size()));
     // the velocity-dependent part's value at +qd_th over qd_th: the band's slope
     band_slope.resize(n);
     dslope.resize(n);
@@ -50,6 +46,15 @@ struct Friction {
   }
 
   Eigen::Index n() const { return tc.size(); }
+
+  /// v, if it has as many values as tc (one per joint); else invalid_argument.
+  static const Vec &same_size(const Vec &v, const Vec &tc) {
+    if (v.size() != tc.size())
+      throw std::invalid_argument("friction: every parameter needs " +
+                                  std::to_string(tc.size()) + " values (one per joint), got " +
+                                  std::to_string(v.size()));
+    return v;
+  }
 
   /// The friction torque [N m] (n,) at one state, opposing motion.
   Vec torque(const Vec &q, const Vec &qd) const {

@@ -302,6 +302,12 @@ inline std::tuple<long, int, long, long, double, double, int> run_joint_smc3_per
       throw std::invalid_argument("run_joint_smc3_periods: every log needs k1 rows of width n");
   if (clipped_out.size() < k1 || ch_first.size() != 1)
     throw std::invalid_argument("run_joint_smc3_periods: clipped_out (k1,), ch_first (1,)");
+  if (ch.fl.dyn->n != n || ch_x.rows() != n || ch_x.cols() != ch.fm.Ad.rows() ||
+      ch_line.cols() != n || ch_line.rows() < std::max(ch.fm.d, 1) || ch_u_last.size() != n ||
+      ch_qd_prev.size() != n)
+    throw std::invalid_argument("run_joint_smc3_periods: a channel of the kernel's n joints "
+                                "and its arrays x (n, order), line (max(d, 1), n), u_last, "
+                                "qd_prev (n,)");
   auto step = [&](double t, const Vec &meas_q, const Vec &meas_qd, double dt, Vec &tau) {
     kernel.step3(s, ch, {ch_x, ch_line, ch_u_last, ch_qd_prev, ch_first[0] != 0}, t, meas_q,
                  meas_qd, dt);

@@ -1,5 +1,8 @@
-// opspace._native: the compiled parts of opspace (nanobind). The Python modules that use
-// them (opspace.core.native) hold the reference implementations the tests compare against.
+// opspace._native: the compiled parts of opspace (nanobind), each held and called by the
+// Python object it serves (opspace.core.native builds the model's twin). The tests compare
+// them with independent references (Pinocchio's Python algorithms, closed forms, the
+// readable references in tests/), and the plant's period and the op-space SMPC's step with
+// their Python twins.
 #include <nanobind/nanobind.h>
 #include <nanobind/eigen/dense.h>
 #include <nanobind/stl/string.h>
@@ -20,8 +23,9 @@ void bind_switching(nb::module_ &m);  // bind_switching.cpp
 void bind_friction(nb::module_ &m);   // bind_friction.cpp
 
 NB_MODULE(_native, m) {
-  m.doc() = "Compiled parts of opspace: the arm's dynamics over Pinocchio's C++ templates and "
-            "the plant's control period.";
+  m.doc() = "Compiled parts of opspace: the arm's kinematics and dynamics over Pinocchio's "
+            "C++ templates, the friction law, the filtered channel, the control steps, the "
+            "plant's control period and the simulation loop.";
   m.attr("PINOCCHIO_VERSION") = pinocchio_version();
   bind_stack(m);
   bind_channel(m);

@@ -46,13 +46,13 @@ class FilterEstimate:
         self.n, self.Ts, self.d = n, float(Ts), int(delay)
         self.line = np.zeros((max(self.d, 1), n))  # commands in the delay line, oldest first
         self.u_last = np.zeros(n)  # the last command (the input it holds, without a delay)
-        self.filter._discretise(self.Ts)
         self.kernel = self._kernel()
 
     def _kernel(self):
         """The compiled filter model on this estimate's filter and delay."""
         f, k = self.filter, native._native.FilterModel()
-        k.d, k.Ad, k.Bd = self.d, np.asarray(f._Ad, dtype=float), np.asarray(f._Bd, dtype=float)
+        Ad, Bd = f.discrete(self.Ts)
+        k.d, k.Ad, k.Bd = self.d, np.asarray(Ad, dtype=float), np.asarray(Bd, dtype=float)
         k.C, k.D = np.asarray(f.C, dtype=float), float(f.D)
         return k
 
@@ -87,8 +87,9 @@ class FilterEstimate:
         self.line[:] = u
         self.u_last = u.copy()
 
-    def _state(self):
-        """The state arrays as the kernel takes them (float, C order), in place."""
+    def state_arrays(self):
+        """The state arrays as the kernel takes them (float, C order), advanced in place by
+        it: the filter's ``x`` (n, k), the delay ``line`` (max(d, 1), n), ``u_last`` (n,)."""
         f = self.filter
         if f.x.dtype != np.float64 or not f.x.flags.c_contiguous:
             f.x = np.ascontiguousarray(f.x, dtype=float)
@@ -98,16 +99,16 @@ class FilterEstimate:
     def x3_now(self) -> np.ndarray:
         """The filtered torque at the present step [N m] (n,) (for a filter with a direct
         feed-through, with the input of the last period)."""
-        return self.kernel.x3_now(*self._state())
+        return self.kernel.x3_now(*self.state_arrays())
 
     def predict(self) -> np.ndarray:
         """The filtered torque ``d`` steps ahead [N m] (n,): the present state advanced over
         the ``d`` periods whose inputs (``tau(k-d) ... tau(k-1)``) are in the delay line.
         At ``k + d`` the input is this step's command, not known yet: for a filter with a
         direct feed-through the last known input stands in for it."""
-        return self.kernel.predict_x3(*self._state())
+        return self.kernel.predict_x3(*self.state_arrays())
 
     def push(self, tau_cmd: np.ndarray) -> None:
         """Record this step's command ``tau(k)`` and advance the model over ``[k, k+1)``,
         whose input is ``tau(k - d)``."""
-        self.kernel.push(np.asarray(tau_cmd, dtype=float), *self._state())
+        self.kernel.push(np.asarray(tau_cmd, dtype=float), *self.state_arrays())

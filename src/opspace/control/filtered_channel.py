@@ -85,9 +85,6 @@ class FilteredTorqueChannel:
                              "linearisation needs a first-order model alpha / (s + beta)")
         self.alpha, self.beta = fo
         self.discrete = bool(discrete)
-        a = np.exp(-self.beta * self.Ts)
-        self._one_minus_a = 1.0 - a
-        self._b = self.alpha * (1.0 - a) / self.beta
         if acceleration not in ACCELERATION_SOURCES:
             raise ValueError(f"acceleration {acceleration!r}: one of {ACCELERATION_SOURCES}")
         if reference not in FL_REFERENCES:
@@ -137,7 +134,9 @@ class FilteredTorqueChannel:
             return self._core
         c = native._native.ChannelCore(self.fl.kernel, self.estimate.kernel)
         c.alpha, c.beta, c.Ts = self.alpha, self.beta, self.Ts
-        c.one_minus_a, c.b, c.discrete = self._one_minus_a, self._b, self.discrete
+        a = np.exp(-self.beta * self.Ts)  # the filter model's ZOH step x3(k+1) = a x3 + b tau
+        c.one_minus_a, c.b, c.discrete = 1.0 - a, self.alpha * (1.0 - a) / self.beta, \
+            self.discrete
         c.difference = self.acceleration_source == "difference"
         c.k2 = float(self.loop.k2)
         self._core, self._core_rev = c, rev
@@ -161,7 +160,7 @@ class FilteredTorqueChannel:
         qdd, x3 = np.empty(self.n), np.empty(self.n)
         self.core.state(*self._floats(q, qd, meas_q, meas_qd), dt,
                         self._no_ext if ext is None else np.asarray(ext, dtype=float),
-                        self._first, *self.estimate._state(), self._qd_prev, qdd, x3)
+                        self._first, *self.estimate.state_arrays(), self._qd_prev, qdd, x3)
         return qdd, x3
 
     @staticmethod
@@ -205,7 +204,7 @@ class FilteredTorqueChannel:
             z = np.stack([q, qd, qdd])
             v = self.loop.jerk(zr, z, a_rate)
         else:
-            v = self.loop.k2 * (a - qdd)
+            v = self.core.outer_jerk(a, np.asarray(qdd, dtype=float))
         self._a_prev = a
         self._first = False
         return v
@@ -227,7 +226,7 @@ class FilteredTorqueChannel:
         a = np.asarray(a, dtype=float)
         tau, qdd, x3 = np.empty(n), np.empty(n), np.empty(n)
         core.step(q, qd, meas_q, meas_qd, dt, self._no_ext if ext is None else ext, a,
-                  self._first, *self.estimate._state(), self._qd_prev, tau, qdd, x3)
+                  self._first, *self.estimate.state_arrays(), self._qd_prev, tau, qdd, x3)
         self._a_prev = a
         self._first = False
         return tau
@@ -241,7 +240,7 @@ class FilteredTorqueChannel:
         """The state arrays a compiled step advances in place: the filter model's ``x``,
         delay ``line``, ``u_last`` (:meth:`FilterEstimate._state`) and the last measured
         velocity (the backward difference's)."""
-        return (*self.estimate._state(), self._qd_prev)
+        return (*self.estimate.state_arrays(), self._qd_prev)
 
     @property
     def first(self) -> bool:

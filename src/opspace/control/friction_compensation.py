@@ -58,8 +58,17 @@ class FrictionCompensation:
         self.band = np.broadcast_to(np.asarray(band, dtype=float), (n,)).copy()
         if np.any(~np.isfinite(self.band)) or np.any(self.band <= 0):
             raise ValueError(f"friction band {self.band.tolist()}: every value must be > 0")
-        if params is not None and velocity == "model":
-            self._model = FrictionModel(params)
+        self._model = self._model_params = None
+
+    @property
+    def model(self) -> FrictionModel | None:
+        """The friction model of :attr:`params` (None without one), rebuilt after
+        :attr:`params` is assigned."""
+        if self.params is None:
+            return None
+        if self._model_params is not self.params:
+            self._model, self._model_params = FrictionModel(self.params), self.params
+        return self._model
 
     @property
     def uses_desired(self) -> bool:
@@ -74,7 +83,7 @@ class FrictionCompensation:
         if p is None:
             return np.zeros_like(np.asarray(q, dtype=float))
         if self.velocity == "model":
-            return self._model.torque(q, qd)
+            return self.model.torque(q, qd)
         if qd_desired is None:
             raise ValueError("friction velocity 'desired' needs the planned velocity")
         return smooth_friction(p, q, qd_desired, self.band)

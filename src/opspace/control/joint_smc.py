@@ -160,6 +160,8 @@ class JointSMC(JointSMCParts):
             self._state = native._native.JointSMCState()
             for f, v in fields.items():
                 setattr(self._state, f, v)
+        if getattr(self, "_out", None) is not None:  # the signals: views of the rows again
+            self.signals.update(zip(self.KERNEL_SIGNALS, self._out, strict=True))
 
     def _build_kernel(self):
         """The kernel with this controller's parameters as they are now."""

@@ -47,6 +47,8 @@ class JointSMC3(JointSMC):
                  ismc: bool = True, delay: int = 0, prediction: str = "none",
                  limits: JointLimits | None = None, solver: str = "daqp"):
         n = model.n
+        if channel.n != n:
+            raise ValueError(f"channel: for {channel.n} joints, the model has {n}")
         P, Q, R, T = (np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
                       for a in (P, Q, R, T))
         # the base's Bb / Cb / Gb play the roles of P (sigma's leading coefficient, used by
@@ -68,7 +70,8 @@ class JointSMC3(JointSMC):
     def _build_kernel(self):
         k = super()._build_kernel()
         p = k.params
-        p.order, p.T3, p.inverse_dynamics = 3, self.T, False
+        p.order, p.inverse_dynamics = 3, False
+        p.Bb, p.Cb, p.Gb, p.T3 = self.P, self.Q, self.R, self.T  # (the roles of Bb, Cb, Gb)
         if self.limits is not None:
             p.qddd_max = np.broadcast_to(np.asarray(self.limits.qddd_max, dtype=float),
                                          (self.n,)).copy()

@@ -58,7 +58,7 @@ class MomentumObserver:
         m = self.model
         C = pin.computeCoriolisMatrix(m.model, m.data, q, qd)
         rho = m.n_scale
-        out = -rho * pin.computeGeneralizedGravity(m.model, m.data, q) + C.T @ qd
+        out = -m.gravity(q) + C.T @ qd  # (the belief's g: rho g)
         if rho != 1.0:
             out = out + (1.0 - rho) * (C @ qd)
         if self.friction:

@@ -172,7 +172,7 @@ class SMPCKernel:
         if ch_core is not None:
             c.set_channel(ch_core)
         elif fc is not None:
-            c.friction_comp, c.fc = True, native.friction(fc._model)
+            c.friction_comp, c.fc = True, native.friction(fc.model)
         if self.order == 3:
             c.P3, c.Q3, c.R3, c.T3 = (np.asarray(a, dtype=float) for a in (ctrl.P, ctrl.Q,
                                                                            ctrl.R, ctrl.T))

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import native
+from . import declared, native
 
 
 @dataclass(frozen=True)
@@ -63,8 +63,9 @@ class FrictionModel:
 
     The formula is the compiled kernel's (``opspace._native.Friction``,
     src/native/friction_core.hpp), written there once: the plant's truth, the controllers'
-    compensation and the compiled steps all evaluate it. One state is two (n,) arrays; any
-    broadcastable stack of states (..., n) is evaluated row by row.
+    compensation and the compiled steps all evaluate it. :meth:`torque` and
+    :meth:`dtorque_dqd` take one state, two (n,) arrays, or any broadcastable stack of
+    states (..., n), evaluated row by row; :meth:`rate` one state.
     """
 
     def __init__(self, params: FrictionParams):
@@ -84,8 +85,10 @@ class FrictionModel:
 
     def params_changed(self) -> None:
         """Call after changing :attr:`p`'s arrays in place: the kernel holds a copy of them
-        (:meth:`opspace.core.model.RobotModel.model_changed` calls it for its friction)."""
+        (:meth:`opspace.core.model.RobotModel.model_changed` calls it for its friction); the
+        compiled parts holding copies of it are rebuilt (a declared change)."""
         self.kernel = self._kernel_of(self.p)
+        declared.changed()
 
     @property
     def band_slope(self) -> np.ndarray:

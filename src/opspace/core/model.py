@@ -168,6 +168,8 @@ class RobotModel:
             raise ModelError(f"R_ref: expected a (3, 3) rotation, got shape {self.R_ref.shape}")
         self._zero = np.zeros(self.n)
         self._twin = None  # the compiled twin (opspace.core.native), built on first use
+        #: the count of :meth:`model_changed` calls (what a copy of this model was made at)
+        self.version = 0
 
     # -- construction -------------------------------------------------------------------
     #: joints locked by :meth:`with_frozen_joints`: name -> position [rad or m] (each model
@@ -347,6 +349,7 @@ class RobotModel:
         compiled kernel built on it: a declared change); likewise after changing the
         friction parameters' arrays in place (the friction kernel holds a copy)."""
         self._twin = None
+        self.version += 1
         if self.friction is not None:
             self.friction.params_changed()
         declared.changed()

@@ -415,7 +415,7 @@ class Plant(PlantOutputs):
         if (filt is not None and filt.order == 0) or self.fixed.size:
             return None
         key = (id(filt), self.h, id(self.friction), self.saturate, id(self.end_stops),
-               id(self.model))
+               id(self.model), self.model.version)
         if self._core_key != key:
             nodes = _FilterNodes(filt, self.h) if filt is not None else None
             self._core = plant_core(self, nodes._row if nodes is not None else None)
