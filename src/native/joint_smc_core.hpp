@@ -136,11 +136,13 @@ struct JointSMCKernel {
 
   explicit JointSMCKernel(Dynamics &dynamics) : dyn(&dynamics) { p.n = dyn->n; }
 
-  /// The step up to the switching law: the integrals, the prediction, the reference, sigma
-  /// (with its offset) and v_eq (cut by the limits) into ``s``.
-  void surface(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
-               double dt) const {
-    const int n = p.n, d = p.d;
+  // -- the parts both orders share ------------------------------------------------------
+
+  /// The integrals over the measured interval since the last step (int q, int q_ref, the
+  /// anti-windup's move of the offset c by dt Bb (v_eq - v_eq*)).
+  void advance_integrals(JointSMCState &s, const VecRef &meas_q, const VecRef &meas_qd,
+                         double dt) const {
+    const int n = p.n;
     if (meas_q.size() != n || meas_qd.size() != n || s.Iq.size() != n)
       throw std::invalid_argument("JointSMCKernel: q, qd (n,) and a reset state");
     if (!s.first) {
@@ -148,25 +150,30 @@ struct JointSMCKernel {
       s.Iref += dt * s.qr_prev;
       if (s.has_cut_prev) s.c += dt * p.Bb.cwiseProduct(s.cut_prev);
     }
-    // the chain (int q, q, qd) d steps ahead (ChainPredictor.predict)
+  }
+
+  /// The chain z (its rows: int q, q, qd[, qdd]) d steps ahead (ChainPredictor.predict),
+  /// into the state's predicted int q, q, qd (and qdd with four rows).
+  void predict_chain(JointSMCState &s) const {
     Mat &z = s.z;
-    z.resize(3, n);
-    z.row(0) = s.Iq.transpose();
-    z.row(1) = meas_q.transpose();
-    z.row(2) = meas_qd.transpose();
-    for (int j = 0; j < d; ++j)
-      z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % d));
-    // (into the state's outputs and workspace: q_pred, qd_pred, q_d = qr, qr_prev = qr_now)
-    Vec &Iq = s.Iq_pred, &q = s.q_pred, &qd = s.qd_pred, &Iref = s.Iref_pred;
-    Iq = z.row(0).transpose();
-    q = z.row(1).transpose();
-    qd = z.row(2).transpose();
-    Iref = s.Iref;
+    for (int j = 0; j < p.d; ++j)
+      z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % p.d));
+    s.Iq_pred = z.row(0).transpose();
+    s.q_pred = z.row(1).transpose();
+    s.qd_pred = z.row(2).transpose();
+    if (z.rows() > 3) s.qdd_pred = z.row(3).transpose();
+  }
+
+  /// The reference at the predicted instant t + d Ts (q_d, qd_d, qdd_d), its integral over
+  /// the d steps to it (Iref_pred) and the reference now (qr_prev: this step's integrand).
+  void reference_ahead(JointSMCState &s, double t) const {
+    const int d = p.d;
+    s.Iref_pred = s.Iref;
     Vec &qr = s.q_d, &qdr = s.qd_d, &qddr = s.qdd_d, &qr_now = s.qr_prev;
     for (int j = 0; j < d; ++j) {
       joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + j * p.Ts, qr, qdr,
                       qddr);
-      Iref += p.Ts * qr;
+      s.Iref_pred += p.Ts * qr;
     }
     if (d) {
       joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t, qr_now, qdr, qddr);
@@ -174,47 +181,86 @@ struct JointSMCKernel {
     joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + d * p.Ts, qr, qdr,
                     qddr);
     if (!d) qr_now = qr;
-    Vec &e = s.e, &ed = s.ed, &sigma = s.sigma, &v_eq = s.v_eq;
-    e = q - qr;
-    ed = qd - qdr;
-    sigma = p.Bb.cwiseProduct(ed) + p.Cb.cwiseProduct(e) + p.Gb.cwiseProduct(Iq - Iref);
-    v_eq = qddr - (p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e)).cwiseQuotient(p.Bb);
+  }
+
+  /// The integral SMC's offset (sigma(0) = 0 at the first step) added to sigma, and v_eq
+  /// cut by the bounds s.lb, s.ub where ``bounded`` (a clip: the closed-form minimiser of
+  /// the limits' QP, whose cut the offset absorbs at the next step).
+  void offset_and_cut(JointSMCState &s, bool bounded) const {
     if (s.first) {
       s.first = false;
-      if (p.ismc) s.c = -sigma;
+      if (p.ismc) s.c = -s.sigma;
     }
-    sigma += s.c;
-    s.v_eq_free = v_eq;
+    s.sigma += s.c;
+    s.v_eq_free = s.v_eq;
     s.clipped = false;
-    if (p.has_limits) {
-      s.lb.resize(n);
-      s.ub.resize(n);
-      joint_limit_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.lim_Ts, q, qd, s.lb, s.ub);
-      s.cut = v_eq.cwiseMax(s.lb).cwiseMin(s.ub);
-      s.clipped = (s.cut.array() != v_eq.array()).any();
-      s.cut_prev = v_eq - s.cut;
+    if (bounded) {
+      s.cut = s.v_eq.cwiseMax(s.lb).cwiseMin(s.ub);
+      s.clipped = (s.cut.array() != s.v_eq.array()).any();
+      s.cut_prev = s.v_eq - s.cut;
       s.has_cut_prev = true;
-      v_eq = s.cut;
+      s.v_eq = s.cut;
     }
   }
 
-  /// The step from the switching law's ``v_smc`` on: v = v_eq + v_smc, the torque (with
-  /// inverse_dynamics), the command into the predictor's ring, this step's integrands.
-  void finish(JointSMCState &s, const VecRef &meas_q, const Vec &v_smc) const {
-    const int n = p.n;
-    if (v_smc.size() != n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
+  /// v = v_eq + v_smc, and the command into the predictor's ring and this step's q
+  /// integrand (after the torque).
+  void command(JointSMCState &s, const Vec &v_smc) const {
+    if (v_smc.size() != p.n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
     s.v_smc = v_smc;
     s.v = s.v_eq + v_smc;
-    if (p.inverse_dynamics) {
-      s.tau = dyn->inverse_dynamics(s.q_pred, s.qd_pred, s.v, p.n_scale);
-      if (p.friction_comp) s.tau += p.fc.torque(s.q_pred, s.qd_pred);
-    }
+  }
+  /// The compiled switching law on sigma into s.v_smc (its state advanced).
+  void switch_law(JointSMCState &s, double dt) const {
+    switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
+                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, s.v_smc);
+    if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
+  }
+
+  void record(JointSMCState &s, const VecRef &meas_q) const {
     if (p.d) {
       s.pbuf.row(s.p_i) = s.v.transpose();
       s.p_i = (s.p_i + 1) % p.d;
     }
     s.q_prev = meas_q;
   }
+
+  // -- order 2 -----------------------------------------------------------------------------
+
+  /// The step up to the switching law: the integrals, the prediction, the reference, sigma
+  /// (with its offset) and v_eq (cut by the limits) into ``s``.
+  void surface(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
+               double dt) const {
+    advance_integrals(s, meas_q, meas_qd, dt);
+    s.z.resize(3, p.n);
+    s.z.row(0) = s.Iq.transpose();
+    s.z.row(1) = meas_q.transpose();
+    s.z.row(2) = meas_qd.transpose();
+    predict_chain(s);
+    reference_ahead(s, t);
+    const Vec &q = s.q_pred, &qd = s.qd_pred;
+    s.e = q - s.q_d;
+    s.ed = qd - s.qd_d;
+    s.sigma = p.Bb.cwiseProduct(s.ed) + p.Cb.cwiseProduct(s.e) +
+              p.Gb.cwiseProduct(s.Iq_pred - s.Iref_pred);
+    s.v_eq = s.qdd_d - (p.Cb.cwiseProduct(s.ed) + p.Gb.cwiseProduct(s.e)).cwiseQuotient(p.Bb);
+    if (p.has_limits)
+      joint_limit_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.lim_Ts, q, qd, s.lb, s.ub);
+    offset_and_cut(s, p.has_limits);
+  }
+
+  /// The step from the switching law's ``v_smc`` on: v = v_eq + v_smc, the torque (with
+  /// inverse_dynamics), the command into the predictor's ring, this step's integrands.
+  void finish(JointSMCState &s, const VecRef &meas_q, const Vec &v_smc) const {
+    command(s, v_smc);
+    if (p.inverse_dynamics) {
+      s.tau = dyn->inverse_dynamics(s.q_pred, s.qd_pred, s.v, p.n_scale);
+      if (p.friction_comp) s.tau += p.fc.torque(s.q_pred, s.qd_pred);
+    }
+    record(s, meas_q);
+  }
+
+  // -- order 3 -----------------------------------------------------------------------------
 
   /// The channel's state arrays, the caller's (FilterEstimate's and the channel's).
   struct ChannelState {
@@ -223,103 +269,56 @@ struct JointSMCKernel {
     bool first;
   };
 
-  /// Order 3's step up to the switching law (JointSMC3._sliding and the limits' cut).
+  /// Order 3's step up to the switching law (JointSMC3's surface and the limits' cut).
   void surface3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, double t,
                 const VecRef &meas_q, const VecRef &meas_qd, double dt) const {
-    const int n = p.n, d = p.d;
-    if (meas_q.size() != n || meas_qd.size() != n || s.Iq.size() != n)
-      throw std::invalid_argument("JointSMCKernel: q, qd (n,) and a reset state");
-    if (!s.first) {
-      s.Iq += dt * s.q_prev;
-      s.Iref += dt * s.qr_prev;
-      if (s.has_cut_prev) s.c += dt * p.Bb.cwiseProduct(s.cut_prev);
-    }
+    advance_integrals(s, meas_q, meas_qd, dt);
     // the acceleration now: the measured difference (remembered) or the model's under x3 now
     const Vec qdd_now =
         ch.difference ? ch.measured_acceleration(meas_qd, dt, cs.first, cs.qd_prev)
                       : ch.fl.acceleration(meas_q, meas_qd, ch.fm.x3_now(cs.x, cs.line,
                                                                          cs.u_last));
-    // the chain (int q, q, qd, qdd) d steps ahead (ChainPredictor.predict)
-    Mat &z = s.z;
-    z.resize(4, n);
-    z.row(0) = s.Iq.transpose();
-    z.row(1) = meas_q.transpose();
-    z.row(2) = meas_qd.transpose();
-    z.row(3) = qdd_now.transpose();
-    for (int j = 0; j < d; ++j)
-      z = Mat(p.pA * z + p.pBv * s.pbuf.row((s.p_i + j) % d));
-    Vec &Iq = s.Iq_pred, &q = s.q_pred, &qd = s.qd_pred, &qdd = s.qdd_pred, &Iref = s.Iref_pred;
-    Iq = z.row(0).transpose();
-    q = z.row(1).transpose();
-    qd = z.row(2).transpose();
-    qdd = z.row(3).transpose();
+    s.z.resize(4, p.n);
+    s.z.row(0) = s.Iq.transpose();
+    s.z.row(1) = meas_q.transpose();
+    s.z.row(2) = meas_qd.transpose();
+    s.z.row(3) = qdd_now.transpose();
+    predict_chain(s);
     s.x3 = ch.fm.predict_x3(cs.x, cs.line, cs.u_last);
-    Iref = s.Iref;
-    Vec &qr = s.q_d, &qdr = s.qd_d, &qddr = s.qdd_d, &qr_now = s.qr_prev;
-    for (int j = 0; j < d; ++j) {
-      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t + j * p.Ts, qr, qdr,
-                      qddr);
-      Iref += p.Ts * qr;
-    }
-    if (d) {
-      joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, t, qr_now, qdr, qddr);
-    }
-    const double td = t + d * p.Ts;
-    joint_reference(p.ref_kind, s.q_start, p.q_final, p.ref_duration, td, qr, qdr, qddr);
-    if (!d) qr_now = qr;
-    Vec &e = s.e, &ed = s.ed, &sigma = s.sigma, &v_eq = s.v_eq;
-    e = q - qr;
-    ed = qd - qdr;
-    const Vec edd = qdd - qddr;
-    sigma = p.Bb.cwiseProduct(edd) + p.Cb.cwiseProduct(ed) + p.Gb.cwiseProduct(e) +
-            p.T3.cwiseProduct(Iq - Iref);
-    v_eq = joint_reference_jerk(p.ref_kind, s.q_start, p.q_final, p.ref_duration, td) -
-           (p.Cb.cwiseProduct(edd) + p.Gb.cwiseProduct(ed) + p.T3.cwiseProduct(e))
-               .cwiseQuotient(p.Bb);
-    if (s.first) {
-      s.first = false;
-      if (p.ismc) s.c = -sigma;
-    }
-    sigma += s.c;
-    s.v_eq_free = v_eq;
-    s.clipped = false;
-    if (p.has_limits) {
+    reference_ahead(s, t);
+    const Vec &q = s.q_pred, &qd = s.qd_pred, &qdd = s.qdd_pred;
+    s.e = q - s.q_d;
+    s.ed = qd - s.qd_d;
+    const Vec edd = qdd - s.qdd_d;
+    s.sigma = p.Bb.cwiseProduct(edd) + p.Cb.cwiseProduct(s.ed) + p.Gb.cwiseProduct(s.e) +
+              p.T3.cwiseProduct(s.Iq_pred - s.Iref_pred);
+    s.v_eq = joint_reference_jerk(p.ref_kind, s.q_start, p.q_final, p.ref_duration,
+                                  t + p.d * p.Ts) -
+             (p.Cb.cwiseProduct(edd) + p.Gb.cwiseProduct(s.ed) + p.T3.cwiseProduct(s.e))
+                 .cwiseQuotient(p.Bb);
+    if (p.has_limits)
       joint_limit_jerk_bounds(p.q_min, p.q_max, p.qd_max, p.qdd_max, p.qddd_max, p.lim_Ts, q,
                               qd, qdd, s.lb, s.ub);
-      s.cut = v_eq.cwiseMax(s.lb).cwiseMin(s.ub);
-      s.clipped = (s.cut.array() != v_eq.array()).any();
-      s.cut_prev = v_eq - s.cut;
-      s.has_cut_prev = true;
-      v_eq = s.cut;
-    }
+    offset_and_cut(s, p.has_limits);
   }
 
   /// Order 3's step from v_smc on: v, the torque by the channel's law and its push (with
   /// channel_torque), the command into the predictor's ring, this step's integrands.
   void finish3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, const VecRef &meas_q,
                const Vec &v_smc) const {
-    const int n = p.n;
-    if (v_smc.size() != n) throw std::invalid_argument("JointSMCKernel: v_smc (n,)");
-    s.v_smc = v_smc;
-    s.v = s.v_eq + v_smc;
+    command(s, v_smc);
     if (p.channel_torque) {
       s.tau = ch.torque_for_jerk(s.q_pred, s.qd_pred, s.qdd_pred, s.x3, s.v);
       ch.fm.push(s.tau, cs.x, cs.line, cs.u_last);
     }
-    if (p.d) {
-      s.pbuf.row(s.p_i) = s.v.transpose();
-      s.p_i = (s.p_i + 1) % p.d;
-    }
-    s.q_prev = meas_q;
+    record(s, meas_q);
   }
 
   /// One whole order-3 step with the compiled switching law.
   void step3(JointSMCState &s, ChannelCore &ch, const ChannelState &cs, double t,
              const VecRef &meas_q, const VecRef &meas_qd, double dt) const {
     surface3(s, ch, cs, t, meas_q, meas_qd, dt);
-    switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
-                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, s.v_smc);
-    if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
+    switch_law(s, dt);
     finish3(s, ch, cs, meas_q, s.v_smc);
   }
 
@@ -327,9 +326,7 @@ struct JointSMCKernel {
   void step(JointSMCState &s, double t, const VecRef &meas_q, const VecRef &meas_qd,
             double dt) const {
     surface(s, t, meas_q, meas_qd, dt);
-    switching_law(p.switching, p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2, p.sta_delta, p.sta_Ts,
-                  s.sigma, dt, s.sw_w, s.sw_fprev, s.has_fprev, s.v_smc);
-    if (p.switching == SW_STA || p.switching == SW_SMOOTH_STA) s.has_fprev = true;
+    switch_law(s, dt);
     finish(s, meas_q, s.v_smc);
   }
 };
