@@ -35,7 +35,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core import native
-from ..core.errors import ModelError
 from ..core.measurement import Measurement
 from ..core.model import RobotModel
 from .base import Controller
@@ -165,12 +164,7 @@ class JointSMC(JointSMCParts):
 
     def _build_kernel(self):
         """The kernel with this controller's parameters as they are now."""
-        if not native.supports(self.model.model):
-            raise ModelError(f"{self.name}: the robot's joints must be 1-DOF revolute or "
-                              f"prismatic ({', '.join(native.JOINT_KINDS)}) for its compiled "
-                              "step")
-        n = self.n
-        k = native._native.JointSMCKernel(native.dynamics(self.model.model))
+        k = native._native.JointSMCKernel(self.model.twin)  # (the model's own, kept alive)
         p = k.params
         p.d, p.Ts = self.d, self.Ts
         p.Bb, p.Cb, p.Gb, p.ismc = self.Bb, self.Cb, self.Gb, bool(self.ismc)
@@ -186,7 +180,7 @@ class JointSMC(JointSMCParts):
         sw = self.switching
         self._python_switching = sw.code is None
         if not self._python_switching:
-            g = sw.gains(n)
+            g = sw.gains(self.n)
             p.switching, p.sta_delta, p.sta_Ts = sw.code, g.sta_delta, g.Ts
             p.sw_K, p.sw_delta, p.sw_k1, p.sw_k2 = (np.array(a) for a in (g.K, g.delta, g.k1,
                                                                            g.k2))
